@@ -1,0 +1,508 @@
+"""Robot models: load a fixed-base arm and evaluate its dynamics with Pinocchio.
+
+The equation of motion is ``M(q) a + C(q, v) v + G(q) = tau`` with ``M`` from
+CRBA, ``C`` the Christoffel Coriolis matrix, ``C v + G`` from
+``nonLinearEffects``, ``G`` from ``computeGeneralizedGravity`` and forward
+dynamics from ABA.
+
+Scope: fixed-base arms whose moving joints are revolute (with limits) or
+prismatic. Floating bases, continuous joints (``nq != nv``), planar or
+floating joints and unlocked mimic joints are refused with a
+:class:`~stsmc_pin.errors.RobotModelError`, never silently modelled wrong.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib.resources
+import os
+import re
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from stsmc_pin.errors import ParameterError, RobotModelError
+from stsmc_pin.two_link import PAPER_GRAVITY
+
+#: Gravity used for every URDF unless told otherwise [m/s^2].
+STANDARD_GRAVITY = 9.81
+_SUPPORTED_JOINTS = {"revolute", "prismatic", "fixed"}
+
+
+def default_urdf_path() -> Path:
+    """Path of the packaged 2-link URDF (works from a wheel or a source tree)."""
+    resource = importlib.resources.files("stsmc_pin").joinpath("urdf/two_link.urdf")
+    return Path(str(resource))
+
+
+@dataclass(frozen=True)
+class RobotSource:
+    """Where a robot model came from, enough to rebuild it (e.g. for a replay).
+
+    Attributes:
+        kind: ``"default"`` (the packaged 2-link arm), ``"urdf"`` or ``"example"``.
+        name: URDF path (kind ``"urdf"``) or example-robot-data name.
+        locked_joints: Names of the joints locked out of the model.
+        package_dirs: Extra folders searched for ``package://`` meshes.
+        gravity: Magnitude of gravity along ``-z`` [m/s^2].
+    """
+
+    kind: str = "default"
+    name: str = ""
+    locked_joints: tuple[str, ...] = ()
+    package_dirs: tuple[str, ...] = ()
+    gravity: float = PAPER_GRAVITY
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain-data form, for configs and result files."""
+        return {
+            "kind": self.kind,
+            "name": self.name,
+            "locked_joints": list(self.locked_joints),
+            "package_dirs": list(self.package_dirs),
+            "gravity": self.gravity,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, object]) -> RobotSource:
+        """Inverse of :meth:`to_dict`."""
+        locked = data.get("locked_joints", ())
+        dirs = data.get("package_dirs", ())
+        return cls(
+            kind=str(data.get("kind", "default")),
+            name=str(data.get("name", "")),
+            locked_joints=tuple(str(j) for j in locked),  # type: ignore[attr-defined]
+            package_dirs=tuple(str(d) for d in dirs),  # type: ignore[attr-defined]
+            gravity=float(data.get("gravity", PAPER_GRAVITY)),  # type: ignore[arg-type]
+        )
+
+
+@dataclass
+class _UrdfInfo:
+    xml: str
+    path: Path
+    package_dirs: list[str]
+    mimic: dict[str, str] = field(default_factory=dict)
+
+
+def _default_package_dirs(path: Path) -> list[str]:
+    """The URDF's folder and its parents, so relative and package:// meshes resolve."""
+    dirs = [str(path.parent)]
+    dirs += [str(p) for p in path.parent.parents]
+    return dirs
+
+
+def _resolve_mesh(filename: str, urdf_dir: Path, package_dirs: Sequence[str]) -> Path | None:
+    if filename.startswith("package://"):
+        rel = filename[len("package://") :]
+        for d in package_dirs:
+            candidate = Path(d) / rel
+            if candidate.is_file():
+                return candidate
+        return None
+    if filename.startswith("file://"):
+        filename = filename[len("file://") :]
+    candidate = Path(filename)
+    if not candidate.is_absolute():
+        candidate = urdf_dir / candidate
+    return candidate if candidate.is_file() else None
+
+
+def _read_urdf(path: Path, package_dirs: Sequence[str] | None) -> _UrdfInfo:
+    """Read and check a URDF before Pinocchio sees it; errors name file and reason."""
+    if not path.exists():
+        raise RobotModelError(f"URDF {path}: no such file")
+    if not path.is_file():
+        raise RobotModelError(f"URDF {path}: not a file")
+    raw = path.read_bytes()
+    # Entities are refused outright: no external entity (XXE) can reach a file.
+    if re.search(rb"<!DOCTYPE|<!ENTITY", raw, flags=re.IGNORECASE):
+        raise RobotModelError(f"URDF {path}: XML DOCTYPE/ENTITY declarations are not accepted")
+    try:
+        root = ET.fromstring(raw)
+    except ET.ParseError as exc:
+        raise RobotModelError(f"URDF {path}: not well-formed XML ({exc})") from None
+    if root.tag != "robot":
+        raise RobotModelError(f"URDF {path}: root element is <{root.tag}>, expected <robot>")
+    dirs = list(package_dirs) if package_dirs is not None else _default_package_dirs(path)
+
+    links = {link.get("name") for link in root.findall("link")}
+    if not links:
+        raise RobotModelError(f"URDF {path}: no <link> element")
+    mimic: dict[str, str] = {}
+    children = set()
+    for joint in root.findall("joint"):
+        name = joint.get("name", "?")
+        jtype = joint.get("type", "")
+        if jtype not in _SUPPORTED_JOINTS:
+            hint = (
+                " (an unbounded joint has nq != nv; make it revolute with limits)"
+                if jtype == "continuous"
+                else ""
+            )
+            raise RobotModelError(
+                f"URDF {path}: joint '{name}' has type '{jtype}'; supported: "
+                f"{', '.join(sorted(_SUPPORTED_JOINTS))}{hint}"
+            )
+        for role in ("parent", "child"):
+            element = joint.find(role)
+            link = element.get("link") if element is not None else None
+            if link not in links:
+                raise RobotModelError(
+                    f"URDF {path}: joint '{name}' names {role} link '{link}', which does not exist"
+                )
+        children.add(joint.find("child").get("link"))  # type: ignore[union-attr]
+        m = joint.find("mimic")
+        if m is not None:
+            mimic[name] = m.get("joint", "?")
+    roots = links - children
+    if len(roots) != 1:
+        raise RobotModelError(
+            f"URDF {path}: expected one root link, found {len(roots)}: {sorted(str(r) for r in roots)}"
+        )
+    for mesh in root.iter("mesh"):
+        filename = mesh.get("filename", "")
+        if _resolve_mesh(filename, path.parent, dirs) is None:
+            raise RobotModelError(
+                f"URDF {path}: mesh '{filename}' not found (searched the URDF folder and "
+                f"package_dirs {dirs})"
+            )
+    return _UrdfInfo(xml=raw.decode("utf-8"), path=path, package_dirs=dirs, mimic=mimic)
+
+
+def _as_joint_vector(value: float | Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ParameterError(f"{name}: expected a scalar or {n} values, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{name}: values must be finite, got {arr}")
+    return arr
+
+
+class RobotModel:
+    """A fixed-base arm and its dynamics, evaluated with Pinocchio.
+
+    Build one with :meth:`from_urdf`, :meth:`from_example` or :meth:`default`.
+    The dynamics methods return arrays owned by the model's ``data`` buffer
+    where Pinocchio allows it: copy a result you want to keep past the next
+    call of the same method.
+
+    Attributes:
+        model: The Pinocchio model (locked joints removed).
+        data: Its data buffer, reused by every call.
+        source: How to rebuild this model (see :class:`RobotSource`).
+        mass_scale: Per-joint-body mass/inertia factors relative to the URDF
+            (ones for a nominal model).
+    """
+
+    def __init__(
+        self, model: pin.Model, source: RobotSource, urdf_path: Path, package_dirs: list[str]
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.source = source
+        self.urdf_path = urdf_path
+        self.package_dirs = package_dirs
+        self.mass_scale = np.ones(model.nv)
+
+    # ------------------------------------------------------------------ loading
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | os.PathLike[str],
+        package_dirs: Sequence[str] | None = None,
+        locked_joints: Sequence[str] = (),
+        gravity: float = STANDARD_GRAVITY,
+    ) -> RobotModel:
+        """Load a fixed-base arm from a URDF file.
+
+        Args:
+            path: URDF file.
+            package_dirs: Folders searched for ``package://`` and relative
+                meshes; default: the URDF's folder and all its parents.
+            locked_joints: Joints to lock at their neutral position (clipped
+                into their limits), e.g. a gripper's fingers.
+            gravity: Magnitude of gravity along the URDF's ``-z`` [m/s^2].
+
+        Raises:
+            RobotModelError: Missing file, malformed XML, unknown link, missing
+                mesh, unsupported joint, unknown locked joint, or a model
+                outside the scope (see the module docstring).
+        """
+        info = _read_urdf(Path(path).resolve(), package_dirs)
+        source = RobotSource(
+            kind="urdf",
+            name=str(info.path),
+            locked_joints=tuple(locked_joints),
+            package_dirs=tuple(package_dirs) if package_dirs is not None else (),
+            gravity=gravity,
+        )
+        return cls._build(info, source)
+
+    @classmethod
+    def from_example(
+        cls, name: str, locked_joints: Sequence[str] = (), gravity: float = STANDARD_GRAVITY
+    ) -> RobotModel:
+        """Load an arm shipped with example-robot-data (``"ur5"``, ``"panda"``, ...).
+
+        Raises:
+            RobotModelError: Unknown name (the message lists the known ones),
+                or a floating-base robot.
+        """
+        from example_robot_data import robots_loader
+
+        loaders = robots_loader.ROBOTS
+        if name not in loaders:
+            raise RobotModelError(
+                f"unknown example robot '{name}'; known: {', '.join(sorted(loaders))}"
+            )
+        loader_cls = loaders[name]
+        if getattr(loader_cls, "free_flyer", False):
+            raise RobotModelError(
+                f"example robot '{name}' has a floating base; only fixed-base arms are supported"
+            )
+        urdf_path, package_dir = example_urdf_path(name)
+        info = _read_urdf(urdf_path.resolve(), [package_dir, *_default_package_dirs(urdf_path)])
+        source = RobotSource(
+            kind="example", name=name, locked_joints=tuple(locked_joints), gravity=gravity
+        )
+        return cls._build(info, source)
+
+    @classmethod
+    def default(cls) -> RobotModel:
+        """The paper's 2-link arm, shipped with the package (gravity 9.8 m/s^2)."""
+        info = _read_urdf(default_urdf_path(), None)
+        return cls._build(info, RobotSource(kind="default", gravity=PAPER_GRAVITY))
+
+    @classmethod
+    def from_source(cls, source: RobotSource) -> RobotModel:
+        """Rebuild a model from a :class:`RobotSource` (e.g. read from a result)."""
+        if source.kind == "default":
+            robot = cls.default()
+            if robot.source != source:
+                robot = cls._build(_read_urdf(default_urdf_path(), None), source)
+            return robot
+        if source.kind == "urdf":
+            dirs = list(source.package_dirs) or None
+            return cls.from_urdf(source.name, dirs, source.locked_joints, source.gravity)
+        if source.kind == "example":
+            return cls.from_example(source.name, source.locked_joints, source.gravity)
+        raise RobotModelError(
+            f"robot source kind '{source.kind}' unknown; accepted: default, urdf, example"
+        )
+
+    @classmethod
+    def _build(cls, info: _UrdfInfo, source: RobotSource) -> RobotModel:
+        try:
+            full = pin.buildModelFromXML(info.xml)
+        except (RuntimeError, ValueError) as exc:
+            raise RobotModelError(
+                f"URDF {info.path}: Pinocchio could not build a model ({exc})"
+            ) from None
+        if full.nq != full.nv:
+            raise RobotModelError(
+                f"URDF {info.path}: nq = {full.nq} != nv = {full.nv}; only revolute/prismatic joints"
+            )
+        names = list(full.names)
+        unknown = [j for j in source.locked_joints if j not in names[1:]]
+        if unknown:
+            raise RobotModelError(
+                f"locked_joints: {unknown} not in the model; joints: {', '.join(names[1:])}"
+            )
+        unlocked_mimic = [j for j in info.mimic if j not in source.locked_joints]
+        if unlocked_mimic:
+            raise RobotModelError(
+                f"URDF {info.path}: mimic joints {unlocked_mimic} are not supported; lock them "
+                f"(locked_joints) together with the joints they follow {[info.mimic[j] for j in unlocked_mimic]}"
+            )
+        model = full
+        if source.locked_joints:
+            ids = [full.getJointId(j) for j in source.locked_joints]
+            q_lock = np.clip(pin.neutral(full), full.lowerPositionLimit, full.upperPositionLimit)
+            model = pin.buildReducedModel(full, ids, q_lock)
+        if model.nv == 0:
+            raise RobotModelError(f"URDF {info.path}: the model has no moving joint")
+        model.gravity.linear = np.array([0.0, 0.0, -source.gravity])
+        return cls(model, source, info.path, info.package_dirs)
+
+    # ------------------------------------------------------------ description
+    @property
+    def nq(self) -> int:
+        """Number of position coordinates."""
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        """Number of velocity coordinates (equal to ``nq`` in scope)."""
+        return int(self.model.nv)
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the moving joints, in ``q`` order."""
+        return list(self.model.names)[1:]
+
+    @property
+    def lower_position_limit(self) -> np.ndarray:
+        """Lower joint limits [rad or m]."""
+        return np.array(self.model.lowerPositionLimit)
+
+    @property
+    def upper_position_limit(self) -> np.ndarray:
+        """Upper joint limits [rad or m]."""
+        return np.array(self.model.upperPositionLimit)
+
+    @property
+    def velocity_limit(self) -> np.ndarray:
+        """Velocity limits from the URDF [rad/s or m/s]."""
+        return np.array(self.model.velocityLimit)
+
+    @property
+    def effort_limit(self) -> np.ndarray:
+        """Effort limits from the URDF [N m or N]."""
+        return np.array(self.model.effortLimit)
+
+    def home(self) -> np.ndarray:
+        """A home configuration: the middle of each joint's range [rad or m]."""
+        lo, hi = self.lower_position_limit, self.upper_position_limit
+        finite = np.isfinite(lo) & np.isfinite(hi)
+        return np.where(finite, 0.5 * (lo + hi), 0.0)
+
+    def __repr__(self) -> str:
+        return f"RobotModel({self.source.kind} {self.source.name!r}, nv={self.nv}, joints={self.joint_names})"
+
+    # --------------------------------------------------------------- dynamics
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space inertia matrix ``M(q)`` (full, symmetric) [kg m^2]."""
+        return pin.crba(self.model, self.data, q)
+
+    def coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Christoffel Coriolis matrix ``C(q, v)``, with ``dM/dt - 2C`` skew [kg m^2/s]."""
+        return pin.computeCoriolisMatrix(self.model, self.data, q, v)
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Generalized gravity ``G(q)`` [N m]."""
+        return pin.computeGeneralizedGravity(self.model, self.data, q)
+
+    def nle(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Nonlinear effects ``C(q, v) v + G(q)`` [N m]."""
+        return pin.nonLinearEffects(self.model, self.data, q, v)
+
+    def aba(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Forward dynamics: ``a`` solving ``M a + C v + G = tau`` [rad/s^2]."""
+        return pin.aba(self.model, self.data, q, v, tau)
+
+    def rnea(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Inverse dynamics ``M a + C v + G`` [N m]."""
+        return pin.rnea(self.model, self.data, q, v, a)
+
+    # ------------------------------------------------------------ uncertainty
+    def copy(self) -> RobotModel:
+        """An independent copy (own model and data)."""
+        other = copy.copy(self)
+        other.model = self.model.copy()
+        other.data = other.model.createData()
+        other.mass_scale = self.mass_scale.copy()
+        return other
+
+    def perturbed(self, mass_scale: float | Sequence[float] | Mapping[str, float]) -> RobotModel:
+        """A copy whose bodies' masses and inertias are scaled (a "true" plant).
+
+        Args:
+            mass_scale: One factor for every body, one per moving joint (the
+                body it carries), or a mapping from joint name to factor
+                (others keep 1). Factors must be positive and finite.
+
+        Raises:
+            ParameterError: Wrong size, unknown joint name, or a factor <= 0.
+        """
+        if isinstance(mass_scale, Mapping):
+            unknown = [k for k in mass_scale if k not in self.joint_names]
+            if unknown:
+                raise ParameterError(
+                    f"mass_scale: unknown joints {unknown}; joints: {', '.join(self.joint_names)}"
+                )
+            factors = np.array([float(mass_scale.get(j, 1.0)) for j in self.joint_names])
+        else:
+            factors = _as_joint_vector(mass_scale, self.nv, "mass_scale")
+        if not np.all(factors > 0.0):
+            raise ParameterError(f"mass_scale: factors must be > 0, got {factors}")
+        other = self.copy()
+        # Joint i (1-based in Pinocchio) carries body i; nq == nv == njoints - 1 here.
+        for i, f in enumerate(factors, start=1):
+            inertia = other.model.inertias[i]
+            other.model.inertias[i] = pin.Inertia(
+                inertia.mass * f, inertia.lever.copy(), inertia.inertia * f
+            )
+        other.data = other.model.createData()
+        other.mass_scale = self.mass_scale * factors
+        return other
+
+    def with_source(self, **changes: object) -> RobotModel:
+        """Same model with an updated :class:`RobotSource` record."""
+        other = self.copy()
+        other.source = replace(self.source, **changes)  # type: ignore[arg-type]
+        return other
+
+    # ------------------------------------------------------------- geometry
+    def visual_model(self) -> pin.GeometryModel:
+        """The visual geometry from the URDF, placed on this (reduced) model."""
+        full = pin.buildModelFromXML(_read_urdf(self.urdf_path, self.package_dirs).xml)
+        geom = pin.buildGeomFromUrdfString(
+            full,
+            self.urdf_path.read_text(encoding="utf-8"),
+            pin.GeometryType.VISUAL,
+            package_dirs=self.package_dirs,
+        )
+        if self.source.locked_joints:
+            ids = [full.getJointId(j) for j in self.source.locked_joints]
+            q_lock = np.clip(pin.neutral(full), full.lowerPositionLimit, full.upperPositionLimit)
+            _, geom = pin.buildReducedModel(full, geom, ids, q_lock)
+        return geom
+
+
+def example_urdf_path(name: str) -> tuple[Path, str]:
+    """URDF path and package folder of an example-robot-data robot, without loading it."""
+    from example_robot_data import robots_loader
+
+    loader_cls = robots_loader.ROBOTS[name]
+    model_path = robots_loader.getModelPath(loader_cls.path)
+    subpath = (
+        Path(model_path) / loader_cls.path / loader_cls.urdf_subpath / loader_cls.urdf_filename
+    )
+    return subpath, str(model_path)
+
+
+def list_example_robots() -> list[str]:
+    """Names of the fixed-base example-robot-data robots (not checked to load)."""
+    from example_robot_data import robots_loader
+
+    return sorted(n for n, c in robots_loader.ROBOTS.items() if not getattr(c, "free_flyer", False))
+
+
+def load_robot(
+    urdf: str | os.PathLike[str] | None = None,
+    example: str | None = None,
+    locked_joints: Sequence[str] = (),
+    package_dirs: Sequence[str] | None = None,
+) -> RobotModel:
+    """One entry point: a URDF path, an example name, or (neither) the default arm.
+
+    Raises:
+        ParameterError: Both ``urdf`` and ``example`` given.
+        RobotModelError: As the constructors.
+    """
+    if urdf is not None and example is not None:
+        raise ParameterError("load_robot: give urdf or example, not both")
+    if urdf is not None:
+        return RobotModel.from_urdf(urdf, package_dirs, locked_joints)
+    if example is not None:
+        return RobotModel.from_example(example, locked_joints)
+    if locked_joints:
+        raise ParameterError("locked_joints: the default 2-link arm has no joint to lock")
+    return RobotModel.default()
