@@ -128,7 +128,16 @@ def _read_urdf(path: Path, package_dirs: Sequence[str] | None) -> _UrdfInfo:
         raise RobotModelError(f"URDF {path}: not well-formed XML ({exc})") from None
     if root.tag != "robot":
         raise RobotModelError(f"URDF {path}: root element is <{root.tag}>, expected <robot>")
-    dirs = list(package_dirs) if package_dirs is not None else _default_package_dirs(path)
+    if package_dirs is None:
+        dirs = _default_package_dirs(path)
+    else:
+        # Pinocchio resolves a relative mesh only through package_dirs: keep the
+        # URDF's folder first so the mesh checked here is the mesh it loads.
+        dirs = [str(path.parent), *(str(d) for d in package_dirs if str(d) != str(path.parent))]
+    try:
+        xml = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RobotModelError(f"URDF {path}: not UTF-8 text ({exc})") from None
 
     links = {link.get("name") for link in root.findall("link")}
     if not links:
@@ -156,9 +165,17 @@ def _read_urdf(path: Path, package_dirs: Sequence[str] | None) -> _UrdfInfo:
                     f"URDF {path}: joint '{name}' names {role} link '{link}', which does not exist"
                 )
         children.add(joint.find("child").get("link"))  # type: ignore[union-attr]
+        if jtype != "fixed" and joint.find("limit") is None:
+            # urdfdom rejects it too, but only prints why on stderr.
+            raise RobotModelError(
+                f"URDF {path}: {jtype} joint '{name}' has no <limit> element "
+                "(lower, upper, effort and velocity are required)"
+            )
         m = joint.find("mimic")
         if m is not None:
             mimic[name] = m.get("joint", "?")
+    for link_element in root.findall("link"):
+        _check_inertial(path, link_element)
     roots = links - children
     if len(roots) != 1:
         raise RobotModelError(
@@ -171,11 +188,44 @@ def _read_urdf(path: Path, package_dirs: Sequence[str] | None) -> _UrdfInfo:
                 f"URDF {path}: mesh '{filename}' not found (searched the URDF folder and "
                 f"package_dirs {dirs})"
             )
-    return _UrdfInfo(xml=raw.decode("utf-8"), path=path, package_dirs=dirs, mimic=mimic)
+    return _UrdfInfo(xml=xml, path=path, package_dirs=dirs, mimic=mimic)
+
+
+def _check_inertial(path: Path, link: ET.Element) -> None:
+    """Refuse an unreadable or negative mass/inertia (urdfdom would read it as zero)."""
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    name = link.get("name")
+    values: dict[str, str | None] = {}
+    mass = inertial.find("mass")
+    values["mass"] = mass.get("value") if mass is not None else None
+    inertia = inertial.find("inertia")
+    for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+        values[key] = inertia.get(key) if inertia is not None else None
+    numbers: dict[str, float] = {}
+    for key, text in values.items():
+        try:
+            numbers[key] = float(text)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise RobotModelError(
+                f"URDF {path}: link '{name}' inertial {key} is {text!r}, expected a number"
+            ) from None
+        if not np.isfinite(numbers[key]):
+            raise RobotModelError(
+                f"URDF {path}: link '{name}' inertial {key} is {text!r}, expected a finite number"
+            )
+    if numbers["mass"] < 0.0:
+        raise RobotModelError(
+            f"URDF {path}: link '{name}' has mass {numbers['mass']} [kg], expected >= 0"
+        )
 
 
 def _as_joint_vector(value: float | Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}: expected a scalar or {n} numbers, got {value!r}") from None
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     if arr.shape != (n,):
@@ -310,26 +360,44 @@ class RobotModel:
                 f"URDF {info.path}: nq = {full.nq} != nv = {full.nv}; only revolute/prismatic joints"
             )
         names = list(full.names)
+        # Pinocchio refuses a joint listed twice; the set of locked joints is what matters.
+        source = replace(source, locked_joints=tuple(dict.fromkeys(source.locked_joints)))
         unknown = [j for j in source.locked_joints if j not in names[1:]]
         if unknown:
             raise RobotModelError(
                 f"locked_joints: {unknown} not in the model; joints: {', '.join(names[1:])}"
             )
-        unlocked_mimic = [j for j in info.mimic if j not in source.locked_joints]
+        # A mimic pair is modelled only when both joints are locked: locking one
+        # alone would let the other move without its follower (a wrong model).
+        locked = set(source.locked_joints)
+        unlocked_mimic = {
+            j: leader
+            for j, leader in info.mimic.items()
+            if j in names and not (j in locked and leader in locked)
+        }
         if unlocked_mimic:
             raise RobotModelError(
-                f"URDF {info.path}: mimic joints {unlocked_mimic} are not supported; lock them "
-                f"(locked_joints) together with the joints they follow {[info.mimic[j] for j in unlocked_mimic]}"
+                f"URDF {info.path}: mimic joints are not supported; lock each mimic joint "
+                f"together with the joint it follows (locked_joints), here {unlocked_mimic}"
             )
+        if not np.isfinite(source.gravity):
+            raise ParameterError(f"gravity: expected a finite number [m/s^2], got {source.gravity}")
         model = full
         if source.locked_joints:
-            ids = [full.getJointId(j) for j in source.locked_joints]
-            q_lock = np.clip(pin.neutral(full), full.lowerPositionLimit, full.upperPositionLimit)
-            model = pin.buildReducedModel(full, ids, q_lock)
+            model = pin.buildReducedModel(full, *_lock_arguments(full, source.locked_joints))
         if model.nv == 0:
             raise RobotModelError(f"URDF {info.path}: the model has no moving joint")
         model.gravity.linear = np.array([0.0, 0.0, -source.gravity])
-        return cls(model, source, info.path, info.package_dirs)
+        robot = cls(model, source, info.path, info.package_dirs)
+        # A moving body with no mass or inertia makes M singular and ABA return NaN.
+        try:
+            np.linalg.cholesky(robot.mass_matrix(robot.home()))
+        except np.linalg.LinAlgError:
+            raise RobotModelError(
+                f"URDF {info.path}: the mass matrix is not positive definite at the home "
+                "configuration; every moving body needs mass or inertia about its joint"
+            ) from None
+        return robot
 
     # ------------------------------------------------------------ description
     @property
@@ -421,15 +489,17 @@ class RobotModel:
         Raises:
             ParameterError: Wrong size, unknown joint name, or a factor <= 0.
         """
+        values: float | Sequence[float] | np.ndarray
         if isinstance(mass_scale, Mapping):
             unknown = [k for k in mass_scale if k not in self.joint_names]
             if unknown:
                 raise ParameterError(
                     f"mass_scale: unknown joints {unknown}; joints: {', '.join(self.joint_names)}"
                 )
-            factors = np.array([float(mass_scale.get(j, 1.0)) for j in self.joint_names])
+            values = [mass_scale.get(j, 1.0) for j in self.joint_names]
         else:
-            factors = _as_joint_vector(mass_scale, self.nv, "mass_scale")
+            values = mass_scale
+        factors = _as_joint_vector(values, self.nv, "mass_scale")
         if not np.all(factors > 0.0):
             raise ParameterError(f"mass_scale: factors must be > 0, got {factors}")
         other = self.copy()
@@ -452,18 +522,31 @@ class RobotModel:
     # ------------------------------------------------------------- geometry
     def visual_model(self) -> pin.GeometryModel:
         """The visual geometry from the URDF, placed on this (reduced) model."""
-        full = pin.buildModelFromXML(_read_urdf(self.urdf_path, self.package_dirs).xml)
-        geom = pin.buildGeomFromUrdfString(
-            full,
-            self.urdf_path.read_text(encoding="utf-8"),
-            pin.GeometryType.VISUAL,
-            package_dirs=self.package_dirs,
-        )
+        xml = _read_urdf(self.urdf_path, self.package_dirs).xml
+        try:
+            full = pin.buildModelFromXML(xml)
+            geom = pin.buildGeomFromUrdfString(
+                full, xml, pin.GeometryType.VISUAL, package_dirs=self.package_dirs
+            )
+        except (RuntimeError, ValueError) as exc:
+            raise RobotModelError(
+                f"URDF {self.urdf_path}: Pinocchio could not build the visual model ({exc})"
+            ) from None
         if self.source.locked_joints:
-            ids = [full.getJointId(j) for j in self.source.locked_joints]
-            q_lock = np.clip(pin.neutral(full), full.lowerPositionLimit, full.upperPositionLimit)
-            _, geom = pin.buildReducedModel(full, geom, ids, q_lock)
+            _, geom = pin.buildReducedModel(
+                full, geom, *_lock_arguments(full, self.source.locked_joints)
+            )
         return geom
+
+
+def _lock_arguments(full: pin.Model, locked_joints: Sequence[str]) -> tuple[list[int], np.ndarray]:
+    """Joint ids and the full-model configuration at which ``locked_joints`` are frozen.
+
+    Each locked joint stays at its neutral position (0) clipped into its limits.
+    """
+    ids = [int(full.getJointId(j)) for j in locked_joints]
+    q_lock = np.clip(pin.neutral(full), full.lowerPositionLimit, full.upperPositionLimit)
+    return ids, q_lock
 
 
 def example_urdf_path(name: str) -> tuple[Path, str]:
