@@ -1,0 +1,199 @@
+"""External disturbance torques ``tau_d(t)`` [N m], added to the plant's input.
+
+Every disturbance has ``nv``, ``is_zero`` (the simulator skips a zero one),
+``__call__(t)`` returning ``tau_d`` in an array it owns (overwritten by the
+next call: copy it to keep it) and ``describe()``.
+
+- :class:`PaperDisturbance` (``"paper"``): ``[sin(20 / (pi t)), cos(20 / (pi t))]``,
+  the paper's printed disturbance, singular at t = 0: its argument is held at
+  its value for t = 1 ms when t < 1 ms. For ``nv != 2`` joint ``i`` (from 0)
+  gets the sine when ``i`` is even and the cosine when ``i`` is odd.
+- :class:`SineDisturbance` (``"sine"``): ``amplitude sin(2 pi frequency t + phase)``.
+- :class:`NoDisturbance` (``"none"``): zero.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from stsmc_pin.errors import ParameterError
+from stsmc_pin.robot import _as_joint_vector as _joint_vector
+
+#: Disturbance kinds accepted by :func:`make_disturbance`.
+DISTURBANCE_KINDS = ("paper", "sine", "none")
+#: Below this time the paper disturbance's argument is held [s].
+PAPER_HOLD_TIME = 1e-3
+
+
+class Disturbance(Protocol):
+    """An external joint torque as a function of time.
+
+    Attributes:
+        nv: Number of joints.
+        is_zero: True when the disturbance is identically zero.
+    """
+
+    nv: int
+    is_zero: bool
+
+    def __call__(self, t: float) -> np.ndarray:
+        """``tau_d(t)`` [N m], shape (nv,), owned by the disturbance."""
+        ...
+
+    def describe(self) -> dict[str, Any]:
+        """Plain-data record (``kind`` plus parameters)."""
+        ...
+
+
+def _check_nv(nv: int) -> int:
+    if isinstance(nv, bool) or not isinstance(nv, int | np.integer) or nv < 1:
+        raise ParameterError(f"nv: expected a positive integer, got {nv!r}")
+    return int(nv)
+
+
+class NoDisturbance:
+    """Zero disturbance.
+
+    Args:
+        nv: Number of joints.
+    """
+
+    is_zero = True
+
+    def __init__(self, nv: int) -> None:
+        self.nv = _check_nv(nv)
+        self._out = np.zeros(self.nv)
+
+    def __call__(self, t: float) -> np.ndarray:
+        """Zeros, shape (nv,) [N m]."""
+        return self._out
+
+    def describe(self) -> dict[str, Any]:
+        """Plain-data record."""
+        return {"kind": "none"}
+
+
+class PaperDisturbance:
+    """The paper's disturbance ``amplitude [sin(20 / (pi t)), cos(20 / (pi t))]`` [N m].
+
+    For t < 1 ms the argument is held at ``20 / (pi 1e-3)`` (the printed
+    formula is singular at t = 0). For ``nv != 2`` joint ``i`` (from 0) gets
+    the sine when ``i`` is even and the cosine when ``i`` is odd.
+
+    Args:
+        nv: Number of joints.
+        amplitude: Amplitude per joint or for all [N m] (1 in the paper).
+    """
+
+    is_zero = False
+
+    def __init__(self, nv: int = 2, amplitude: float | Sequence[float] | np.ndarray = 1.0) -> None:
+        self.nv = _check_nv(nv)
+        self.amplitude = _joint_vector(amplitude, self.nv, "amplitude")
+        self._sin_mask = (np.arange(self.nv) % 2) == 0
+        self._out = np.empty(self.nv)
+        # For 2 joints, scalar Python math is cheaper than vector calls.
+        self._two = self.nv == 2
+        self._a0 = float(self.amplitude[0])
+        self._a1 = float(self.amplitude[-1])
+
+    def __call__(self, t: float) -> np.ndarray:
+        """``tau_d(t)`` [N m], shape (nv,)."""
+        arg = 20.0 / (math.pi * max(t, PAPER_HOLD_TIME))
+        s, c = math.sin(arg), math.cos(arg)
+        out = self._out
+        if self._two:
+            out[0] = self._a0 * s
+            out[1] = self._a1 * c
+        else:
+            np.multiply(self.amplitude, np.where(self._sin_mask, s, c), out=out)
+        return out
+
+    def describe(self) -> dict[str, Any]:
+        """Plain-data record."""
+        return {"kind": "paper", "amplitude": self.amplitude.tolist()}
+
+
+class SineDisturbance:
+    """``tau_d = amplitude sin(2 pi frequency t + phase)`` per joint [N m].
+
+    Args:
+        nv: Number of joints.
+        amplitude: Amplitude [N m], scalar or per joint.
+        frequency: Frequency [Hz], >= 0, scalar or per joint.
+        phase: Phase [rad], scalar or per joint (``[0, pi/2]`` gives a sine and
+            a cosine, like the paper's).
+
+    Raises:
+        ParameterError: Wrong size, non-finite value or negative frequency.
+    """
+
+    is_zero = False
+
+    def __init__(
+        self,
+        nv: int,
+        amplitude: float | Sequence[float] | np.ndarray = 1.0,
+        frequency: float | Sequence[float] | np.ndarray = 10.0,
+        phase: float | Sequence[float] | np.ndarray = 0.0,
+    ) -> None:
+        self.nv = _check_nv(nv)
+        self.amplitude = _joint_vector(amplitude, self.nv, "amplitude")
+        self.frequency = _joint_vector(frequency, self.nv, "frequency")
+        self.phase = _joint_vector(phase, self.nv, "phase")
+        if np.any(self.frequency < 0.0):
+            raise ParameterError(f"frequency: must be >= 0 [Hz], got {self.frequency.tolist()}")
+        self._omega = 2.0 * math.pi * self.frequency
+        self._out = np.empty(self.nv)
+
+    def __call__(self, t: float) -> np.ndarray:
+        """``tau_d(t)`` [N m], shape (nv,)."""
+        out = self._out
+        np.multiply(self._omega, t, out=out)
+        out += self.phase
+        np.sin(out, out=out)
+        out *= self.amplitude
+        return out
+
+    def describe(self) -> dict[str, Any]:
+        """Plain-data record."""
+        return {
+            "kind": "sine",
+            "amplitude": self.amplitude.tolist(),
+            "frequency": self.frequency.tolist(),
+            "phase": self.phase.tolist(),
+        }
+
+
+def make_disturbance(kind: str, nv: int, **params: Any) -> Disturbance:
+    """Build a disturbance by name, e.g. from a configuration file.
+
+    Args:
+        kind: ``"paper"``, ``"sine"`` or ``"none"``.
+        nv: Number of joints of the robot.
+        **params: Parameters of the chosen class (``amplitude``, ``frequency``,
+            ``phase``; none for ``"none"``).
+
+    Raises:
+        ParameterError: Unknown kind, unknown or invalid parameter.
+    """
+    try:
+        if kind == "none":
+            if params:
+                raise ParameterError(
+                    f"disturbance 'none': takes no parameters, got {sorted(params)}"
+                )
+            return NoDisturbance(nv)
+        if kind == "paper":
+            return PaperDisturbance(nv, **params)
+        if kind == "sine":
+            return SineDisturbance(nv, **params)
+    except TypeError as exc:
+        raise ParameterError(f"disturbance '{kind}': {exc}") from None
+    raise ParameterError(
+        f"disturbance kind '{kind}' unknown; accepted: {', '.join(DISTURBANCE_KINDS)}"
+    )

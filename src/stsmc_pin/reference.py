@@ -1,0 +1,249 @@
+"""Reference trajectories: ``q_d(t)``, ``v_d(t)``, ``a_d(t)``, all analytic.
+
+Every reference has ``nv`` (its number of joints), ``sample(t)`` returning
+``(q_d, v_d, a_d)`` and ``describe()`` returning a plain-data record (for
+configs and result files). ``sample`` writes into arrays owned by the
+reference and returns them, so a call costs no allocation: copy the arrays to
+keep them past the next call.
+
+- :class:`PaperReference`: the paper's ``q_d = [sin(pi t), cos(pi t)]``.
+- :class:`SineReference`: ``q_d = offset + amplitude sin(2 pi frequency t + phase)``
+  per joint.
+- :class:`QuinticReference`: rest-to-rest quintic from ``q0`` to ``q1`` over
+  ``[t0, t1]``, at rest before and after.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from stsmc_pin.errors import ParameterError
+from stsmc_pin.robot import _as_joint_vector as _joint_vector
+
+#: Reference kinds accepted by :func:`make_reference`.
+REFERENCE_KINDS = ("paper", "sine", "quintic")
+
+
+class Reference(Protocol):
+    """A joint-space reference trajectory.
+
+    Attributes:
+        nv: Number of joints.
+    """
+
+    nv: int
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference at time ``t`` [s].
+
+        Returns:
+            ``(q_d, v_d, a_d)`` [rad, rad/s, rad/s^2] (or m for prismatic
+            joints), each of shape (nv,), owned by the reference and
+            overwritten by the next call.
+        """
+        ...
+
+    def describe(self) -> dict[str, Any]:
+        """Plain-data record of the reference (``kind`` plus its parameters)."""
+        ...
+
+
+def _infer_nv(nv: int | None, *values: float | Sequence[float] | np.ndarray) -> int:
+    """``nv`` if given, else the length of the first non-scalar value."""
+    if nv is not None:
+        if isinstance(nv, bool) or not isinstance(nv, int | np.integer) or nv < 1:
+            raise ParameterError(f"nv: expected a positive integer, got {nv!r}")
+        return int(nv)
+    for value in values:
+        arr = np.asarray(value)
+        if arr.ndim == 1:
+            return int(arr.shape[0])
+    raise ParameterError("nv: all parameters are scalars; give nv (the number of joints)")
+
+
+class SineReference:
+    """Per-joint sine: ``q_d = offset + amplitude sin(2 pi frequency t + phase)``.
+
+    Each parameter is a scalar (same for every joint) or one value per joint.
+
+    Args:
+        amplitude: Amplitude [rad or m].
+        frequency: Frequency [Hz], >= 0.
+        phase: Phase at t = 0 [rad].
+        offset: Centre of the motion [rad or m], e.g. ``robot.home()``.
+        nv: Number of joints; needed only when every parameter is a scalar.
+
+    Raises:
+        ParameterError: Wrong size, non-finite value or negative frequency.
+    """
+
+    def __init__(
+        self,
+        amplitude: float | Sequence[float] | np.ndarray,
+        frequency: float | Sequence[float] | np.ndarray,
+        phase: float | Sequence[float] | np.ndarray = 0.0,
+        offset: float | Sequence[float] | np.ndarray = 0.0,
+        nv: int | None = None,
+    ) -> None:
+        self.nv = _infer_nv(nv, amplitude, frequency, phase, offset)
+        self.amplitude = _joint_vector(amplitude, self.nv, "amplitude")
+        self.frequency = _joint_vector(frequency, self.nv, "frequency")
+        self.phase = _joint_vector(phase, self.nv, "phase")
+        self.offset = _joint_vector(offset, self.nv, "offset")
+        if np.any(self.frequency < 0.0):
+            raise ParameterError(f"frequency: must be >= 0 [Hz], got {self.frequency.tolist()}")
+        self._omega = 2.0 * math.pi * self.frequency
+        self._amp_v = self.amplitude * self._omega
+        self._amp_a = -self.amplitude * self._omega**2
+        self._arg = np.empty(self.nv)
+        self._sin = np.empty(self.nv)
+        self._cos = np.empty(self.nv)
+        self._q = np.empty(self.nv)
+        self._v = np.empty(self.nv)
+        self._a = np.empty(self.nv)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference at time ``t`` [s]; see :meth:`Reference.sample`."""
+        np.multiply(self._omega, t, out=self._arg)
+        self._arg += self.phase
+        np.sin(self._arg, out=self._sin)
+        np.cos(self._arg, out=self._cos)
+        np.multiply(self.amplitude, self._sin, out=self._q)
+        self._q += self.offset
+        np.multiply(self._amp_v, self._cos, out=self._v)
+        np.multiply(self._amp_a, self._sin, out=self._a)
+        return self._q, self._v, self._a
+
+    def describe(self) -> dict[str, Any]:
+        """Plain-data record of the reference."""
+        return {
+            "kind": "sine",
+            "amplitude": self.amplitude.tolist(),
+            "frequency": self.frequency.tolist(),
+            "phase": self.phase.tolist(),
+            "offset": self.offset.tolist(),
+        }
+
+
+class PaperReference(SineReference):
+    """The paper's reference for the 2-link arm: ``q_d = [sin(pi t), cos(pi t)]`` [rad].
+
+    A :class:`SineReference` with amplitude 1 rad, frequency 0.5 Hz and phases
+    ``[0, pi/2]``.
+    """
+
+    def __init__(self) -> None:
+        super().__init__(amplitude=1.0, frequency=0.5, phase=[0.0, 0.5 * math.pi], offset=0.0)
+
+    def describe(self) -> dict[str, Any]:
+        """Plain-data record of the reference."""
+        return {"kind": "paper"}
+
+
+class QuinticReference:
+    """Rest-to-rest quintic from ``q0`` to ``q1`` over ``[t0, t1]``.
+
+    ``q_d = q0 + (q1 - q0) p(x)``, ``x = (t - t0) / (t1 - t0)``,
+    ``p(x) = 10 x^3 - 15 x^4 + 6 x^5``: zero velocity and acceleration at both
+    ends; ``q_d = q0`` before ``t0`` and ``q1`` after ``t1``.
+
+    Args:
+        q0: Start [rad or m], shape (nv,) (or a scalar with ``nv``).
+        q1: Goal [rad or m], same shape.
+        t1: End time [s], > t0.
+        t0: Start time [s].
+        nv: Number of joints; needed only when ``q0`` and ``q1`` are scalars.
+
+    Raises:
+        ParameterError: Mismatched sizes, non-finite values or ``t1 <= t0``.
+    """
+
+    def __init__(
+        self,
+        q0: float | Sequence[float] | np.ndarray,
+        q1: float | Sequence[float] | np.ndarray,
+        t1: float,
+        t0: float = 0.0,
+        nv: int | None = None,
+    ) -> None:
+        self.nv = _infer_nv(nv, q0, q1)
+        self.q0 = _joint_vector(q0, self.nv, "q0")
+        self.q1 = _joint_vector(q1, self.nv, "q1")
+        if not (math.isfinite(t0) and math.isfinite(t1)) or t1 <= t0:
+            raise ParameterError(f"t0, t1: need finite t0 < t1 [s], got t0 = {t0}, t1 = {t1}")
+        self.t0 = float(t0)
+        self.t1 = float(t1)
+        self._delta = self.q1 - self.q0
+        self._q = np.empty(self.nv)
+        self._v = np.zeros(self.nv)
+        self._a = np.zeros(self.nv)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference at time ``t`` [s]; see :meth:`Reference.sample`."""
+        if t <= self.t0:
+            self._q[:] = self.q0
+            self._v.fill(0.0)
+            self._a.fill(0.0)
+        elif t >= self.t1:
+            self._q[:] = self.q1
+            self._v.fill(0.0)
+            self._a.fill(0.0)
+        else:
+            # Scalar polynomial in Python floats, then three vector scalings.
+            T = self.t1 - self.t0
+            x = (t - self.t0) / T
+            x2 = x * x
+            x3 = x2 * x
+            p = x3 * (10.0 - 15.0 * x + 6.0 * x2)
+            dp = 30.0 * x2 * (1.0 - 2.0 * x + x2) / T
+            ddp = 60.0 * x * (1.0 - 3.0 * x + 2.0 * x2) / (T * T)
+            np.multiply(self._delta, p, out=self._q)
+            self._q += self.q0
+            np.multiply(self._delta, dp, out=self._v)
+            np.multiply(self._delta, ddp, out=self._a)
+        return self._q, self._v, self._a
+
+    def describe(self) -> dict[str, Any]:
+        """Plain-data record of the reference."""
+        return {
+            "kind": "quintic",
+            "q0": self.q0.tolist(),
+            "q1": self.q1.tolist(),
+            "t0": self.t0,
+            "t1": self.t1,
+        }
+
+
+def make_reference(kind: str, nv: int, **params: Any) -> Reference:
+    """Build a reference by name, e.g. from a configuration file.
+
+    Args:
+        kind: ``"paper"`` (no parameters, nv = 2), ``"sine"`` (parameters of
+            :class:`SineReference`) or ``"quintic"`` (of :class:`QuinticReference`).
+        nv: Number of joints of the robot.
+        **params: The parameters of the chosen class.
+
+    Raises:
+        ParameterError: Unknown kind, unknown or invalid parameter, or a size
+            that does not match ``nv``.
+    """
+    try:
+        if kind == "paper":
+            if nv != 2:
+                raise ParameterError(f"reference 'paper': defined for 2 joints, the robot has {nv}")
+            if params:
+                raise ParameterError(
+                    f"reference 'paper': takes no parameters, got {sorted(params)}"
+                )
+            return PaperReference()
+        if kind == "sine":
+            return SineReference(nv=nv, **params)
+        if kind == "quintic":
+            return QuinticReference(nv=nv, **params)
+    except TypeError as exc:
+        raise ParameterError(f"reference '{kind}': {exc}") from None
+    raise ParameterError(f"reference kind '{kind}' unknown; accepted: {', '.join(REFERENCE_KINDS)}")

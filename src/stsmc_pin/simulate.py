@@ -1,0 +1,339 @@
+"""The closed loop: a sampled controller driving a plant integrated by RK4.
+
+At each control sample ``t_k = k dt`` the simulator reads the plant state,
+samples the reference, asks the controller for a torque and holds it (zero-order
+hold) while it integrates the plant over ``[t_k, t_k + dt]`` with ``substeps``
+classical RK4 steps. Forward dynamics is ``pin.aba`` on the plant, called once
+per RK4 stage, with ``tau + tau_d(t)`` where the disturbance is evaluated at
+each stage's time. The plant may differ from the controller's model (e.g.
+``robot.perturbed(1.2)``).
+
+Everything is logged on the control sample grid into preallocated arrays and
+returned as a :class:`~stsmc_pin.result.Result`. A run that diverges (a
+non-finite state, ``|v| > v_max``, or a non-finite torque from the
+controller) or is interrupted with Ctrl-C stops there and returns what it
+computed, with ``status`` ``"diverged"`` or ``"interrupted"`` and a message
+giving the time and the state.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any, TextIO
+
+import numpy as np
+import pinocchio as pin
+
+from stsmc_pin.control.base import Controller
+from stsmc_pin.disturbance import Disturbance
+from stsmc_pin.errors import ParameterError
+from stsmc_pin.reference import Reference
+from stsmc_pin.result import Result
+from stsmc_pin.robot import RobotModel, _as_joint_vector
+
+#: Default divergence bound on any joint velocity [rad/s or m/s].
+DEFAULT_V_MAX = 1e3
+#: Wall time after which an automatic progress bar appears [s].
+PROGRESS_AFTER = 2.0
+# How often (in control samples) the loop looks at the wall clock.
+_CLOCK_EVERY = 512
+
+
+def _torque_limit(
+    torque_limit: str | float | Sequence[float] | np.ndarray | None, robot: RobotModel
+) -> np.ndarray | None:
+    """The per-joint torque bound, or None for no bound."""
+    if torque_limit is None:
+        return None
+    if isinstance(torque_limit, str):
+        if torque_limit != "urdf":
+            raise ParameterError(
+                f"torque_limit: '{torque_limit}' not accepted; give None, 'urdf' or "
+                f"{robot.nv} positive values [N m]"
+            )
+        limit = robot.effort_limit
+        source = "the URDF effort limits"
+    else:
+        limit = np.asarray(torque_limit, dtype=float)
+        if limit.ndim == 0:
+            limit = np.full(robot.nv, float(limit))
+        source = "torque_limit"
+    if limit.shape != (robot.nv,) or np.any(np.isnan(limit)) or np.any(limit <= 0.0):
+        raise ParameterError(
+            f"torque_limit: {source} must be {robot.nv} values > 0 [N m] (inf for no limit), "
+            f"got {np.asarray(limit).tolist()}"
+        )
+    return limit
+
+
+def _fmt(x: np.ndarray) -> str:
+    return np.array2string(np.asarray(x), precision=4, separator=", ", max_line_width=10_000)
+
+
+def _plain(x: np.ndarray) -> list[float | None]:
+    """A JSON-safe list: non-finite entries become None."""
+    return [float(e) if math.isfinite(e) else None for e in np.asarray(x, dtype=float)]
+
+
+class _Progress:
+    """A one-line text progress bar on a stream, shown only when enabled."""
+
+    def __init__(self, stream: TextIO, total: float, mode: bool | None) -> None:
+        self.stream = stream
+        self.total = total
+        self.enabled = stream.isatty() if mode is None else mode
+        self.delay = PROGRESS_AFTER if mode is None else 0.0
+        self.shown = False
+
+    def update(self, t: float, elapsed: float) -> None:
+        if not self.enabled or elapsed < self.delay:
+            return
+        frac = min(t / self.total, 1.0) if self.total > 0 else 1.0
+        filled = int(30 * frac)
+        eta = elapsed * (1.0 - frac) / frac if frac > 0 else float("nan")
+        self.stream.write(
+            f"\rsimulating [{'#' * filled}{'.' * (30 - filled)}] t = {t:.3f}/{self.total:g} s"
+            f"  eta {eta:.0f} s "
+        )
+        self.stream.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def simulate(
+    controller: Controller,
+    reference: Reference,
+    *,
+    duration: float,
+    plant: RobotModel | None = None,
+    disturbance: Disturbance | None = None,
+    substeps: int = 1,
+    q0: Sequence[float] | np.ndarray | None = None,
+    v0: Sequence[float] | np.ndarray | None = None,
+    torque_limit: str | float | Sequence[float] | np.ndarray | None = None,
+    v_max: float = DEFAULT_V_MAX,
+    progress: bool | None = None,
+) -> Result:
+    """Simulate the sampled closed loop and log it.
+
+    The controller is reset, then called at ``t_k = k dt`` for
+    ``k = 0 .. round(duration / dt)`` (the last call only logs). It receives
+    views of the plant state: it must not keep them past the call.
+
+    Args:
+        controller: Any :class:`~stsmc_pin.control.base.Controller`; its
+            ``dt`` is the control period [s].
+        reference: The trajectory to track (same number of joints).
+        duration: Simulated time [s], at least one control period.
+        plant: The simulated robot; default an independent copy of
+            ``controller.robot`` (a perfect model). Give
+            ``controller.robot.perturbed(1.2)`` for a plant 20 % heavier.
+        disturbance: External torque added to the plant input; default none.
+        substeps: RK4 steps per control period (plant step ``dt / substeps``).
+        q0: Initial positions [rad or m]; default ``plant.home()`` (the middle
+            of the joint ranges: ``[0, 0]`` on the paper's arm, its initial
+            state in the paper's case).
+        v0: Initial velocities [rad/s or m/s]; default zero.
+        torque_limit: None (no limit), ``"urdf"`` (the controller model's
+            effort limits) or a bound per joint or for all [N m]; the applied
+            torque is clipped to ``[-limit, limit]`` and the hits are counted.
+        v_max: Divergence bound on every ``|v|`` [rad/s or m/s].
+        progress: None: a progress bar on stderr if it is a terminal and the
+            run lasts more than a few seconds of wall time; True: always;
+            False: never.
+
+    Returns:
+        The logged run. ``status`` is ``"completed"``, ``"diverged"`` (the
+        logs stop at the last good sample; ``message`` gives the time and
+        state) or ``"interrupted"`` (Ctrl-C). ``meta`` records the
+        controller, rates, plant mass scale, clamp and limit hits and the
+        wall time.
+
+    Raises:
+        ParameterError: Mismatched sizes or an invalid argument (the message
+            names it).
+    """
+    robot = controller.robot
+    plant = robot.copy() if plant is None else plant
+    nv = plant.nv
+    if robot.nv != nv or reference.nv != nv:
+        raise ParameterError(
+            f"plant/controller/reference: joint counts differ ({nv}, {robot.nv}, {reference.nv})"
+        )
+    if disturbance is not None and disturbance.nv != nv:
+        raise ParameterError(f"disturbance: has {disturbance.nv} joints, the plant has {nv}")
+    dt = float(controller.dt)
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ParameterError(f"controller.dt: must be a positive period [s], got {dt}")
+    if not (math.isfinite(duration) and duration >= dt):
+        raise ParameterError(
+            f"duration: must be a finite time >= the control period {dt} s, got {duration}"
+        )
+    if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
+        raise ParameterError(f"substeps: expected an integer >= 1, got {substeps!r}")
+    if not (v_max > 0.0):
+        raise ParameterError(f"v_max: must be > 0 [rad/s], got {v_max}")
+    q_init = plant.home() if q0 is None else _as_joint_vector(q0, nv, "q0")
+    v_init = np.zeros(nv) if v0 is None else _as_joint_vector(v0, nv, "v0")
+    limit = _torque_limit(torque_limit, robot)
+    dist = None if disturbance is None or disturbance.is_zero else disturbance
+
+    n_samples = int(round(duration / dt)) + 1
+    h = dt / int(substeps)
+    t_grid = np.arange(n_samples) * dt
+    # One stacked log: per sample [q, v, q_ref, v_ref, tau, s, k1, k2].
+    log = np.empty((n_samples, 8, nv))
+    # Stacked state x = [q, v]; q and v are views, so one RK4 update moves both.
+    x = np.concatenate([q_init, v_init])
+    q, v = x[:nv], x[nv:]
+    x_rows = x.reshape(2, nv)
+    xs = np.empty(2 * nv)  # stage state
+    qs, vs = xs[:nv], xs[nv:]
+    stages = np.empty((4, 2 * nv))  # stage derivatives [v, a]
+    k_rows = [(stages[i], stages[i, :nv], stages[i, nv:]) for i in range(4)]
+    weights = np.array([1.0, 2.0, 2.0, 1.0]) * (h / 6.0)
+    incr = np.empty(2 * nv)
+    tau = np.zeros(nv)
+    tau_in = np.empty(nv)
+    limit_hits = np.zeros(nv, dtype=np.int64)
+    vmax2 = v_max * v_max
+    model, data, aba = plant.model, plant.data, pin.aba
+    half_h = 0.5 * h
+
+    status, message = "completed", ""
+    n_done = 0
+    bar = _Progress(sys.stderr, float(t_grid[-1]), progress)
+    wall0 = time.perf_counter()
+    controller.reset()
+    try:
+        for k in range(n_samples):
+            t = k * dt
+            q_d, v_d, a_d = reference.sample(t)
+            tau_c = controller.step(t, q, v, q_d, v_d, a_d)
+            if not math.isfinite(tau_c @ tau_c):
+                status = "diverged"
+                message = (
+                    f"diverged at t = {t:.6g} s: the controller returned a non-finite torque "
+                    f"{_fmt(tau_c)} at q = {_fmt(q)}, v = {_fmt(v)}"
+                )
+                break
+            if limit is None:
+                tau[:] = tau_c
+            else:
+                np.clip(tau_c, -limit, limit, out=tau)
+                limit_hits += tau != tau_c
+            signals = controller.signals
+            row = log[k]
+            row[0:2] = x_rows
+            row[2] = q_d
+            row[3] = v_d
+            row[4] = tau
+            row[5] = signals.s
+            row[6] = signals.k1
+            row[7] = signals.k2
+            n_done = k + 1
+            if k == n_samples - 1:
+                break
+
+            for j in range(substeps):
+                ts = t + j * h
+                # Stage 1 at (ts, x).
+                kx, kq, kv = k_rows[0]
+                u = tau if dist is None else np.add(tau, dist(ts), out=tau_in)
+                kq[:] = v
+                kv[:] = aba(model, data, q, v, u)
+                # Stage 2 at ts + h/2.
+                np.multiply(kx, half_h, out=xs)
+                xs += x
+                kx, kq, kv = k_rows[1]
+                u = tau if dist is None else np.add(tau, dist(ts + half_h), out=tau_in)
+                kq[:] = vs
+                kv[:] = aba(model, data, qs, vs, u)
+                # Stage 3 at ts + h/2 (same input as stage 2).
+                np.multiply(kx, half_h, out=xs)
+                xs += x
+                kx, kq, kv = k_rows[2]
+                kq[:] = vs
+                kv[:] = aba(model, data, qs, vs, u)
+                # Stage 4 at ts + h.
+                np.multiply(kx, h, out=xs)
+                xs += x
+                kx, kq, kv = k_rows[3]
+                u = tau if dist is None else np.add(tau, dist(ts + h), out=tau_in)
+                kq[:] = vs
+                kv[:] = aba(model, data, qs, vs, u)
+                np.dot(weights, stages, out=incr)
+                x += incr
+
+            # Cheap test first (v.v bounds max|v|^2; x.x is non-finite iff some
+            # entry is), exact test only when it fires.
+            if not (v @ v <= vmax2 and math.isfinite(x @ x)):
+                t_next = (k + 1) * dt
+                if not np.all(np.isfinite(x)):
+                    reason = "non-finite state"
+                elif np.max(np.abs(v)) > v_max:
+                    reason = f"|v| > v_max = {v_max:g}"
+                else:
+                    reason = ""
+                if reason:
+                    status = "diverged"
+                    message = (
+                        f"diverged at t = {t_next:.6g} s: {reason}, q = {_fmt(q)}, v = {_fmt(v)} "
+                        f"(last logged sample t = {t:.6g} s)"
+                    )
+                    break
+            if k % _CLOCK_EVERY == 0 and bar.enabled:
+                bar.update(t, time.perf_counter() - wall0)
+    except KeyboardInterrupt:
+        status = "interrupted"
+        t_last = t_grid[n_done - 1] if n_done else 0.0
+        message = f"interrupted at t = {t_last:.6g} s, q = {_fmt(log[max(n_done - 1, 0), 0])}"
+    finally:
+        bar.close()
+    wall = time.perf_counter() - wall0
+
+    n = n_done
+    arrays = {
+        name: np.ascontiguousarray(log[:n, i])
+        for i, name in enumerate(("q", "v", "q_ref", "v_ref", "tau", "s", "k1", "k2"))
+    }
+    signals = controller.signals
+    meta: dict[str, Any] = {
+        "controller": str(getattr(controller, "kind", type(controller).__name__)),
+        "discretization": getattr(controller, "discretization", None),
+        "preset": getattr(controller, "preset", None),
+        "rate_hz": 1.0 / dt,
+        "dt": dt,
+        "substeps": int(substeps),
+        "plant_dt": h,
+        "integrator": "rk4",
+        "duration": float(duration),
+        "t_end": float(t_grid[n - 1]) if n else 0.0,
+        "samples": n,
+        "plant_mass_scale": plant.mass_scale.tolist(),
+        "reference": reference.describe() if hasattr(reference, "describe") else {},
+        "disturbance": disturbance.describe() if disturbance is not None else {"kind": "none"},
+        "q0": q_init.tolist(),
+        "v0": v_init.tolist(),
+        "torque_limit": None if limit is None else _plain(limit),
+        "torque_limit_hits": limit_hits.tolist(),
+        "barrier_clamp_hits": np.asarray(signals.clamp_count, dtype=np.int64).tolist(),
+        "v_max": float(v_max),
+        "wall_time_s": wall,
+    }
+    return Result(
+        t=t_grid[:n].copy(),
+        joint_names=robot.joint_names,
+        robot=robot.source,
+        status=status,
+        message=message,
+        meta=meta,
+        **arrays,
+    )
