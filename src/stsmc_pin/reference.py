@@ -11,6 +11,8 @@ keep them past the next call.
   per joint.
 - :class:`QuinticReference`: rest-to-rest quintic from ``q0`` to ``q1`` over
   ``[t0, t1]``, at rest before and after.
+- :class:`WaypointsReference`: joint-space waypoints at given times, through
+  a cubic spline (SciPy's ``CubicSpline``), at rest before and after.
 """
 
 from __future__ import annotations
@@ -20,12 +22,15 @@ from collections.abc import Sequence
 from typing import Any, Protocol
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import _as_joint_vector as _joint_vector
 
 #: Reference kinds accepted by :func:`make_reference`.
-REFERENCE_KINDS = ("paper", "sine", "quintic")
+REFERENCE_KINDS = ("paper", "sine", "quintic", "waypoints")
+#: Spline end conditions accepted by :class:`WaypointsReference`.
+WAYPOINT_BOUNDARY_CONDITIONS = ("clamped", "natural")
 
 
 class Reference(Protocol):
@@ -218,12 +223,106 @@ class QuinticReference:
         }
 
 
+class WaypointsReference:
+    """Joint-space waypoints interpolated by a cubic spline (SciPy's ``CubicSpline``).
+
+    The spline passes through every waypoint with continuous position,
+    velocity and acceleration. Before the first time the reference holds the
+    first waypoint and after the last it holds the last one, at rest: with
+    ``bc_type="clamped"`` (zero velocity at both ends) that hold is smooth;
+    with ``"natural"`` (zero acceleration at both ends) the velocity jumps to
+    zero at the ends.
+
+    A cubic spline can overshoot between waypoints: check it against the joint
+    limits (the configuration loader does).
+
+    Args:
+        times: Waypoint times [s], strictly increasing, at least 2.
+        positions: Waypoints [rad or m], shape (len(times), nv).
+        bc_type: ``"clamped"`` (default) or ``"natural"``.
+
+    Raises:
+        ParameterError: Fewer than 2 waypoints, times not strictly increasing
+            or not finite, positions of the wrong shape or not finite, or an
+            unknown ``bc_type``.
+    """
+
+    def __init__(
+        self,
+        times: Sequence[float] | np.ndarray,
+        positions: Sequence[Sequence[float]] | np.ndarray,
+        bc_type: str = "clamped",
+    ) -> None:
+        try:
+            t = np.array(times, dtype=float)
+            p = np.array(positions, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(
+                "times, positions: expected a list of numbers and a list of rows of numbers"
+            ) from None
+        if t.ndim != 1 or t.shape[0] < 2:
+            raise ParameterError(f"times: expected a list of at least 2 times [s], got {times!r}")
+        if not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0.0):
+            raise ParameterError(
+                f"times: expected finite, strictly increasing times [s], got {t.tolist()}"
+            )
+        if p.ndim != 2 or p.shape[0] != t.shape[0] or p.shape[1] < 1:
+            raise ParameterError(
+                f"positions: expected {t.shape[0]} rows (one per time) of one value per joint, "
+                f"got shape {p.shape}"
+            )
+        if not np.all(np.isfinite(p)):
+            raise ParameterError(f"positions: values must be finite, got {p.tolist()}")
+        if bc_type not in WAYPOINT_BOUNDARY_CONDITIONS:
+            raise ParameterError(
+                f"bc_type: '{bc_type}' unknown; accepted: {', '.join(WAYPOINT_BOUNDARY_CONDITIONS)}"
+            )
+        self.nv = int(p.shape[1])
+        self.times = t
+        self.positions = p
+        self.bc_type = bc_type
+        self._spline = CubicSpline(t, p, axis=0, bc_type=bc_type)
+        self._d1 = self._spline.derivative(1)
+        self._d2 = self._spline.derivative(2)
+        self._t0 = float(t[0])
+        self._t1 = float(t[-1])
+        self._q = np.empty(self.nv)
+        self._v = np.zeros(self.nv)
+        self._a = np.zeros(self.nv)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference at time ``t`` [s]; see :meth:`Reference.sample`."""
+        if t <= self._t0:
+            self._q[:] = self.positions[0]
+            self._v.fill(0.0)
+            self._a.fill(0.0)
+        elif t >= self._t1:
+            self._q[:] = self.positions[-1]
+            self._v.fill(0.0)
+            self._a.fill(0.0)
+        else:
+            self._q[:] = self._spline(t)
+            self._v[:] = self._d1(t)
+            self._a[:] = self._d2(t)
+        return self._q, self._v, self._a
+
+    def describe(self) -> dict[str, Any]:
+        """Plain-data record of the reference."""
+        return {
+            "kind": "waypoints",
+            "times": self.times.tolist(),
+            "positions": self.positions.tolist(),
+            "bc_type": self.bc_type,
+        }
+
+
 def make_reference(kind: str, nv: int, **params: Any) -> Reference:
     """Build a reference by name, e.g. from a configuration file.
 
     Args:
         kind: ``"paper"`` (no parameters, nv = 2), ``"sine"`` (parameters of
-            :class:`SineReference`) or ``"quintic"`` (of :class:`QuinticReference`).
+            :class:`SineReference`), ``"quintic"`` (of :class:`QuinticReference`)
+            or ``"waypoints"`` (of :class:`WaypointsReference`).
         nv: Number of joints of the robot.
         **params: The parameters of the chosen class.
 
@@ -244,6 +343,13 @@ def make_reference(kind: str, nv: int, **params: Any) -> Reference:
             return SineReference(nv=nv, **params)
         if kind == "quintic":
             return QuinticReference(nv=nv, **params)
+        if kind == "waypoints":
+            reference = WaypointsReference(**params)
+            if reference.nv != nv:
+                raise ParameterError(
+                    f"positions: rows have {reference.nv} values, the robot has {nv} joints"
+                )
+            return reference
     except TypeError as exc:
         raise ParameterError(f"reference '{kind}': {exc}") from None
     raise ParameterError(f"reference kind '{kind}' unknown; accepted: {', '.join(REFERENCE_KINDS)}")
