@@ -1,0 +1,661 @@
+"""Replay a run in meshcat: a self-contained HTML page, or live in the browser.
+
+The scene is the robot's own visual geometry (primitives and meshes from its
+URDF, via Pinocchio's meshcat converter), rebuilt from the robot source the
+result records, so a replay needs only the ``run.npz``. The logged ``q(t)`` is
+resampled at ``fps`` frames per second of playback and recorded as one
+meshcat animation (a position and quaternion track per visual geometry).
+
+The reference is shown in task space: a line for the reference path of the
+end effector, a line for the path it actually took, and a translucent marker
+that moves along the reference with the animation. A ghost copy of the robot
+would show joint errors too, but it hides inside the real robot whenever the
+tracking is good, it doubles the animation data (and the page size), and the
+gap between the marker and the real tool tip reads directly as the tracking
+error at every instant, while the two paths show where along the run the
+error occurred.
+
+Two outputs share the same scene builder:
+
+* :func:`export_html` records the meshcat commands in-process (no server, no
+  socket) and writes one page that embeds the viewer code, meshes and
+  animation: it loads no network or file resource and plays from ``file://``.
+* :func:`play_live` starts its own meshcat server in a thread of this process,
+  bound to 127.0.0.1 only (the stock server binds its web port on every
+  interface), or talks to an existing server at ``zmq_url``. Every request has
+  a timeout, so a server that does not answer raises instead of hanging.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from types import FrameType
+from typing import Any, TextIO
+
+import meshcat
+import meshcat.animation
+import meshcat.geometry as mg
+import numpy as np
+import pinocchio as pin
+import umsgpack
+import zmq
+from meshcat.servers.tree import SceneTree, find_node, walk
+
+from stsmc_pin.errors import ParameterError, StsmcError
+from stsmc_pin.result import Result, write_text_atomic
+from stsmc_pin.robot import RobotModel
+
+#: Root of everything this module draws in the meshcat scene tree.
+ROOT = "stsmc_pin"
+#: Default seconds to wait for a meshcat server's reply.
+DEFAULT_TIMEOUT = 5.0
+#: Loopback address every server started here binds to.
+LOOPBACK = "127.0.0.1"
+
+_REFERENCE_COLOR = 0x1B9E3A  # green: reference path and marker
+_ACTUAL_COLOR = 0xE07B00  # orange: path the end effector took
+_VIEWER_JS = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
+
+
+class ReplayError(StsmcError):
+    """A replay cannot be built or shown (no meshcat server answering, bad run)."""
+
+
+# ---------------------------------------------------------------- resampling
+def frame_times(t: np.ndarray, fps: float, time_scale: float = 1.0) -> np.ndarray:
+    """Sample times [s] of the animation frames for a run logged at times ``t``.
+
+    Frames are ``1 / fps`` seconds of playback apart; playback runs
+    ``time_scale`` times faster than the simulation (2 plays a 10 s run in 5 s,
+    0.5 in slow motion), so consecutive frames are ``time_scale / fps``
+    simulated seconds apart. The first frame is at ``t[0]``; the last is the
+    last one not after ``t[-1]``.
+
+    Args:
+        t: Logged sample times [s], increasing, shape (N,).
+        fps: Frames per second of playback [1/s], > 0.
+        time_scale: Playback speed relative to real time, > 0.
+
+    Raises:
+        ParameterError: ``fps`` or ``time_scale`` not positive and finite, or
+            ``t`` empty.
+    """
+    fps = _positive(fps, "fps")
+    time_scale = _positive(time_scale, "time_scale")
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size == 0:
+        raise ParameterError(f"t: expected a non-empty 1-D array of times, got shape {t.shape}")
+    step = time_scale / fps
+    # The small tolerance keeps a final sample that lands on the grid up to rounding.
+    n = int(math.floor((t[-1] - t[0]) / step + 1e-9)) + 1
+    return t[0] + step * np.arange(n)
+
+
+def _positive(value: float, name: str) -> float:
+    value = float(value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise ParameterError(f"{name}: expected a positive finite number, got {value}")
+    return value
+
+
+def _resample(result: Result, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Linear interpolation of ``q`` and ``q_ref`` at ``times``, shape (F, nv) each."""
+    q = np.column_stack([np.interp(times, result.t, result.q[:, j]) for j in range(result.nv)])
+    q_ref = np.column_stack(
+        [np.interp(times, result.t, result.q_ref[:, j]) for j in range(result.nv)]
+    )
+    return q, q_ref
+
+
+def _finite_prefix(result: Result) -> int:
+    """Number of leading samples whose ``q`` and ``q_ref`` are finite (a diverged run may end in NaN)."""
+    ok = np.all(np.isfinite(result.q), axis=1) & np.all(np.isfinite(result.q_ref), axis=1)
+    if ok.all():
+        return int(ok.size)
+    return int(np.argmin(ok))
+
+
+# --------------------------------------------------------------- the scene
+def tool_point(robot: RobotModel, visual_model: pin.GeometryModel) -> tuple[int, pin.SE3]:
+    """The end-effector point drawn for the reference: joint id and placement in it.
+
+    The tip of the last link: among the frames and visual geometries attached
+    to the model's last joint, the one farthest from that joint's origin
+    (the 2-link arm's tip mass, the UR5's ``tool0``).
+    """
+    model = robot.model
+    joint = model.njoints - 1
+    candidates = [f.placement for f in model.frames if f.parentJoint == joint]
+    candidates += [g.placement for g in visual_model.geometryObjects if g.parentJoint == joint]
+    best = max(candidates, key=lambda m: float(np.linalg.norm(m.translation)), default=None)
+    return joint, pin.SE3.Identity() if best is None else best
+
+
+def _camera_position(points: np.ndarray) -> np.ndarray:
+    """Camera position [m] looking at the base (origin) so every point is in view.
+
+    It looks along the direction in which the robot moves least (the normal
+    of a planar arm's plane), tilted up a little, from a distance that fits
+    the points in the viewer's 75 degree field of view.
+    """
+    radius = max(float(np.max(np.linalg.norm(points, axis=1))), 0.2)
+    default = np.array([0.5, -1.0, 0.4])
+    centred = points - points.mean(axis=0)
+    _, singular, vt = np.linalg.svd(centred, full_matrices=False)
+    normal = vt[-1] if singular[0] > 1e-6 else default
+    if float(normal @ default) < 0.0:
+        normal = -normal
+    direction = normal + np.array([0.25, 0.0, 0.35])
+    direction /= np.linalg.norm(direction)
+    return 1.9 * radius * direction
+
+
+def build_scene(
+    vis: meshcat.Visualizer,
+    result: Result,
+    *,
+    fps: float = 30.0,
+    time_scale: float = 1.0,
+    show_reference: bool = True,
+) -> int:
+    """Draw the run's robot, reference and animation into a meshcat visualizer.
+
+    Args:
+        vis: Any meshcat visualizer (recording window or server connection).
+        result: The run to replay; its robot is rebuilt from ``result.robot``.
+        fps: Frames per second of playback [1/s].
+        time_scale: Playback speed relative to real time.
+        show_reference: Draw the end effector's reference and actual paths
+            and a marker moving along the reference.
+
+    Returns:
+        Number of animation frames.
+
+    Raises:
+        ParameterError: Bad ``fps``/``time_scale``.
+        ReplayError: The result's joints do not match the rebuilt robot, or no
+            finite sample.
+        RobotModelError: The robot cannot be rebuilt.
+    """
+    robot = RobotModel.from_source(result.robot)
+    if robot.joint_names != list(result.joint_names):
+        raise ReplayError(
+            f"result joints {list(result.joint_names)} do not match the rebuilt robot's "
+            f"{robot.joint_names} (robot source {result.robot.to_dict()})"
+        )
+    n_ok = _finite_prefix(result)
+    if n_ok == 0:
+        raise ReplayError("result: no sample with finite q and q_ref to replay")
+    times = frame_times(result.t[:n_ok], fps, time_scale)
+    q, q_ref = _resample(result, times)
+
+    model, data = robot.model, robot.data
+    visual_model = robot.visual_model()
+    visual_data = visual_model.createData()
+    from pinocchio.visualize import MeshcatVisualizer
+
+    viz = MeshcatVisualizer(model, None, visual_model, data=data, visual_data=visual_data)
+    viz.initViewer(viewer=vis[ROOT])
+    # Pinocchio converts URDF primitives and meshes (textures as data URLs).
+    viz.loadViewerModel(rootNodeName="robot")
+    # The initial transform carries each mesh's scale, which the animation's
+    # position/quaternion tracks leave untouched.
+    viz.display(q[0])
+
+    joint, tip = tool_point(robot, visual_model)
+    anim = meshcat.animation.Animation(default_framerate=fps)
+    names = [
+        viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in visual_model.geometryObjects
+    ]
+    tip_actual = np.empty((len(times), 3))
+    tip_ref = np.empty((len(times), 3))
+    points = [np.zeros((1, 3))]
+    for k in range(len(times)):
+        pin.forwardKinematics(model, data, q[k])
+        pin.updateGeometryPlacements(model, data, visual_model, visual_data)
+        frame = anim.at_frame(vis[ROOT], k)
+        for name, placement in zip(names, visual_data.oMg, strict=True):
+            frame[name].set_transform(placement.homogeneous)
+        points.append(np.array([m.translation for m in visual_data.oMg]))
+        tip_actual[k] = (data.oMi[joint] * tip).translation
+        pin.forwardKinematics(model, data, q_ref[k])
+        tip_ref[k] = (data.oMi[joint] * tip).translation
+        if show_reference:
+            marker = np.eye(4)
+            marker[:3, 3] = tip_ref[k]
+            frame["reference/marker"].set_transform(marker)
+    points += [tip_actual, tip_ref]
+
+    if show_reference:
+        _draw_reference(vis[ROOT]["reference"], tip_ref, tip_actual)
+    vis["/Cameras/default/rotated/<object>"].set_property(
+        "position", _to_three(_camera_position(np.vstack(points)))
+    )
+    vis.set_animation(anim, play=True, repetitions=1)
+    return len(times)
+
+
+def _to_three(p: np.ndarray) -> list[float]:
+    """Meshcat's camera lives in a y-up frame: world (x, y, z) is (x, z, -y) there."""
+    return [float(p[0]), float(p[2]), float(-p[1])]
+
+
+def _draw_reference(vis: meshcat.Visualizer, tip_ref: np.ndarray, tip_actual: np.ndarray) -> None:
+    """Reference path (green), actual path (orange), and the reference marker."""
+    vis["path"].set_object(
+        mg.Line(
+            mg.PointsGeometry(tip_ref.T.astype(np.float32)),
+            mg.LineBasicMaterial(color=_REFERENCE_COLOR),
+        )
+    )
+    vis["actual_path"].set_object(
+        mg.Line(
+            mg.PointsGeometry(tip_actual.T.astype(np.float32)),
+            mg.LineBasicMaterial(color=_ACTUAL_COLOR),
+        )
+    )
+    # The marker scales with the arm so it is visible on a 0.5 m and a 2 m robot.
+    reach = float(np.max(np.linalg.norm(np.vstack([tip_ref, tip_actual]), axis=1)))
+    radius = max(0.02, 0.03 * reach)
+    vis["marker"].set_object(
+        mg.Sphere(radius),
+        mg.MeshLambertMaterial(color=_REFERENCE_COLOR, opacity=0.45, transparent=True),
+    )
+    start = np.eye(4)
+    start[:3, 3] = tip_ref[0]
+    vis["marker"].set_transform(start)
+
+
+# ----------------------------------------------------------- static page
+class RecordingWindow:
+    """A meshcat window that keeps the scene in memory instead of sending it.
+
+    It has the two methods :class:`meshcat.Visualizer` needs of a window,
+    ``send`` and ``get_scene``, and keeps the latest state of every node the
+    way meshcat's server does, so the page replays exactly the final scene.
+    """
+
+    def __init__(self, title: str = "stsmc-pin replay") -> None:
+        self.tree = SceneTree()
+        self.title = title
+
+    def send(self, command: Any) -> None:
+        """Record one meshcat command (an object with ``lower()``)."""
+        data = command.lower()
+        packed = umsgpack.packb(data)
+        path = [p for p in data["path"].split("/") if p]
+        kind = data["type"]
+        if kind == "delete":
+            if path:
+                parent = find_node(self.tree, path[:-1])
+                parent.pop(path[-1], None)
+            else:
+                self.tree = SceneTree()
+            return
+        node = find_node(self.tree, path)
+        if kind == "set_object":
+            node.object = packed
+            node.properties = []
+        elif kind == "set_transform":
+            node.transform = packed
+        elif kind == "set_property":
+            node.properties.append(packed)
+        elif kind == "set_animation":
+            node.animation = packed
+        else:
+            raise ReplayError(f"meshcat command type '{kind}' cannot be recorded")
+
+    def commands(self) -> Iterator[bytes]:
+        """The recorded msgpack commands, in the order the page replays them."""
+        for node in walk(self.tree):
+            if node.object is not None:
+                yield node.object
+            yield from node.properties
+            if node.transform is not None:
+                yield node.transform
+            if node.animation is not None:
+                yield node.animation
+
+    def get_scene(self) -> str:
+        """The self-contained HTML page of the recorded scene."""
+        return render_page(self.commands(), title=self.title)
+
+
+def render_page(commands: Iterator[bytes], *, title: str, legend: str = "") -> str:
+    """One HTML page: meshcat's viewer code and the commands, all inline.
+
+    Commands are base64 strings decoded synchronously in order (meshcat's own
+    page fetches ``data:`` URLs, whose promises may resolve out of order).
+    """
+    viewer_js = _VIEWER_JS.read_text(encoding="utf-8").replace("</script", "<\\/script")
+    calls = "\n".join(f'cmd("{base64.b64encode(c).decode("ascii")}");' for c in commands)
+    title = _escape(title)
+    legend_html = f'<div id="legend">{legend}</div>' if legend else ""
+    return f"""<!DOCTYPE html>
+<html>
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+<style>
+body {{ margin: 0; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#legend {{ position: absolute; left: 8px; top: 8px; padding: 6px 8px;
+  font: 13px sans-serif; color: #222; background: rgba(255, 255, 255, 0.8); }}
+</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+{legend_html}
+<script>
+{viewer_js}
+</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+function cmd(b64) {{
+  var s = atob(b64), bytes = new Uint8Array(s.length);
+  for (var i = 0; i < s.length; i++) bytes[i] = s.charCodeAt(i);
+  viewer.handle_command_bytearray(bytes);
+}}
+{calls}
+</script>
+</body>
+</html>
+"""
+
+
+def _escape(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def _legend(result: Result, show_reference: bool) -> str:
+    name = result.robot.name or "2-link arm"
+    parts = [f"<b>{_escape(Path(name).name)}</b> &middot; {_escape(result.status)}"]
+    if result.message:
+        parts.append(_escape(result.message))
+    if show_reference:
+        parts.append(
+            '<span style="color:#1b9e3a">&#9679; reference tool path and marker</span> '
+            '&middot; <span style="color:#e07b00">&#9679; actual tool path</span>'
+        )
+    return "<br>".join(parts)
+
+
+def export_html(
+    result: Result,
+    path: str | os.PathLike[str],
+    *,
+    fps: float = 30.0,
+    time_scale: float = 1.0,
+    show_reference: bool = True,
+) -> Path:
+    """Write a self-contained replay page that plays offline from a file.
+
+    Args:
+        result: The run to replay.
+        path: Output ``.html`` file, written atomically.
+        fps: Frames per second of playback [1/s]; the page grows by about
+            125 bytes per visual geometry per frame.
+        time_scale: Playback speed relative to real time.
+        show_reference: Draw the end effector's reference and actual paths.
+
+    Returns:
+        The path written.
+
+    Raises:
+        ParameterError, ReplayError, RobotModelError: As :func:`build_scene`.
+    """
+    window = RecordingWindow()
+    build_scene(
+        meshcat.Visualizer(window=window),
+        result,
+        fps=fps,
+        time_scale=time_scale,
+        show_reference=show_reference,
+    )
+    page = render_page(
+        window.commands(),
+        title=f"stsmc-pin replay: {Path(result.robot.name).name or 'two_link'}",
+        legend=_legend(result, show_reference),
+    )
+    return write_text_atomic(path, page)
+
+
+# -------------------------------------------------------------- live mode
+class ZmqWindow:
+    """A meshcat window over ZeroMQ whose every request times out.
+
+    meshcat's own window waits forever for a reply; this one raises
+    :class:`ReplayError` after ``timeout`` seconds instead.
+    """
+
+    def __init__(self, zmq_url: str, timeout: float = DEFAULT_TIMEOUT) -> None:
+        if not zmq_url.startswith(("tcp://", "ipc://")):
+            raise ParameterError(
+                f"zmq_url: expected tcp://HOST:PORT or ipc://PATH, got '{zmq_url}'"
+            )
+        self.zmq_url = zmq_url
+        self.timeout = _positive(timeout, "timeout")
+        self.socket: zmq.Socket[bytes] = zmq.Context.instance().socket(zmq.REQ)
+        self.socket.setsockopt(zmq.LINGER, 0)
+        self.socket.connect(zmq_url)
+        self.web_url = self._request([b"url"]).decode("utf-8")
+
+    def _request(self, frames: list[bytes]) -> bytes:
+        self.socket.send_multipart(frames)
+        if not self.socket.poll(int(self.timeout * 1000), zmq.POLLIN):
+            self.close()
+            raise ReplayError(
+                f"meshcat server at {self.zmq_url} did not answer within {self.timeout:g} s "
+                "(is it running? start one with `stsmc-pin replay RUN --live`)"
+            )
+        return bytes(self.socket.recv())
+
+    def send(self, command: Any) -> None:
+        """Send one meshcat command and wait for its acknowledgement."""
+        data = command.lower()
+        reply = self._request(
+            [data["type"].encode("utf-8"), data["path"].encode("utf-8"), umsgpack.packb(data)]
+        )
+        if reply != b"ok":
+            raise ReplayError(f"meshcat server at {self.zmq_url} refused a command: {reply!r}")
+
+    def get_scene(self) -> str:
+        """The server's static page of its current scene."""
+        return self._request([b"get_scene"]).decode("utf-8")
+
+    def close(self) -> None:
+        """Close the socket (idempotent)."""
+        self.socket.close(linger=0)
+
+
+class LoopbackServer:
+    """meshcat's ZeroMQ-to-WebSocket server in a thread, bound to 127.0.0.1 only.
+
+    It reuses meshcat's server classes; only the web server's ``listen`` is
+    given the loopback address. Running in a thread of this process (not a
+    subprocess) means nothing can outlive the process, whatever ends it.
+
+    Attributes:
+        zmq_url: Where clients send commands (``tcp://127.0.0.1:PORT``).
+        web_url: The viewer page (``http://127.0.0.1:PORT/static/``).
+    """
+
+    def __init__(self) -> None:
+        self.zmq_url = ""
+        self.web_url = ""
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._loop: Any = None
+        self._thread = threading.Thread(target=self._run, name="meshcat-loopback", daemon=True)
+
+    def start(self, timeout: float = DEFAULT_TIMEOUT) -> LoopbackServer:
+        """Start the server thread and wait until both sockets are bound.
+
+        Raises:
+            ReplayError: The server failed or did not start within ``timeout``.
+        """
+        self._thread.start()
+        if not self._ready.wait(timeout):
+            raise ReplayError(f"meshcat server did not start within {timeout:g} s")
+        if self._error is not None:
+            raise ReplayError(f"meshcat server failed to start: {self._error}") from self._error
+        return self
+
+    def _run(self) -> None:
+        import tornado.web
+        from meshcat.servers import zmqserver
+
+        class LoopbackApp(tornado.web.Application):
+            server: Any = None
+
+            def listen(self, port: int, address: str | None = None, **kwargs: Any) -> Any:
+                # Whatever the caller asks, serve on the loopback interface only.
+                self.server = super().listen(port, address=LOOPBACK, **kwargs)
+                return self.server
+
+        class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
+            def make_app(self) -> tornado.web.Application:
+                return LoopbackApp(
+                    [
+                        (
+                            r"/static/(.*)",
+                            zmqserver.StaticFileHandlerNoCache,
+                            {"path": zmqserver.VIEWER_ROOT, "default_filename": "index.html"},
+                        ),
+                        (r"/", zmqserver.WebSocketHandler, {"bridge": self}),
+                    ]
+                )
+
+        asyncio.set_event_loop(asyncio.new_event_loop())
+        try:
+            bridge = LoopbackBridge(host=LOOPBACK)
+        except BaseException as exc:  # reported to start() in the caller's thread
+            self._error = exc
+            self._ready.set()
+            return
+        self._loop = bridge.ioloop
+        self.zmq_url, self.web_url = bridge.zmq_url, bridge.web_url
+        self._ready.set()
+        try:
+            bridge.run()
+        finally:
+            if bridge.app.server is not None:
+                bridge.app.server.stop()
+            for ws in list(bridge.websocket_pool):
+                ws.close()
+            bridge.zmq_stream.close()
+            bridge.zmq_socket.close(linger=0)
+            bridge.ioloop.close(all_fds=True)
+
+    def stop(self, timeout: float = DEFAULT_TIMEOUT) -> None:
+        """Stop the server and wait until its sockets are closed (idempotent)."""
+        if self._loop is not None and self._thread.is_alive():
+            self._loop.add_callback(self._loop.stop)
+            self._thread.join(timeout)
+
+    def __enter__(self) -> LoopbackServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+class _SigtermError(Exception):
+    """Raised in the main thread by the SIGTERM handler of :func:`play_live`."""
+
+
+@contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """Turn SIGTERM into an exception so cleanup runs (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise _SigtermError
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def play_live(
+    result: Result,
+    *,
+    fps: float = 30.0,
+    time_scale: float = 1.0,
+    show_reference: bool = True,
+    zmq_url: str | None = None,
+    timeout: float = DEFAULT_TIMEOUT,
+    serve_for: float | None = None,
+    out: TextIO | None = None,
+) -> str:
+    """Play a run in a live meshcat viewer; print the URL to open.
+
+    Without ``zmq_url`` a server is started on 127.0.0.1 and kept until
+    ``serve_for`` seconds have passed (``None``: until Ctrl-C or SIGTERM);
+    it is shut down on every way out. With ``zmq_url`` the scene is sent to
+    that server, which keeps it, and the call returns at once.
+
+    Args:
+        result: The run to replay.
+        fps: Frames per second of playback [1/s].
+        time_scale: Playback speed relative to real time.
+        show_reference: Draw the end effector's reference and actual paths.
+        zmq_url: An existing meshcat server (``tcp://127.0.0.1:6000``).
+        timeout: Seconds to wait for each server reply [s].
+        serve_for: Seconds to keep an own server up after sending [s].
+        out: Where the URL is printed (default: standard output).
+
+    Returns:
+        The viewer's web URL.
+
+    Raises:
+        ReplayError: The server did not answer within ``timeout``.
+        ParameterError: Bad ``fps``, ``time_scale``, ``timeout`` or ``zmq_url``.
+    """
+    stream = sys.stdout if out is None else out
+    timeout = _positive(timeout, "timeout")
+    if serve_for is not None and not (math.isfinite(serve_for) and serve_for >= 0.0):
+        raise ParameterError(f"serve_for: expected None or seconds >= 0, got {serve_for}")
+    frame_times(result.t[:1], fps, time_scale)  # validate before starting anything
+    server = LoopbackServer() if zmq_url is None else None
+    window: ZmqWindow | None = None
+    with _sigterm_raises():
+        try:
+            if server is not None:
+                server.start(timeout)
+                zmq_url = server.zmq_url
+            assert zmq_url is not None
+            window = ZmqWindow(zmq_url, timeout)
+            vis = meshcat.Visualizer(window=window)
+            vis[ROOT].delete()
+            n = build_scene(
+                vis, result, fps=fps, time_scale=time_scale, show_reference=show_reference
+            )
+            print(f"meshcat viewer: {window.web_url} ({n} frames)", file=stream, flush=True)
+            if server is not None:
+                print("Ctrl-C to stop the viewer's server.", file=stream, flush=True)
+                deadline = math.inf if serve_for is None else time.monotonic() + serve_for
+                while time.monotonic() < deadline:
+                    time.sleep(min(0.2, max(0.0, deadline - time.monotonic())))
+            return window.web_url
+        except (KeyboardInterrupt, _SigtermError):
+            return window.web_url if window is not None else ""
+        finally:
+            if window is not None:
+                window.close()
+            if server is not None:
+                server.stop()
