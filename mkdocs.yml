@@ -1,0 +1,67 @@
+# Documentation site: `mkdocs build --strict` (run by .ci/run). Builds offline:
+# no web fonts (theme.font: false), no CDN script; equations are plain text.
+site_name: stsmc_pin
+site_description: BF-STA-TSMC trajectory tracking for any URDF arm, on Pinocchio
+strict: true
+
+theme:
+  name: material
+  font: false
+  features:
+    - navigation.sections
+    - content.code.copy
+  palette:
+    scheme: default
+
+nav:
+  - Home and quickstart: index.md
+  - Theory: theory.md
+  - Results: results.md
+  - Tutorials:
+      - Your own URDF: tutorials/own-urdf.md
+      - Tuning the gains: tutorials/tuning.md
+      - Model uncertainty and disturbances: tutorials/uncertainty.md
+      - Replay in the browser: tutorials/replay.md
+      - Reading the metrics: tutorials/metrics.md
+  - API reference:
+      - Overview: api/index.md
+      - stsmc_pin.robot: api/robot.md
+      - stsmc_pin.two_link: api/two_link.md
+      - stsmc_pin.result: api/result.md
+      - stsmc_pin.control: api/control.md
+      - stsmc_pin.errors: api/errors.md
+  - Changelog: changelog.md
+
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            show_signature_annotations: true
+            separate_signature: true
+            members_order: source
+            filters: ["!^_"]
+            merge_init_into_class: true
+
+# Broken links and anchors fail the strict build.
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn

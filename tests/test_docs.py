@@ -1,0 +1,194 @@
+"""The documentation never goes stale: every snippet in it is run.
+
+- Every ```python block of a page (docs/**/*.md and README.md) runs, in page
+  order and in one namespace per page (a later block may use an earlier
+  one's names), in a fresh temporary folder, so snippets that write files
+  write there.
+- Every ```bash block line that calls ``stsmc-pin`` runs as a subprocess in a
+  temporary folder, in page order, and must exit 0. Other lines of a bash
+  block (``pip install``, ``cd``) are not run: the test runs in an installed
+  environment. Interactive commands (a live replay that serves until Ctrl-C)
+  belong in ```console blocks, which are shown but not run.
+- Fences may only use the languages listed in ``KNOWN_LANGUAGES``, so a typo
+  (```pyhton) cannot silently drop a snippet from the test.
+- Every ``::: module`` directive of the API reference names a module that
+  imports, and every public module of the package has an API page.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import pkgutil
+import re
+import shlex
+import shutil
+import subprocess
+import textwrap
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+import stsmc_pin
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+PAGES = sorted(DOCS.rglob("*.md")) + [ROOT / "README.md"]
+KNOWN_LANGUAGES = {"python", "bash", "console", "text", "toml", "json", "xml", ""}
+_FENCE = re.compile(r"^(?P<indent>[ \t]*)(?P<fence>`{3,}|~{3,})\s*(?P<lang>[\w+-]*)")
+# Commands that run for more than a few seconds (the full demo) are marked slow.
+_SLOW_COMMANDS = ("stsmc-pin demo", "stsmc-pin run", "stsmc-pin compare", "stsmc-pin robustness")
+
+
+@dataclass(frozen=True)
+class Snippet:
+    """One fenced code block of a page."""
+
+    page: Path
+    line: int  # 1-based line of the opening fence
+    lang: str
+    code: str
+
+
+def extract_snippets(page: Path) -> list[Snippet]:
+    """Fenced code blocks of a Markdown page, in order, dedented."""
+    lines = page.read_text(encoding="utf-8").splitlines()
+    snippets: list[Snippet] = []
+    i = 0
+    while i < len(lines):
+        m = _FENCE.match(lines[i])
+        if m is None:
+            i += 1
+            continue
+        indent, fence, lang = m.group("indent"), m.group("fence"), m.group("lang").lower()
+        start = i
+        body: list[str] = []
+        i += 1
+        while i < len(lines) and not lines[i].strip().startswith(fence):
+            body.append(lines[i][len(indent) :] if lines[i].startswith(indent) else lines[i])
+            i += 1
+        if i >= len(lines):
+            raise AssertionError(f"{page}:{start + 1}: code fence never closed")
+        snippets.append(Snippet(page, start + 1, lang, textwrap.dedent("\n".join(body)) + "\n"))
+        i += 1
+    return snippets
+
+
+def _rel(page: Path) -> str:
+    return str(page.relative_to(ROOT))
+
+
+def _commands(snippet: Snippet) -> list[str]:
+    """The ``stsmc-pin`` commands of a bash block (also after ``&&``), comments removed."""
+    commands = []
+    for raw in snippet.code.splitlines():
+        line = raw.split(" #", 1)[0].strip()
+        for part in line.split("&&"):
+            part = part.strip()
+            if part.startswith("stsmc-pin"):
+                commands.append(part)
+    return commands
+
+
+ALL_SNIPPETS = [s for page in PAGES for s in extract_snippets(page)]
+PYTHON_PAGES = sorted({s.page for s in ALL_SNIPPETS if s.lang == "python"})
+COMMAND_PAGES = sorted({s.page for s in ALL_SNIPPETS if s.lang == "bash" and _commands(s)})
+
+
+def _page_param(page: Path, commands: bool = False) -> object:
+    slow = commands and any(
+        c.startswith(_SLOW_COMMANDS)
+        for s in ALL_SNIPPETS
+        if s.page == page and s.lang == "bash"
+        for c in _commands(s)
+    )
+    return pytest.param(page, id=_rel(page), marks=[pytest.mark.slow] if slow else [])
+
+
+def test_fences_use_known_languages() -> None:
+    unknown = [
+        f"{_rel(s.page)}:{s.line} '{s.lang}'" for s in ALL_SNIPPETS if s.lang not in KNOWN_LANGUAGES
+    ]
+    assert not unknown, f"code fences with a language this test does not know: {unknown}"
+
+
+def test_docs_have_python_snippets() -> None:
+    # Guards the extractor itself: the theory page checks the 2-link model in code.
+    assert DOCS / "theory.md" in PYTHON_PAGES
+
+
+@pytest.mark.parametrize("page", [_page_param(p) for p in PYTHON_PAGES])
+def test_python_snippets_run(page: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    # Figures are drawn off-screen; no window may open.
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    namespace: dict[str, object] = {"__name__": "__docs__"}
+    for snippet in (s for s in ALL_SNIPPETS if s.page == page and s.lang == "python"):
+        where = f"{_rel(page)}:{snippet.line}"
+        try:
+            exec(compile(snippet.code, where, "exec"), namespace)
+        except Exception as exc:
+            raise AssertionError(f"snippet at {where} failed: {exc!r}\n{snippet.code}") from exc
+
+
+# Command -> folder it ran in, so a command that two pages show (the demo is on
+# the README and the quickstart) runs once; its outputs are copied instead.
+_RAN: dict[str, Path] = {}
+
+
+@pytest.mark.parametrize("page", [_page_param(p, commands=True) for p in COMMAND_PAGES])
+def test_cli_commands_run(page: Path, tmp_path: Path) -> None:
+    exe = shutil.which("stsmc-pin")
+    assert exe is not None, "the stsmc-pin command is not installed (pip install -e .)"
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    for snippet in (s for s in ALL_SNIPPETS if s.page == page and s.lang == "bash"):
+        for command in _commands(snippet):
+            if command in _RAN:
+                shutil.copytree(_RAN[command], tmp_path, dirs_exist_ok=True)
+                continue
+            argv = [exe, *shlex.split(command)[1:]]
+            done = subprocess.run(
+                argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300
+            )
+            assert done.returncode == 0, (
+                f"{_rel(page)}:{snippet.line}: `{command}` exited {done.returncode}\n"
+                f"stdout:\n{done.stdout[-2000:]}\nstderr:\n{done.stderr[-2000:]}"
+            )
+            _RAN[command] = tmp_path
+
+
+def _api_directives() -> list[tuple[Path, str]]:
+    found = []
+    for page in sorted((DOCS / "api").glob("*.md")):
+        for line in page.read_text(encoding="utf-8").splitlines():
+            m = re.match(r"^:::\s+([\w.]+)", line)
+            if m:
+                found.append((page, m.group(1)))
+    return found
+
+
+def test_api_reference_names_importable_modules() -> None:
+    directives = _api_directives()
+    assert directives, "docs/api has no ::: directive"
+    for page, name in directives:
+        try:
+            importlib.import_module(name)
+        except ImportError as exc:
+            raise AssertionError(f"{_rel(page)}: '::: {name}' does not import ({exc})") from exc
+
+
+def test_every_public_module_has_an_api_page() -> None:
+    documented = {name for _, name in _api_directives()}
+    public = {
+        info.name
+        for info in pkgutil.walk_packages(stsmc_pin.__path__, prefix="stsmc_pin.")
+        if not any(part.startswith("_") for part in info.name.split("."))
+    }
+    # A package page (``::: stsmc_pin.control``) documents its submodules too.
+    missing = sorted(
+        m
+        for m in public
+        if not any(m == d or m.startswith(d + ".") for d in documented - {"stsmc_pin"})
+    )
+    assert not missing, f"public modules without an API page in docs/api: {missing}"
