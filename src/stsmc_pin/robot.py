@@ -478,7 +478,9 @@ class RobotModel:
         other.mass_scale = self.mass_scale.copy()
         return other
 
-    def perturbed(self, mass_scale: float | Sequence[float] | Mapping[str, float]) -> RobotModel:
+    def perturbed(
+        self, mass_scale: float | Sequence[float] | np.ndarray | Mapping[str, float]
+    ) -> RobotModel:
         """A copy whose bodies' masses and inertias are scaled (a "true" plant).
 
         Args:
