@@ -1,5 +1,78 @@
-"""Controllers: BF-STA-TSMC and its baselines, sharing :class:`Controller`."""
+"""Controllers: BF-STA-TSMC and its baselines, sharing :class:`Controller`.
+
+Build one by name with :func:`make_controller`; or from a parameter record
+with :func:`build_controller` (records have ``to_dict``/``from_dict``).
+"""
 
 from stsmc_pin.control.base import Controller, ControllerSignals
+from stsmc_pin.control.baselines import ComputedTorquePD, CtPdParams, FixedGainSta, FixedStaParams
+from stsmc_pin.control.bfsta import (
+    DEFAULT_DISCRETIZATION,
+    BfStaController,
+    BfStaParams,
+    SlidingStaController,
+)
+from stsmc_pin.control.factory import (
+    CONTROLLER_KINDS,
+    OVERRIDES,
+    PRESETS,
+    build_controller,
+    controller_params,
+    make_controller,
+    preset_params,
+)
+from stsmc_pin.control.gains import (
+    SWITCH_MODES,
+    BarrierGainParams,
+    BarrierGains,
+    FixedGainParams,
+    FixedGains,
+    GainSchedule,
+)
+from stsmc_pin.control.sta import DISCRETIZATIONS, StaStep, explicit_sta_step, implicit_sta_step
+from stsmc_pin.control.surface import (
+    SURFACES,
+    NonsingularSurface,
+    NonsingularSurfaceParams,
+    TerminalSurface,
+    TerminalSurfaceParams,
+    make_surface,
+    surface_params_from_dict,
+)
 
-__all__ = ["Controller", "ControllerSignals"]
+__all__ = [
+    "CONTROLLER_KINDS",
+    "DEFAULT_DISCRETIZATION",
+    "DISCRETIZATIONS",
+    "OVERRIDES",
+    "PRESETS",
+    "SURFACES",
+    "SWITCH_MODES",
+    "BarrierGainParams",
+    "BarrierGains",
+    "BfStaController",
+    "BfStaParams",
+    "ComputedTorquePD",
+    "Controller",
+    "ControllerSignals",
+    "CtPdParams",
+    "FixedGainParams",
+    "FixedGainSta",
+    "FixedGains",
+    "FixedStaParams",
+    "GainSchedule",
+    "NonsingularSurface",
+    "NonsingularSurfaceParams",
+    "SlidingStaController",
+    "StaStep",
+    "TerminalSurface",
+    "TerminalSurfaceParams",
+    "build_controller",
+    "controller_params",
+    "explicit_sta_step",
+    "implicit_sta_step",
+    "make_controller",
+    "make_surface",
+    "preset_params",
+    "surface_params_from_dict",
+]

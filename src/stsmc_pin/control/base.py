@@ -25,6 +25,8 @@ class ControllerSignals:
         clamp_hit: Per joint, whether the barrier clamp was active this step.
         clamp_count: Per joint, number of steps with the clamp active since reset.
         switched: Per joint, whether the gain schedule has switched to the barrier.
+        u: STA output per joint, the sliding rate ``ds/dt`` the step asks for
+            [unit of s / s].
     """
 
     s: np.ndarray
@@ -34,6 +36,7 @@ class ControllerSignals:
     clamp_hit: np.ndarray
     clamp_count: np.ndarray
     switched: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    u: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
     def zeros(cls, nv: int) -> ControllerSignals:
@@ -46,6 +49,7 @@ class ControllerSignals:
             clamp_hit=np.zeros(nv, dtype=bool),
             clamp_count=np.zeros(nv, dtype=np.int64),
             switched=np.zeros(nv, dtype=bool),
+            u=np.zeros(nv),
         )
 
 

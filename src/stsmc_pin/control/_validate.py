@@ -1,0 +1,118 @@
+"""Validation helpers shared by the controller parameter records.
+
+Parameter records store per-joint values as a float (same value on every
+joint) or a tuple of floats (one per joint), so they stay hashable, printable
+and independent of the robot; the joint count is checked when a controller is
+built for a robot.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+
+from stsmc_pin.errors import ParameterError
+
+PerJoint = float | tuple[float, ...]
+"""A per-joint parameter as stored: one value for all joints, or one per joint."""
+
+PerJointLike = float | int | Sequence[float] | np.ndarray
+"""What a per-joint parameter accepts on input."""
+
+
+def per_joint(
+    value: object, name: str, valid: Callable[[np.ndarray], np.ndarray], accepts: str
+) -> PerJoint:
+    """Normalize a per-joint parameter and check its values.
+
+    Args:
+        value: A real scalar or a 1-D sequence of reals.
+        name: Parameter name, used in the error message.
+        valid: Element-wise predicate on the values (finite values only).
+        accepts: What the predicate accepts, e.g. ``"> 0"``.
+
+    Returns:
+        A float for a scalar, a tuple of floats for a sequence.
+
+    Raises:
+        ParameterError: Not real, not 0-D/1-D, empty, non-finite or rejected
+            by ``valid``.
+    """
+    if isinstance(value, bool):
+        raise ParameterError(
+            f"{name}: expected a number or a list of numbers {accepts}, got a bool"
+        )
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"{name}: expected a number or a list of numbers {accepts}, got {value!r}"
+        ) from None
+    if arr.ndim > 1 or arr.size == 0:
+        raise ParameterError(
+            f"{name}: expected a number or a non-empty list of numbers {accepts}, got {value!r}"
+        )
+    if not np.all(np.isfinite(arr)) or not np.all(valid(arr)):
+        raise ParameterError(f"{name}: expected finite values {accepts}, got {value!r}")
+    if arr.ndim == 0:
+        return float(arr)
+    return tuple(float(x) for x in arr)
+
+
+def scalar(value: object, name: str, valid: Callable[[float], bool], accepts: str) -> float:
+    """Check a scalar parameter.
+
+    Raises:
+        ParameterError: Not a real number, non-finite or rejected by ``valid``.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"{name}: expected a number {accepts}, got {value!r}")
+    x = float(value)
+    if not np.isfinite(x) or not valid(x):
+        raise ParameterError(f"{name}: expected a finite number {accepts}, got {value!r}")
+    return x
+
+
+def choice(value: object, name: str, accepted: Sequence[str]) -> str:
+    """Check a string option against its accepted values.
+
+    Raises:
+        ParameterError: ``value`` is not one of ``accepted`` (all are listed).
+    """
+    if not isinstance(value, str) or value not in accepted:
+        raise ParameterError(f"{name}: expected one of {', '.join(accepted)}; got {value!r}")
+    return value
+
+
+def joint_array(value: PerJoint, nv: int, name: str) -> np.ndarray:
+    """Expand a stored per-joint parameter to an array of ``nv`` values.
+
+    Raises:
+        ParameterError: A tuple whose length is not ``nv``.
+    """
+    if isinstance(value, tuple):
+        if len(value) != nv:
+            raise ParameterError(
+                f"{name}: expected a scalar or {nv} values (one per joint), got {len(value)}"
+            )
+        return np.array(value, dtype=float)
+    return np.full(nv, float(value))
+
+
+def as_plain(value: PerJoint) -> float | list[float]:
+    """A per-joint value as plain Python (float or list), for ``to_dict``."""
+    return list(value) if isinstance(value, tuple) else value
+
+
+def check_keys(data: Mapping[str, object], accepted: Sequence[str], where: str) -> None:
+    """Reject keys of ``data`` that are not in ``accepted``.
+
+    Raises:
+        ParameterError: Naming the unknown keys and listing the accepted ones.
+    """
+    unknown = sorted(set(data) - set(accepted))
+    if unknown:
+        raise ParameterError(
+            f"{where}: unknown parameter(s) {', '.join(unknown)}; accepted: {', '.join(accepted)}"
+        )

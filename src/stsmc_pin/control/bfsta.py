@@ -1,0 +1,309 @@
+"""The BF-STA-TSMC controller: sliding surface + STA gains + sampled STA step.
+
+One sample, per joint (spec sections 2-5)::
+
+    e = q - q_d, de = v - v_d, s = phi(e, de)          (surface.py)
+    k1, k2 = gain law at (t, s)                        (gains.py)
+    u, w = STA step from (s, w)                        (sta.py)
+    a = a_d + a_eq(e, de) + b_in(e, de) u              (surface.py)
+    tau = M0(q) a + nle0(q, v)
+
+so that ``ds/dt = u`` on the nominal model: one decoupled super-twisting loop
+per joint, gains in the units of ``s`` (acceleration units for the terminal
+surface), whatever the robot.
+
+:class:`SlidingStaController` is that loop for any gain law; the BF-STA
+(:class:`BfStaController`) gives it the ramp-then-barrier schedule, the
+fixed-gain baseline (:class:`~stsmc_pin.control.baselines.FixedGainSta`)
+constant gains.
+
+Delay compensation (option): when the torque computed at sample k is applied
+one sample late, the step starts from the predicted ``s_k + h u_(k-1)``
+instead of ``s_k`` (the gains are evaluated there too). For
+``"implicit-dc"`` the disturbance estimate is
+``d_k = (s_k - s_(k-1)) / h - u_applied`` where ``u_applied`` is the rate in
+force over the last sample (``u_(k-1)``, or ``u_(k-2)`` with delay
+compensation); with delay compensation the prediction also adds ``h d_k``.
+``d = 0`` at the first sample after a reset.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from stsmc_pin.control._validate import (
+    PerJoint,
+    PerJointLike,
+    as_plain,
+    check_keys,
+    choice,
+    joint_array,
+    per_joint,
+    scalar,
+)
+from stsmc_pin.control.base import ControllerSignals
+from stsmc_pin.control.gains import BarrierGainParams, BarrierGains, FixedGains
+from stsmc_pin.control.sta import DISCRETIZATIONS, StaStep
+from stsmc_pin.control.surface import SurfaceParams, make_surface, surface_params_from_dict
+from stsmc_pin.errors import ParameterError
+from stsmc_pin.robot import RobotModel
+
+DEFAULT_DISCRETIZATION = "implicit"
+"""The STA discretization used unless one is given (provisional: the choice
+between ``"implicit"`` and ``"implicit-dc"`` is to be settled by closed-loop
+measurement)."""
+
+
+def check_dt(dt: object) -> float:
+    """Validate a sample period [s] (finite, > 0).
+
+    Raises:
+        ParameterError: Naming ``dt``.
+    """
+    return scalar(dt, "dt", lambda x: x > 0, "> 0 [s]")
+
+
+def check_discretization(discretization: object) -> str:
+    """Validate an STA discretization name.
+
+    Raises:
+        ParameterError: Listing the accepted names.
+    """
+    return choice(discretization, "discretization", DISCRETIZATIONS)
+
+
+def check_bool(value: object, name: str) -> bool:
+    """Validate a boolean option.
+
+    Raises:
+        ParameterError: ``value`` is not a bool.
+    """
+    if not isinstance(value, bool):
+        raise ParameterError(f"{name}: expected true or false, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class BfStaParams:
+    """Parameters of the BF-STA-TSMC controller.
+
+    Attributes:
+        surface: Sliding surface parameters.
+        gains: The ramp-then-barrier gain law.
+        discretization: ``"explicit"``, ``"implicit"`` or ``"implicit-dc"``.
+        delay_compensation: Start each step from ``s_k + h u_(k-1)``.
+        w0: Initial STA integral state per joint [unit of s / s].
+    """
+
+    surface: SurfaceParams
+    gains: BarrierGainParams
+    discretization: str = DEFAULT_DISCRETIZATION
+    delay_compensation: bool = False
+    w0: PerJoint = 0.0
+
+    def __init__(
+        self,
+        surface: SurfaceParams,
+        gains: BarrierGainParams,
+        discretization: str = DEFAULT_DISCRETIZATION,
+        delay_compensation: bool = False,
+        w0: PerJointLike = 0.0,
+    ) -> None:
+        if not isinstance(gains, BarrierGainParams):
+            raise ParameterError(f"gains: expected BarrierGainParams, got {gains!r}")
+        object.__setattr__(self, "surface", surface)
+        object.__setattr__(self, "gains", gains)
+        object.__setattr__(self, "discretization", check_discretization(discretization))
+        object.__setattr__(
+            self, "delay_compensation", check_bool(delay_compensation, "delay_compensation")
+        )
+        object.__setattr__(self, "w0", per_joint(w0, "w0", np.isfinite, "(any real)"))
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain-Python form, accepted back by :meth:`from_dict`."""
+        return {
+            "surface": self.surface.to_dict(),
+            "gains": self.gains.to_dict(),
+            "discretization": self.discretization,
+            "delay_compensation": self.delay_compensation,
+            "w0": as_plain(self.w0),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, object]) -> BfStaParams:
+        """Build from a dict such as :meth:`to_dict` returns.
+
+        Raises:
+            ParameterError: Missing or unknown key, or invalid value.
+        """
+        check_keys(
+            data, ("surface", "gains", "discretization", "delay_compensation", "w0"), "bf-sta"
+        )
+        fields = dict(data)
+        surface, gains = fields.pop("surface", None), fields.pop("gains", None)
+        if not isinstance(surface, Mapping) or not isinstance(gains, Mapping):
+            raise ParameterError("bf-sta: 'surface' and 'gains' must both be given as tables")
+        return cls(
+            surface_params_from_dict(dict(surface)),
+            BarrierGainParams.from_dict(gains),
+            **fields,  # type: ignore[arg-type]
+        )
+
+
+class SlidingStaController:
+    """Surface + gain law + sampled STA + computed torque on the nominal model.
+
+    Implements :class:`~stsmc_pin.control.base.Controller`. Each
+    :meth:`step` calls ``robot.mass_matrix`` and ``robot.nle`` once and
+    allocates no array.
+
+    Args:
+        robot: Nominal model (M0, C0, G0).
+        dt: Sample period [s].
+        surface: Sliding surface parameters.
+        gains: Runtime gain law (:class:`BarrierGains` or :class:`FixedGains`).
+        discretization: ``"explicit"``, ``"implicit"`` or ``"implicit-dc"``.
+        delay_compensation: Start each step from ``s_k + h u_(k-1)``.
+        w0: Initial STA integral state.
+
+    Attributes:
+        signals: Signals of the last step. Its arrays are the controller's own
+            buffers, updated in place: copy them to keep them.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        dt: float,
+        surface: SurfaceParams,
+        gains: BarrierGains | FixedGains,
+        discretization: str = DEFAULT_DISCRETIZATION,
+        delay_compensation: bool = False,
+        w0: PerJoint = 0.0,
+    ) -> None:
+        nv = robot.nv
+        self.robot = robot
+        self.dt = check_dt(dt)
+        self.discretization = check_discretization(discretization)
+        self.delay_compensation = check_bool(delay_compensation, "delay_compensation")
+        self.surface = make_surface(surface, nv)
+        self.gains = gains
+        self._w0 = joint_array(w0, nv, "w0")
+        self._sta = StaStep(nv)
+        self._implicit = discretization != "explicit"
+        self._dc = discretization == "implicit-dc"
+        self._e = np.zeros(nv)
+        self._de = np.zeros(nv)
+        self._s0 = np.zeros(nv)  # s the step starts from (predicted with delay compensation)
+        self._s_prev = np.zeros(nv)
+        self._d = np.zeros(nv)
+        self._w = self._w0.copy()
+        self._u = np.zeros(nv)
+        self._u_prev = np.zeros(nv)
+        self._u_prev2 = np.zeros(nv)
+        self._a = np.zeros(nv)
+        self._tau = np.zeros(nv)
+        self._have_prev = False
+        self.signals = ControllerSignals(
+            s=self.surface.s,
+            k1=gains.k1,
+            k2=gains.k2,
+            w=self._w,
+            clamp_hit=gains.clamp_hit,
+            clamp_count=gains.clamp_count,
+            switched=gains.switched,
+            u=self._u,
+        )
+
+    def reset(self) -> None:
+        """Back to the initial state: ``w = w0``, no history, gains unswitched."""
+        np.copyto(self._w, self._w0)
+        for buf in (self._u, self._u_prev, self._u_prev2, self._s_prev, self._d, self.surface.s):
+            buf.fill(0.0)
+        self._have_prev = False
+        self.gains.reset()
+
+    def step(
+        self,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        q_d: np.ndarray,
+        v_d: np.ndarray,
+        a_d: np.ndarray,
+    ) -> np.ndarray:
+        """One control sample (see :class:`~stsmc_pin.control.base.Controller`).
+
+        Returns:
+            Torque [N m or N], shape (nv,). The array is the controller's own
+            buffer, overwritten by the next step: copy it to keep it.
+        """
+        h = self.dt
+        np.subtract(q, q_d, out=self._e)
+        np.subtract(v, v_d, out=self._de)
+        surf = self.surface
+        surf.update(self._e, self._de)
+        s = surf.s
+        u, s0 = self._u, self._s0
+        if self.delay_compensation:
+            np.copyto(self._u_prev2, self._u_prev)
+        np.copyto(self._u_prev, u)  # u_(k-1); u is overwritten below
+        d: np.ndarray | None = None
+        if self._dc:
+            d = self._d
+            if self._have_prev:
+                np.subtract(s, self._s_prev, out=d)
+                d /= h
+                d -= self._u_prev2 if self.delay_compensation else self._u_prev
+            np.copyto(self._s_prev, s)
+            self._have_prev = True
+        if self.delay_compensation:
+            np.multiply(self._u_prev, h, out=s0)
+            s0 += s
+            if d is not None:
+                np.multiply(d, h, out=self._a)  # _a is free until surf.command
+                s0 += self._a
+        else:
+            np.copyto(s0, s)
+        gains = self.gains
+        gains.update(t, s0)
+        if self._implicit:
+            self._sta.implicit(s0, self._w, h, gains.k1, gains.k2, u, self._w, d=d)
+        else:
+            self._sta.explicit(s0, self._w, h, gains.k1, gains.k2, u, self._w)
+        a = surf.command(a_d, u, self._a)
+        tau = self._tau
+        np.dot(self.robot.mass_matrix(q), a, out=tau)  # before nle, which shares data
+        tau += self.robot.nle(q, v)
+        return tau
+
+
+class BfStaController(SlidingStaController):
+    """The BF-STA-TSMC controller (ramp-then-barrier STA gains).
+
+    Args:
+        robot: Nominal model (M0, C0, G0).
+        dt: Sample period [s].
+        params: Controller parameters.
+
+    Raises:
+        ParameterError: Invalid ``dt`` or a per-joint parameter whose length
+            is not ``robot.nv``.
+    """
+
+    def __init__(self, robot: RobotModel, dt: float, params: BfStaParams) -> None:
+        if not isinstance(params, BfStaParams):
+            raise ParameterError(f"params: expected BfStaParams, got {params!r}")
+        self.params = params
+        super().__init__(
+            robot,
+            dt,
+            params.surface,
+            BarrierGains(params.gains, robot.nv),
+            params.discretization,
+            params.delay_compensation,
+            params.w0,
+        )

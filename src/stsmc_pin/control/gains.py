@@ -1,0 +1,295 @@
+"""STA gains: the ramp-then-barrier schedule of BF-STA, and constant gains.
+
+For each joint and each STA gain ``k_j`` (j = 1, 2):
+
+    k_j = rho_j t + zeta_j                          before the switch
+    k_j = eps_j b_j / (eps_j - min(|s|, (1 - delta) eps_j))   after it
+
+The switch is per joint and shared by both gains. With
+``eps_sw = min(eps_1, eps_2)`` (so both barriers are finite at the switch):
+
+* ``"latch"`` (default): a joint switches at the first sample with
+  ``t >= t1`` and ``|s| < eps_sw``, and keeps the ramp until then;
+* ``"time"``: every joint switches at ``t >= t1``, whatever ``|s|``;
+* ``"event"`` (Obeid et al., Automatica 2018): a joint switches at the first
+  sample with ``|s| <= eps_sw / 2``; ``t1`` is not used.
+
+Once switched a joint stays switched until ``reset()`` (in ``"time"`` mode
+this is the same as ``t >= t1`` for increasing ``t``). Inside the barrier
+``|s|`` is clamped at ``(1 - delta) eps_j`` so the gain stays finite; the
+clamp is reported per joint and counted.
+
+Gains are in the units of the sliding variable: with the terminal surface
+(``s`` in [rad/s]) ``k1`` is in [(rad/s)^(1/2) / s] and ``k2`` in [rad/s^3],
+acceleration units, hence independent of the robot's inertia.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from stsmc_pin.control._validate import (
+    PerJoint,
+    PerJointLike,
+    as_plain,
+    check_keys,
+    choice,
+    joint_array,
+    per_joint,
+    scalar,
+)
+from stsmc_pin.errors import ParameterError
+
+SWITCH_MODES = ("latch", "time", "event")
+"""Accepted values of :attr:`BarrierGainParams.mode`."""
+
+
+@dataclass(frozen=True)
+class GainSchedule:
+    """Ramp-then-barrier schedule of one STA gain, per joint.
+
+    Attributes:
+        rho: Ramp slope, >= 0 [gain unit / s] (the paper's L1).
+        zeta: Ramp intercept, > 0 [gain unit] (the paper's L0).
+        b: Barrier value at ``s = 0``, > 0 [gain unit].
+        eps: Barrier half-width, > 0 [unit of s].
+    """
+
+    rho: PerJoint
+    zeta: PerJoint
+    b: PerJoint
+    eps: PerJoint
+
+    def __init__(
+        self, rho: PerJointLike, zeta: PerJointLike, b: PerJointLike, eps: PerJointLike
+    ) -> None:
+        object.__setattr__(self, "rho", per_joint(rho, "rho", lambda x: x >= 0, ">= 0"))
+        object.__setattr__(self, "zeta", per_joint(zeta, "zeta", lambda x: x > 0, "> 0"))
+        object.__setattr__(self, "b", per_joint(b, "b", lambda x: x > 0, "> 0"))
+        object.__setattr__(self, "eps", per_joint(eps, "eps", lambda x: x > 0, "> 0"))
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain-Python form, accepted back by :meth:`from_dict`."""
+        return {k: as_plain(getattr(self, k)) for k in ("rho", "zeta", "b", "eps")}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, object], where: str = "gain schedule") -> GainSchedule:
+        """Build from a dict with the keys rho, zeta, b, eps.
+
+        Raises:
+            ParameterError: Missing or unknown key, or invalid value.
+        """
+        keys = ("rho", "zeta", "b", "eps")
+        check_keys(data, keys, where)
+        missing = [k for k in keys if k not in data]
+        if missing:
+            raise ParameterError(f"{where}: missing parameter(s) {', '.join(missing)}")
+        return cls(**data)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class BarrierGainParams:
+    """The BF-STA gain law: one schedule per STA gain, the switch and the clamp.
+
+    Attributes:
+        k1: Schedule of the first STA gain.
+        k2: Schedule of the second STA gain.
+        t1: Earliest switch time of the ``"latch"`` and ``"time"`` modes, >= 0 [s].
+        mode: ``"latch"``, ``"time"`` or ``"event"`` (see the module docstring).
+        delta: Clamp margin, ``|s| <= (1 - delta) eps`` in the barrier,
+            0 < delta < 1.
+    """
+
+    k1: GainSchedule
+    k2: GainSchedule
+    t1: float = 0.5
+    mode: str = "latch"
+    delta: float = 0.01
+
+    def __init__(
+        self,
+        k1: GainSchedule,
+        k2: GainSchedule,
+        t1: float = 0.5,
+        mode: str = "latch",
+        delta: float = 0.01,
+    ) -> None:
+        for name, sched in (("k1", k1), ("k2", k2)):
+            if not isinstance(sched, GainSchedule):
+                raise ParameterError(f"{name}: expected a GainSchedule, got {sched!r}")
+        object.__setattr__(self, "k1", k1)
+        object.__setattr__(self, "k2", k2)
+        object.__setattr__(self, "t1", scalar(t1, "t1", lambda x: x >= 0, ">= 0 [s]"))
+        object.__setattr__(self, "mode", choice(mode, "mode", SWITCH_MODES))
+        object.__setattr__(self, "delta", scalar(delta, "delta", lambda x: 0 < x < 1, "in (0, 1)"))
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain-Python form, accepted back by :meth:`from_dict`."""
+        return {
+            "k1": self.k1.to_dict(),
+            "k2": self.k2.to_dict(),
+            "t1": self.t1,
+            "mode": self.mode,
+            "delta": self.delta,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, object]) -> BarrierGainParams:
+        """Build from a dict such as :meth:`to_dict` returns.
+
+        Raises:
+            ParameterError: Missing or unknown key, or invalid value.
+        """
+        check_keys(data, ("k1", "k2", "t1", "mode", "delta"), "barrier gains")
+        fields = dict(data)
+        for name in ("k1", "k2"):
+            sched = fields.get(name)
+            if not isinstance(sched, Mapping):
+                raise ParameterError(f"{name}: expected a table with rho, zeta, b, eps")
+            fields[name] = GainSchedule.from_dict(sched, name)
+        return cls(**fields)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class FixedGainParams:
+    """Constant STA gains (the paper's eq. 19), per joint.
+
+    Attributes:
+        k1: First STA gain, > 0 [gain unit of the surface].
+        k2: Second STA gain, > 0.
+    """
+
+    k1: PerJoint
+    k2: PerJoint
+
+    def __init__(self, k1: PerJointLike, k2: PerJointLike) -> None:
+        object.__setattr__(self, "k1", per_joint(k1, "k1", lambda x: x > 0, "> 0"))
+        object.__setattr__(self, "k2", per_joint(k2, "k2", lambda x: x > 0, "> 0"))
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain-Python form, accepted back by :meth:`from_dict`."""
+        return {"k1": as_plain(self.k1), "k2": as_plain(self.k2)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, object]) -> FixedGainParams:
+        """Build from a dict with the keys k1, k2.
+
+        Raises:
+            ParameterError: Missing or unknown key, or invalid value.
+        """
+        check_keys(data, ("k1", "k2"), "fixed gains")
+        missing = [k for k in ("k1", "k2") if k not in data]
+        if missing:
+            raise ParameterError(f"fixed gains: missing parameter(s) {', '.join(missing)}")
+        return cls(**data)  # type: ignore[arg-type]
+
+
+class BarrierGains:
+    """Runtime state of the ramp-then-barrier gain law for ``nv`` joints.
+
+    Call :meth:`update` once per sample; the attributes then hold the gains
+    and flags of that sample (arrays updated in place).
+
+    Args:
+        params: The gain law.
+        nv: Number of joints.
+
+    Attributes:
+        k1: First STA gain per joint.
+        k2: Second STA gain per joint.
+        switched: Per joint, whether the schedule is on the barrier.
+        clamp_hit: Per joint, whether ``|s|`` was clamped this sample.
+        clamp_count: Per joint, samples with the clamp active since reset.
+    """
+
+    def __init__(self, params: BarrierGainParams, nv: int) -> None:
+        self.params = params
+        # Rows: gain 1, gain 2; evaluating both in one array halves the ufunc calls.
+        self._rho = np.stack([joint_array(s.rho, nv, f"{n}.rho") for n, s in self._pairs()])
+        self._zeta = np.stack([joint_array(s.zeta, nv, f"{n}.zeta") for n, s in self._pairs()])
+        self._b = np.stack([joint_array(s.b, nv, f"{n}.b") for n, s in self._pairs()])
+        self._eps = np.stack([joint_array(s.eps, nv, f"{n}.eps") for n, s in self._pairs()])
+        self._eps_b = self._eps * self._b
+        self._s_max = (1.0 - params.delta) * self._eps
+        eps_sw = self._eps.min(axis=0)
+        self._eps_switch = 0.5 * eps_sw if params.mode == "event" else eps_sw
+        self._mode = params.mode
+        self._t1 = params.t1
+        self._k = np.zeros((2, nv))
+        self.k1 = self._k[0]
+        self.k2 = self._k[1]
+        self.switched = np.zeros(nv, dtype=bool)
+        self.clamp_hit = np.zeros(nv, dtype=bool)
+        self.clamp_count = np.zeros(nv, dtype=np.int64)
+        self._abs_s = np.zeros(nv)
+        self._near = np.zeros(nv, dtype=bool)
+        self._s_clamped = np.zeros((2, nv))
+        self._hit2 = np.zeros((2, nv), dtype=bool)
+        self._barrier = np.zeros((2, nv))
+
+    def _pairs(self) -> tuple[tuple[str, GainSchedule], tuple[str, GainSchedule]]:
+        return (("k1", self.params.k1), ("k2", self.params.k2))
+
+    def reset(self) -> None:
+        """Unswitch every joint and zero the clamp counters."""
+        self._k.fill(0.0)
+        self.switched.fill(False)
+        self.clamp_hit.fill(False)
+        self.clamp_count.fill(0)
+
+    def update(self, t: float, s: np.ndarray) -> None:
+        """Evaluate the gains at time ``t`` [s] and sliding variable ``s``."""
+        abs_s = self._abs_s
+        np.abs(s, out=abs_s)
+        if self._mode == "latch":
+            if t >= self._t1:
+                np.less(abs_s, self._eps_switch, out=self._near)
+                self.switched |= self._near
+        elif self._mode == "time":
+            if t >= self._t1:
+                self.switched.fill(True)
+        else:  # event
+            np.less_equal(abs_s, self._eps_switch, out=self._near)
+            self.switched |= self._near
+        k = self._k
+        np.multiply(self._rho, t, out=k)
+        k += self._zeta
+        if not self.switched.any():
+            self.clamp_hit.fill(False)
+            return
+        # Barrier eps b / (eps - min(|s|, (1 - delta) eps)), both gains at once.
+        sc = self._s_clamped
+        np.greater(abs_s, self._s_max, out=self._hit2)
+        np.minimum(abs_s, self._s_max, out=sc)
+        np.subtract(self._eps, sc, out=sc)
+        np.divide(self._eps_b, sc, out=self._barrier)
+        np.copyto(k, self._barrier, where=self.switched)
+        np.logical_or(self._hit2[0], self._hit2[1], out=self.clamp_hit)
+        self.clamp_hit &= self.switched
+        self.clamp_count += self.clamp_hit
+
+
+class FixedGains:
+    """Constant STA gains with the same interface as :class:`BarrierGains`.
+
+    Args:
+        params: The gains.
+        nv: Number of joints.
+    """
+
+    def __init__(self, params: FixedGainParams, nv: int) -> None:
+        self.params = params
+        self.k1 = joint_array(params.k1, nv, "k1")
+        self.k2 = joint_array(params.k2, nv, "k2")
+        self.switched = np.zeros(nv, dtype=bool)
+        self.clamp_hit = np.zeros(nv, dtype=bool)
+        self.clamp_count = np.zeros(nv, dtype=np.int64)
+
+    def reset(self) -> None:
+        """Nothing to reset: the gains are constant."""
+
+    def update(self, t: float, s: np.ndarray) -> None:
+        """Constant gains: nothing to evaluate."""
