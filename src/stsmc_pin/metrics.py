@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -177,3 +178,40 @@ def paper_claims(metrics: dict[str, Any]) -> list[bool]:
 def write_metrics(metrics: dict[str, Any], path: str | os.PathLike[str]) -> Path:
     """Write ``metrics`` as JSON to ``path`` atomically; return the path."""
     return write_text_atomic(path, json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+
+
+def _cell(values: list[float | None], fmt: str, missing: str = "n/a") -> str:
+    return ", ".join(missing if x is None else format(x, fmt) for x in values)
+
+
+def comparison_table(rows: Sequence[tuple[str, dict[str, Any]]]) -> str:
+    """A Markdown table comparing runs by their metrics.
+
+    Args:
+        rows: ``(label, metrics)`` pairs, metrics from :func:`compute_metrics`.
+
+    Returns:
+        The table: status, settle times to 0.01 and 0.001 rad, RMS error and
+        ripple after ``t_steady``, peak torque, and whether the paper's claims
+        hold (per joint, comma separated). A run that diverged shows its
+        status and time instead of numbers it does not have.
+    """
+    header = (
+        "| variant | status | settle 0.01 rad [s] | settle 0.001 rad [s] | RMS e after 1 s [rad] "
+        "| peak abs(tau) [N m] | ripple after 1 s [N m] | q1 within 0.12 s | q2 within 0.21 s |"
+    )
+    lines = [header, "|" + "|".join(["---"] * 9) + "|"]
+    for label, m in rows:
+        status = m["status"]
+        if status == "diverged":
+            status = f"diverged at t = {m['t_end']:.4g} s"
+        claims = paper_claims(m)
+        claim_cells = ["yes" if c else "no" for c in claims]
+        claim_cells += ["n/a"] * (len(PAPER_CLAIMS) - len(claim_cells))
+        lines.append(
+            f"| {label} | {status} | {_cell(m['settle_time']['0.01'], '.3f', 'never')} "
+            f"| {_cell(m['settle_time']['0.001'], '.3f', 'never')} | {_cell(m['rms_error'], '.2e')} "
+            f"| {_cell(m['peak_torque'], '.4g')} | {_cell(m['ripple'], '.2e')} "
+            f"| {claim_cells[0]} | {claim_cells[1]} |"
+        )
+    return "\n".join(lines) + "\n"
