@@ -1,0 +1,79 @@
+"""A non-editable install works: the wheel ships the package and its default URDF.
+
+The wheel is built with this interpreter's hatchling when it has one (no
+build isolation, no index: offline), else in pip's isolated build env; it is installed with ``--no-deps`` into a fresh venv that sees
+the system's dependencies (pin, numpy, ...), and used from an unrelated folder.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_PROBE = """
+import json, sys
+import numpy as np
+import stsmc_pin
+from stsmc_pin.robot import RobotModel, default_urdf_path
+robot = RobotModel.default()
+M = robot.mass_matrix(np.zeros(2))
+print(json.dumps({
+    "package": stsmc_pin.__file__,
+    "urdf": str(robot.urdf_path),
+    "default_urdf": str(default_urdf_path()),
+    "M": M.tolist(),
+    "version": stsmc_pin.__version__,
+    "prefix": sys.prefix,
+}))
+"""
+
+
+def _run(args: list[str], cwd: Path, env: dict[str, str]) -> str:
+    done = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, f"{args} failed:\n{done.stdout}\n{done.stderr}"
+    return done.stdout
+
+
+@pytest.mark.slow
+def test_wheel_install_loads_default_arm_from_another_folder(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    build = [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q"]
+    if importlib.util.find_spec("hatchling") is not None:
+        # Offline: build with the hatchling already here and never ask an index.
+        build.append("--no-build-isolation")
+        env["PIP_NO_INDEX"] = "1"
+    wheels = tmp_path / "wheels"
+    _run([*build, "-w", str(wheels), str(ROOT)], tmp_path, env)
+    (wheel,) = wheels.glob("stsmc_pin-*.whl")
+    with zipfile.ZipFile(wheel) as archive:
+        names = set(archive.namelist())
+    assert {"stsmc_pin/urdf/two_link.urdf", "stsmc_pin/py.typed"} <= names
+    assert not any(n.startswith(("tests/", "src/")) for n in names)
+
+    venv = tmp_path / "venv"
+    _run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], tmp_path, env)
+    python = venv / "bin" / "python"
+    _run([str(python), "-m", "pip", "install", "-q", "--no-deps", str(wheel)], tmp_path, env)
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    info = json.loads(_run([str(python), "-c", _PROBE], elsewhere, env))
+    site = Path(info["prefix"]).resolve()
+    assert site == venv.resolve()
+    for key in ("package", "urdf", "default_urdf"):
+        path = Path(info[key]).resolve()
+        assert path.is_relative_to(venv.resolve()), f"{key} {path} is not inside the venv"
+        assert not path.is_relative_to(ROOT), f"{key} {path} comes from the source tree"
+    assert Path(info["urdf"]).read_bytes() == (ROOT / "urdf" / "two_link.urdf").read_bytes()
+    np.testing.assert_allclose(info["M"], [[14.0, 2.0], [2.0, 1.0]], atol=1e-9)
+    assert info["version"]
