@@ -1,0 +1,880 @@
+"""Experiment configurations in TOML: one file describes a whole run.
+
+A configuration has six tables, every key optional::
+
+    [robot]        urdf = "arm.urdf" | example = "ur5"; locked_joints; package_dirs; gravity
+    [plant]        mass_scale (the simulated plant's masses relative to the model)
+    [trajectory]   kind = "paper" | "sine" | "quintic" | "waypoints" and its parameters
+    [controller]   kind = "bf-sta" | "fixed-sta" | "ct-pd"; discretization; preset; overrides
+    [disturbance]  kind = "paper" | "sine" | "none" and its parameters
+    [simulation]   duration, rate, substeps, initial_q, initial_v, torque_limit
+
+Per-joint parameters take one number (every joint) or one number per moving
+joint. Relative paths resolve from the configuration file's folder. Unknown
+tables or keys, wrong types, wrong vector lengths and non-finite numbers
+(``nan``, ``inf``) are refused with a :class:`~stsmc_pin.errors.ConfigError`
+whose message starts with the key, e.g.
+``trajectory.amplitude: expected a number or 6 numbers, got 3``.
+
+Defaults:
+
+- No ``urdf`` and no ``example``: the paper's 2-link arm (gravity 9.8 m/s^2),
+  and then every default is the paper's case: trajectory ``"paper"``,
+  disturbance ``"paper"``, ``initial_q = [0, 0]``, 5 s.
+- Any other robot: a ``"sine"`` of 0.3 rad at 0.5 Hz about the robot's home
+  configuration (the middle of each joint's range, inside the limits), no
+  disturbance, starting at rest at home, 5 s.
+- 1 kHz control rate; the controller ``"bf-sta"`` with the ``"paper"`` preset
+  and the controller package's default discretization.
+
+Joint limits are enforced, not warned about: a trajectory whose ``q_d``
+leaves a joint's ``[lower, upper]`` range at any control sample of the run,
+or an initial position outside it, is refused (the simulated plant has no
+joint stops, so such a run would not mean anything on the real arm).
+
+:meth:`Experiment.to_toml` writes the fully resolved configuration (every
+default filled in, every per-joint value spelled out, paths absolute), which
+loads back to the same run.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stsmc_pin.control import (
+    CONTROLLER_KINDS,
+    DEFAULT_DISCRETIZATION,
+    DISCRETIZATIONS,
+    OVERRIDES,
+    PRESETS,
+    BfStaParams,
+    Controller,
+    GainSchedule,
+    build_controller,
+    controller_params,
+    preset_params,
+)
+from stsmc_pin.disturbance import Disturbance, make_disturbance
+from stsmc_pin.errors import ConfigError, ParameterError, RobotModelError
+from stsmc_pin.metrics import compute_metrics, write_metrics
+from stsmc_pin.reference import WAYPOINT_BOUNDARY_CONDITIONS, Reference, make_reference
+from stsmc_pin.result import Result, write_text_atomic
+from stsmc_pin.robot import STANDARD_GRAVITY, RobotModel, RobotSource
+from stsmc_pin.simulate import simulate
+from stsmc_pin.two_link import PAPER_GRAVITY
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+#: Tables of a configuration, in file order.
+SECTIONS = ("robot", "plant", "trajectory", "controller", "disturbance", "simulation")
+#: Trajectory kinds and the keys each accepts (besides ``kind``).
+TRAJECTORY_KEYS: dict[str, tuple[str, ...]] = {
+    "paper": (),
+    "sine": ("amplitude", "frequency", "phase", "offset"),
+    "quintic": ("q0", "q1", "t0", "t1"),
+    "waypoints": ("times", "positions", "bc_type"),
+}
+#: Disturbance kinds and the keys each accepts (besides ``kind``).
+DISTURBANCE_KEYS: dict[str, tuple[str, ...]] = {
+    "none": (),
+    "paper": ("amplitude",),
+    "sine": ("amplitude", "frequency", "phase"),
+}
+#: Default sine amplitude [rad] and frequency [Hz] for a robot other than the paper's.
+DEFAULT_SINE_AMPLITUDE = 0.3
+DEFAULT_SINE_FREQUENCY = 0.5
+#: Default duration [s] and control rate [Hz].
+DEFAULT_DURATION = 5.0
+DEFAULT_RATE = 1000.0
+#: Slack allowed on joint limits when checking a trajectory [rad or m].
+LIMIT_TOLERANCE = 1e-9
+
+
+# ---------------------------------------------------------------- reading
+
+
+def _describe(value: object) -> str:
+    """Short description of a TOML value for an error message."""
+    if isinstance(value, bool):
+        return f"the boolean {str(value).lower()}"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a table"
+    return repr(value)
+
+
+class _Table:
+    """One table of the configuration: typed getters whose errors name ``table.key``.
+
+    Every getter records its key as valid; :meth:`finish` then refuses any key
+    that no getter asked for, listing the valid ones.
+    """
+
+    def __init__(self, name: str, data: object, nv: int | None = None) -> None:
+        if not isinstance(data, dict):
+            raise ConfigError(f"{name}: expected a table ([{name}]), got {_describe(data)}")
+        self.name = name
+        self.data: dict[str, Any] = data
+        self.nv = nv
+        self.valid: list[str] = []
+
+    def key(self, key: str) -> str:
+        return f"{self.name}.{key}"
+
+    def has(self, key: str) -> bool:
+        if key not in self.valid:
+            self.valid.append(key)
+        return key in self.data
+
+    def raw(self, key: str) -> Any:
+        self.has(key)
+        return self.data.get(key)
+
+    def number(
+        self,
+        key: str,
+        default: float,
+        *,
+        low: float | None = None,
+        low_open: bool = False,
+    ) -> float:
+        """A finite number; ``low`` bounds it below (strictly when ``low_open``)."""
+        if not self.has(key):
+            return float(default)
+        return _number(self.key(key), self.data[key], low=low, low_open=low_open)
+
+    def integer(self, key: str, default: int, *, low: int) -> int:
+        """An integer >= ``low``."""
+        if not self.has(key):
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{self.key(key)}: expected an integer, got {_describe(value)}")
+        if value < low:
+            raise ConfigError(f"{self.key(key)}: expected an integer >= {low}, got {value}")
+        return int(value)
+
+    def string(self, key: str, default: str, choices: Sequence[str] | None = None) -> str:
+        """A string, one of ``choices`` when given."""
+        if not self.has(key):
+            value: object = default
+        else:
+            value = self.data[key]
+        if not isinstance(value, str):
+            raise ConfigError(f"{self.key(key)}: expected a string, got {_describe(value)}")
+        if choices is not None and value not in choices:
+            raise ConfigError(f"{self.key(key)}: '{value}' unknown; accepted: {', '.join(choices)}")
+        return value
+
+    def strings(self, key: str) -> list[str]:
+        """A list of strings (default empty)."""
+        if not self.has(key):
+            return []
+        value = self.data[key]
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(
+                f"{self.key(key)}: expected a list of strings, got {_describe(value)}"
+            )
+        return list(value)
+
+    def vector(
+        self,
+        key: str,
+        default: float | Sequence[float] | np.ndarray | None,
+        *,
+        low: float | None = None,
+        low_open: bool = False,
+    ) -> list[float]:
+        """One number per joint, from a number or a list of ``nv`` numbers.
+
+        Raises:
+            ConfigError: Missing with no default, wrong type or length,
+                non-finite or below ``low``.
+        """
+        assert self.nv is not None
+        if not self.has(key):
+            if default is None:
+                raise ConfigError(f"{self.key(key)}: required")
+            value: object = np.broadcast_to(np.asarray(default, dtype=float), (self.nv,)).tolist()
+        else:
+            value = self.data[key]
+        return _vector(self.key(key), value, self.nv, low=low, low_open=low_open)
+
+    def optional_vector(
+        self, key: str, *, low: float | None = None, low_open: bool = False
+    ) -> list[float] | None:
+        """Like :meth:`vector`, but None when the key is absent."""
+        if not self.has(key):
+            return None
+        return self.vector(key, None, low=low, low_open=low_open)
+
+    def finish(self) -> None:
+        """Refuse keys no getter asked for."""
+        unknown = [k for k in self.data if k not in self.valid]
+        if unknown:
+            valid = ", ".join(self.valid) if self.valid else "none"
+            raise ConfigError(f"{self.key(unknown[0])}: unknown key; valid keys here: {valid}")
+
+
+def _number(name: str, value: object, *, low: float | None = None, low_open: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{name}: expected a number, got {_describe(value)}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ConfigError(f"{name}: expected a finite number, got {x}")
+    if low is not None and (x <= low if low_open else x < low):
+        raise ConfigError(f"{name}: expected a number {'>' if low_open else '>='} {low}, got {x}")
+    return x
+
+
+def _vector(
+    name: str, value: object, nv: int, *, low: float | None = None, low_open: bool = False
+) -> list[float]:
+    if isinstance(value, list):
+        if len(value) != nv:
+            raise ConfigError(f"{name}: expected a number or {nv} numbers, got {len(value)}")
+        return [_number(f"{name}[{i}]", x, low=low, low_open=low_open) for i, x in enumerate(value)]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{name}: expected a number or {nv} numbers, got {_describe(value)}")
+    return [_number(name, value, low=low, low_open=low_open)] * nv
+
+
+def _resolve_path(base_dir: Path, text: str) -> Path:
+    path = Path(text).expanduser()
+    return path if path.is_absolute() else (base_dir / path).resolve()
+
+
+# ----------------------------------------------------------- TOML writing
+
+
+def _toml_string(text: str) -> str:
+    out = ['"']
+    for ch in text:
+        code = ord(ch)
+        if ch == '"':
+            out.append('\\"')
+        elif ch == "\\":
+            out.append("\\\\")
+        elif ch == "\n":
+            out.append("\\n")
+        elif ch == "\t":
+            out.append("\\t")
+        elif code < 0x20 or code == 0x7F:
+            out.append(f"\\u{code:04X}")
+        else:
+            out.append(ch)
+    out.append('"')
+    return "".join(out)
+
+
+def _toml_value(value: object, name: str) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        x = float(value)
+        if not math.isfinite(x):
+            raise ConfigError(f"{name}: cannot write the non-finite number {x} to TOML")
+        # repr is the shortest text that reads back to the same float.
+        return repr(x)
+    if isinstance(value, str):
+        return _toml_string(value)
+    if isinstance(value, Path):
+        return _toml_string(str(value))
+    if isinstance(value, list | tuple | np.ndarray):
+        return "[" + ", ".join(_toml_value(v, name) for v in value) + "]"
+    raise ConfigError(f"{name}: cannot write {type(value).__name__} to TOML")
+
+
+def _toml_key(key: str) -> str:
+    bare = key.isascii() and key.replace("_", "").replace("-", "").isalnum()
+    return key if bare else _toml_string(key)
+
+
+def _toml_table(path: str, entries: Mapping[str, object], lines: list[str]) -> None:
+    """Append ``[path]`` with its plain values, then its sub-tables as ``[path.key]``."""
+    if lines:
+        lines.append("")
+    lines.append(f"[{path}]")
+    subtables = []
+    for key, value in entries.items():
+        if value is None:
+            continue
+        if isinstance(value, Mapping):
+            subtables.append((key, value))
+            continue
+        lines.append(f"{_toml_key(key)} = {_toml_value(value, f'{path}.{key}')}")
+    for key, value in subtables:
+        _toml_table(f"{path}.{_toml_key(key)}", value, lines)
+
+
+def to_toml(config: Mapping[str, Mapping[str, object]], header: str = "") -> str:
+    """TOML text of a configuration: one ``[table]`` per entry, sub-tables nested.
+
+    Args:
+        config: Table name to ``{key: value}``; values are numbers, booleans,
+            strings, paths, (nested) lists of them, or tables (mappings). A
+            value ``None`` is left out.
+        header: Comment lines written first (without the ``#``).
+
+    Returns:
+        Text that :func:`tomllib.loads` reads back to ``config`` (tuples as
+        lists, paths as strings).
+
+    Raises:
+        ConfigError: A value TOML cannot hold (``nan``, ``inf``, an object).
+    """
+    lines = [f"# {line}".rstrip() for line in header.splitlines()]
+    for table, entries in config.items():
+        _toml_table(_toml_key(table), entries, lines)
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------- resolving
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file.
+
+    Raises:
+        ConfigError: Missing file or invalid TOML (with the parser's position).
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as handle:
+            return tomllib.load(handle)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such configuration file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a folder, expected a TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text ({exc})") from None
+
+
+def _wrap(prefix: str, exc: Exception) -> ConfigError:
+    """A ConfigError for ``exc`` raised while building ``prefix`` (``table`` or ``table.key``)."""
+    text = str(exc)
+    return ConfigError(text if text.startswith(prefix.split(".")[0] + ".") else f"{prefix}: {text}")
+
+
+def _resolve_robot(table: _Table, base_dir: Path) -> tuple[dict[str, Any], RobotModel]:
+    has_urdf, has_example = table.has("urdf"), table.has("example")
+    table.has("locked_joints")
+    table.has("package_dirs")
+    table.has("gravity")
+    if has_urdf and has_example:
+        raise ConfigError("robot.urdf, robot.example: give one of them, not both")
+    locked = table.strings("locked_joints")
+    dirs = [str(_resolve_path(base_dir, d)) for d in table.strings("package_dirs")]
+    resolved: dict[str, Any] = {}
+    if has_urdf:
+        urdf = _resolve_path(base_dir, table.string("urdf", ""))
+        gravity = table.number("gravity", STANDARD_GRAVITY, low=0.0)
+        source = RobotSource("urdf", str(urdf), tuple(locked), tuple(dirs), gravity)
+        resolved["urdf"] = str(urdf)
+        where = "robot.urdf"
+    elif has_example:
+        name = table.string("example", "")
+        if dirs:
+            raise ConfigError("robot.package_dirs: only used with robot.urdf")
+        gravity = table.number("gravity", STANDARD_GRAVITY, low=0.0)
+        source = RobotSource("example", name, tuple(locked), (), gravity)
+        resolved["example"] = name
+        where = "robot.example"
+    else:
+        if locked or dirs:
+            key = "locked_joints" if locked else "package_dirs"
+            raise ConfigError(f"robot.{key}: the default 2-link arm takes none (give robot.urdf)")
+        gravity = table.number("gravity", PAPER_GRAVITY, low=0.0)
+        source = RobotSource("default", gravity=gravity)
+        where = "robot"
+    table.finish()
+    try:
+        robot = RobotModel.from_source(source)
+    except RobotModelError as exc:
+        text = str(exc)
+        raise ConfigError(
+            f"robot.{text}" if text.startswith("locked_joints") else f"{where}: {text}"
+        ) from None
+    resolved["locked_joints"] = locked
+    if dirs:
+        resolved["package_dirs"] = dirs
+    resolved["gravity"] = gravity
+    return resolved, robot
+
+
+def _is_paper_arm(robot: RobotModel) -> bool:
+    return robot.source.kind == "default"
+
+
+@dataclass(frozen=True)
+class _Simulation:
+    duration: float
+    rate: float
+    substeps: int
+    initial_q: list[float]
+    initial_v: list[float]
+    torque_limit: str | list[float]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "duration": self.duration,
+            "rate": self.rate,
+            "substeps": self.substeps,
+            "initial_q": self.initial_q,
+            "initial_v": self.initial_v,
+            "torque_limit": self.torque_limit,
+        }
+
+
+def _resolve_simulation(table: _Table, robot: RobotModel) -> _Simulation:
+    duration = table.number("duration", DEFAULT_DURATION, low=0.0, low_open=True)
+    rate = table.number("rate", DEFAULT_RATE, low=0.0, low_open=True)
+    if duration < 1.0 / rate:
+        raise ConfigError(
+            f"simulation.duration: must be at least one control period (1 / rate = {1.0 / rate:g} s), "
+            f"got {duration:g}"
+        )
+    substeps = table.integer("substeps", 1, low=1)
+    q0 = table.vector("initial_q", robot.home())
+    v0 = table.vector("initial_v", 0.0)
+    _check_limits("simulation.initial_q", np.array(q0), robot)
+    limit: str | list[float]
+    value = table.raw("torque_limit")
+    if value is None or value == "none":
+        limit = "none"
+    elif value == "urdf":
+        limit = "urdf"
+    elif isinstance(value, str):
+        raise ConfigError(
+            f'simulation.torque_limit: \'{value}\' unknown; accepted: "none", "urdf", '
+            f"a number or {robot.nv} numbers > 0 [N m]"
+        )
+    else:
+        limit = table.vector("torque_limit", None, low=0.0, low_open=True)
+    table.finish()
+    return _Simulation(duration, rate, substeps, q0, v0, limit)
+
+
+def _check_limits(name: str, q: np.ndarray, robot: RobotModel, t: np.ndarray | None = None) -> None:
+    """Refuse positions outside the joint limits; ``q`` is (nv,) or (N, nv) at times ``t``."""
+    lo = robot.lower_position_limit - LIMIT_TOLERANCE
+    hi = robot.upper_position_limit + LIMIT_TOLERANCE
+    rows = np.atleast_2d(q)
+    bad = (rows < lo) | (rows > hi)
+    if not np.any(bad):
+        return
+    k, j = (int(i[0]) for i in np.nonzero(bad))
+    when = f" at t = {t[k]:.4g} s" if t is not None else ""
+    raise ConfigError(
+        f"{name}: joint '{robot.joint_names[j]}' would be at {rows[k, j]:.6g}{when}, outside its "
+        f"limits [{robot.lower_position_limit[j]:.6g}, {robot.upper_position_limit[j]:.6g}]"
+    )
+
+
+def _resolve_plant(table: _Table, robot: RobotModel) -> tuple[dict[str, Any], RobotModel]:
+    scale = table.vector("mass_scale", 1.0, low=0.0, low_open=True)
+    table.finish()
+    plant = robot.perturbed(scale) if any(f != 1.0 for f in scale) else robot.copy()
+    return {"mass_scale": scale}, plant
+
+
+def _resolve_trajectory(
+    table: _Table, robot: RobotModel, sim: _Simulation
+) -> tuple[dict[str, Any], Reference]:
+    default_kind = "paper" if _is_paper_arm(robot) else "sine"
+    kind = table.string("kind", default_kind, tuple(TRAJECTORY_KEYS))
+    nv = robot.nv
+    params: dict[str, Any] = {}
+    if kind == "paper" and nv != 2:
+        raise ConfigError(
+            f"trajectory.kind: 'paper' is defined for 2 joints, the robot has {nv}; use 'sine'"
+        )
+    if kind == "sine":
+        params["amplitude"] = table.vector("amplitude", DEFAULT_SINE_AMPLITUDE)
+        params["frequency"] = table.vector("frequency", DEFAULT_SINE_FREQUENCY, low=0.0)
+        params["phase"] = table.vector("phase", 0.0)
+        params["offset"] = table.vector("offset", robot.home())
+    elif kind == "quintic":
+        params["q0"] = table.vector("q0", sim.initial_q)
+        params["q1"] = table.vector("q1", np.array(params["q0"]) + DEFAULT_SINE_AMPLITUDE)
+        params["t0"] = table.number("t0", 0.0, low=0.0)
+        params["t1"] = table.number("t1", max(params["t0"], 0.0) + 0.5 * sim.duration)
+        if params["t1"] <= params["t0"]:
+            raise ConfigError(
+                f"trajectory.t1: must be > trajectory.t0 = {params['t0']:g}, got {params['t1']:g}"
+            )
+    elif kind == "waypoints":
+        params.update(_waypoints(table, nv))
+    table.finish()
+    try:
+        reference = make_reference(kind, nv, **params)
+    except ParameterError as exc:
+        raise _wrap("trajectory", exc) from None
+    t = np.arange(int(round(sim.duration * sim.rate)) + 1) / sim.rate
+    q_d = np.array([reference.sample(float(tk))[0] for tk in t])
+    _check_limits("trajectory", q_d, robot, t)
+    return {"kind": kind, **params}, reference
+
+
+def _waypoints(table: _Table, nv: int) -> dict[str, Any]:
+    times = table.raw("times")
+    positions = table.raw("positions")
+    if times is None:
+        raise ConfigError("trajectory.times: required for kind 'waypoints' (a list of times [s])")
+    if positions is None:
+        raise ConfigError(
+            "trajectory.positions: required for kind 'waypoints' (one row of joint positions per time)"
+        )
+    if not isinstance(times, list) or len(times) < 2:
+        raise ConfigError(
+            f"trajectory.times: expected a list of at least 2 numbers [s], got {_describe(times)}"
+        )
+    t = [_number(f"trajectory.times[{i}]", x, low=0.0) for i, x in enumerate(times)]
+    if any(b <= a for a, b in zip(t, t[1:], strict=False)):
+        raise ConfigError(f"trajectory.times: must be strictly increasing, got {t}")
+    if not isinstance(positions, list) or len(positions) != len(t):
+        raise ConfigError(
+            f"trajectory.positions: expected {len(t)} rows (one per time), got {_describe(positions)}"
+        )
+    rows = [_vector(f"trajectory.positions[{i}]", row, nv) for i, row in enumerate(positions)]
+    bc_type = table.string("bc_type", "clamped", WAYPOINT_BOUNDARY_CONDITIONS)
+    return {"times": t, "positions": rows, "bc_type": bc_type}
+
+
+def _resolve_disturbance(table: _Table, robot: RobotModel) -> tuple[dict[str, Any], Disturbance]:
+    default_kind = "paper" if _is_paper_arm(robot) else "none"
+    kind = table.string("kind", default_kind, tuple(DISTURBANCE_KEYS))
+    params: dict[str, Any] = {}
+    for key in DISTURBANCE_KEYS[kind]:
+        value = table.optional_vector(key, low=0.0 if key == "frequency" else None)
+        if value is not None:
+            params[key] = value
+    table.finish()
+    try:
+        disturbance = make_disturbance(kind, robot.nv, **params)
+    except ParameterError as exc:
+        raise _wrap("disturbance", exc) from None
+    # The disturbance's own record fills in the defaults it applied.
+    return dict(disturbance.describe()), disturbance
+
+
+#: Controller keys holding one number or one per joint, per kind.
+_PER_JOINT_KEYS = {
+    "bf-sta": ("beta", "alpha", "e_min", "gamma", "de_min", "w0"),
+    "fixed-sta": ("beta", "alpha", "e_min", "gamma", "de_min", "w0", "k1", "k2"),
+    "ct-pd": ("kp", "kd"),
+}
+#: Keys of a gain schedule table (``[controller.k1]``, ``[controller.k2]`` of "bf-sta").
+_SCHEDULE_KEYS = ("rho", "zeta", "b", "eps")
+
+
+def _per_joint_value(name: str, value: object, nv: int) -> float | list[float]:
+    """A number or ``nv`` numbers, kept as given (a number applies to every joint)."""
+    if isinstance(value, list):
+        return _vector(name, value, nv)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{name}: expected a number or {nv} numbers, got {_describe(value)}")
+    return _number(name, value)
+
+
+def _flat_controller(params: Any) -> dict[str, Any]:
+    """The ``[controller]`` keys of a parameter record (``to_dict`` flattened to overrides)."""
+    data = params.to_dict()
+    flat: dict[str, Any] = {}
+    if "surface" in data:
+        surface = dict(data.pop("surface"))
+        flat["surface"] = surface.pop("surface")
+        flat.update(surface)
+    gains = data.pop("gains", None)
+    flat.update(data)
+    if isinstance(gains, Mapping):
+        flat.update(gains)
+    return flat
+
+
+def _resolve_controller(
+    table: _Table, robot: RobotModel, dt: float
+) -> tuple[dict[str, Any], Controller]:
+    kind = table.string("kind", "bf-sta", CONTROLLER_KINDS)
+    preset = table.string("preset", "paper", PRESETS)
+    nv = robot.nv
+    options: dict[str, Any] = {}
+    if kind != "ct-pd":
+        options["discretization"] = table.string(
+            "discretization", DEFAULT_DISCRETIZATION, DISCRETIZATIONS
+        )
+    base = preset_params(kind, preset, nv)
+    overrides: dict[str, Any] = {}
+    for key in OVERRIDES[kind]:
+        if key == "discretization" or not table.has(key):
+            continue
+        value = table.data[key]
+        name = table.key(key)
+        if key in _PER_JOINT_KEYS[kind]:
+            overrides[key] = _per_joint_value(name, value, nv)
+        elif key in ("k1", "k2"):  # bf-sta: a gain schedule table merged onto the preset's
+            sub = _Table(name, value, nv)
+            entries = {
+                k: _per_joint_value(sub.key(k), sub.raw(k), nv)
+                for k in _SCHEDULE_KEYS
+                if sub.has(k)
+            }
+            sub.finish()
+            try:
+                assert isinstance(base, BfStaParams)
+                GainSchedule.from_dict({**getattr(base.gains, key).to_dict(), **entries}, key)
+            except ParameterError as exc:
+                raise ConfigError(f"{name}.{exc}") from None
+            overrides[key] = entries
+        elif key in ("surface", "mode"):
+            overrides[key] = table.string(key, "")
+        elif key == "delay_compensation":
+            if not isinstance(value, bool):
+                raise ConfigError(f"{name}: expected true or false, got {_describe(value)}")
+            overrides[key] = value
+        else:  # t1, delta: one number
+            overrides[key] = _number(name, value)
+    table.finish()
+    try:
+        params = controller_params(kind, nv, preset=preset, **options, **overrides)
+        controller = build_controller(robot, dt, params)
+    except ParameterError as exc:
+        raise _wrap("controller", exc) from None
+    flat = _flat_controller(params)
+    head = {"kind": kind, "discretization": flat.pop("discretization", None), "preset": preset}
+    return {**{k: v for k, v in head.items() if v is not None}, **flat}, controller
+
+
+def resolve(
+    data: Mapping[str, Any], base_dir: str | Path | None = None
+) -> tuple[dict[str, dict[str, Any]], _Built]:
+    """Validate a parsed configuration and build every part of the run.
+
+    Args:
+        data: The parsed TOML (tables of plain values).
+        base_dir: Folder that relative paths resolve from; default the
+            current folder.
+
+    Returns:
+        The fully resolved configuration and the built parts.
+
+    Raises:
+        ConfigError: The first invalid key, named.
+    """
+    base = Path.cwd() if base_dir is None else Path(base_dir)
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"configuration: expected tables, got {_describe(data)}")
+    unknown = [k for k in data if k not in SECTIONS]
+    if unknown:
+        raise ConfigError(f"{unknown[0]}: unknown table; valid tables: {', '.join(SECTIONS)}")
+    robot_cfg, robot = _resolve_robot(_Table("robot", data.get("robot", {})), base)
+    nv = robot.nv
+    sim = _resolve_simulation(_Table("simulation", data.get("simulation", {}), nv), robot)
+    plant_cfg, plant = _resolve_plant(_Table("plant", data.get("plant", {}), nv), robot)
+    traj_cfg, reference = _resolve_trajectory(
+        _Table("trajectory", data.get("trajectory", {}), nv), robot, sim
+    )
+    dist_cfg, disturbance = _resolve_disturbance(
+        _Table("disturbance", data.get("disturbance", {}), nv), robot
+    )
+    ctrl_cfg, controller = _resolve_controller(
+        _Table("controller", data.get("controller", {}), nv), robot, 1.0 / sim.rate
+    )
+    config = {
+        "robot": robot_cfg,
+        "plant": plant_cfg,
+        "trajectory": traj_cfg,
+        "controller": ctrl_cfg,
+        "disturbance": dist_cfg,
+        "simulation": sim.to_dict(),
+    }
+    return config, _Built(robot, plant, reference, controller, disturbance, sim)
+
+
+@dataclass
+class _Built:
+    robot: RobotModel
+    plant: RobotModel
+    reference: Reference
+    controller: Controller
+    disturbance: Disturbance
+    simulation: _Simulation
+
+
+class Experiment:
+    """One run, fully described by a configuration, and everything built from it.
+
+    Build it with :meth:`from_toml` or :meth:`from_dict`; :meth:`run` simulates
+    it, :func:`run_experiment` also writes the outputs.
+
+    Attributes:
+        config: The fully resolved configuration (plain data, TOML-ready).
+        robot: The controller's model (M0, C0, G0).
+        plant: The simulated robot (``robot`` with ``plant.mass_scale`` applied).
+        reference: The trajectory.
+        controller: The controller, built for ``robot`` at the control rate.
+        disturbance: The external torque.
+        path: The configuration file, when loaded from one.
+    """
+
+    def __init__(self, config: dict[str, dict[str, Any]], built: _Built, path: Path | None) -> None:
+        self.config = config
+        self.robot = built.robot
+        self.plant = built.plant
+        self.reference = built.reference
+        self.controller = built.controller
+        self.disturbance = built.disturbance
+        self._sim = built.simulation
+        self.path = path
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Experiment:
+        """Load and validate a configuration file; relative paths resolve from its folder.
+
+        Raises:
+            ConfigError: Missing file, invalid TOML or an invalid key (named).
+        """
+        path = Path(path).resolve()
+        config, built = resolve(read_toml(path), path.parent)
+        return cls(config, built, path)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], base_dir: str | Path | None = None) -> Experiment:
+        """Validate a configuration given as tables of plain values (as TOML parses).
+
+        Args:
+            data: E.g. ``{"robot": {"example": "ur5"}, "trajectory": {"kind": "sine"}}``.
+            base_dir: Folder that relative paths resolve from; default the
+                current folder.
+
+        Raises:
+            ConfigError: An invalid key (named).
+        """
+        config, built = resolve(data, base_dir)
+        return cls(config, built, None)
+
+    @property
+    def duration(self) -> float:
+        """Simulated time [s]."""
+        return self._sim.duration
+
+    @property
+    def rate(self) -> float:
+        """Control rate [Hz]."""
+        return self._sim.rate
+
+    def with_changes(self, changes: Mapping[str, Mapping[str, Any]]) -> Experiment:
+        """A new experiment: this resolved configuration with some tables replaced.
+
+        Args:
+            changes: Table name to its new content (the whole table), e.g.
+                ``{"controller": {"kind": "ct-pd"}}``.
+        """
+        data = {**self.config, **{k: dict(v) for k, v in changes.items()}}
+        config, built = resolve(data, self.path.parent if self.path else None)
+        return Experiment(config, built, self.path)
+
+    def run(self, progress: bool | None = None) -> Result:
+        """Simulate the run; the result's ``meta["config"]`` holds :attr:`config`.
+
+        Args:
+            progress: As :func:`~stsmc_pin.simulate.simulate`.
+        """
+        sim = self._sim
+        result = simulate(
+            self.controller,
+            self.reference,
+            duration=sim.duration,
+            plant=self.plant,
+            disturbance=self.disturbance,
+            substeps=sim.substeps,
+            q0=sim.initial_q,
+            v0=sim.initial_v,
+            torque_limit=None if sim.torque_limit == "none" else sim.torque_limit,
+            progress=progress,
+        )
+        result.meta["config"] = self.config
+        return result
+
+    def to_toml(self) -> str:
+        """The resolved configuration as TOML text, loadable with :meth:`from_toml`."""
+        origin = f"Resolved from {self.path}" if self.path else "Resolved configuration"
+        return to_toml(
+            self.config, header=f"stsmc-pin experiment. {origin}; every default filled in."
+        )
+
+
+@dataclass
+class RunOutputs:
+    """What :func:`run_experiment` produced.
+
+    Attributes:
+        result: The simulated run.
+        metrics: Its metrics (:func:`~stsmc_pin.metrics.compute_metrics`).
+        files: Output name (``"run"``, ``"metrics"``, ``"config"``,
+            ``"replay"``, one per figure) to the file written.
+    """
+
+    result: Result
+    metrics: dict[str, Any]
+    files: dict[str, Path]
+
+
+def run_experiment(
+    experiment: Experiment,
+    out_dir: str | Path,
+    *,
+    figures: bool = True,
+    replay: bool = True,
+    progress: bool | None = None,
+) -> RunOutputs:
+    """Simulate an experiment and write its outputs into ``out_dir``.
+
+    Writes ``run.npz`` (:class:`~stsmc_pin.result.Result`), ``metrics.json``,
+    ``config.toml`` (the resolved configuration: ``stsmc-pin run
+    out_dir/config.toml`` repeats the run), the paper's six figures (PNG) and
+    ``replay.html`` (a self-contained 3-D replay), each atomically. The
+    outputs are written even when the run diverged, so it can be inspected.
+
+    Args:
+        experiment: The run.
+        out_dir: Output folder, created if needed.
+        figures: Write the figures.
+        replay: Write the replay page.
+        progress: As :func:`~stsmc_pin.simulate.simulate`.
+    """
+    # Imported here: matplotlib and meshcat cost time that loading a config need not pay.
+    from stsmc_pin.figures import write_figures
+    from stsmc_pin.replay import export_html
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    result = experiment.run(progress=progress)
+    files: dict[str, Path] = {}
+    files["config"] = write_text_atomic(out / "config.toml", experiment.to_toml())
+    files["run"] = result.save(out / "run.npz")
+    metrics = compute_metrics(result)
+    files["metrics"] = write_metrics(metrics, out / "metrics.json")
+    if figures:
+        for path in write_figures(result, out):
+            files[path.stem] = path
+    if replay:
+        files["replay"] = export_html(result, out / "replay.html")
+    return RunOutputs(result, metrics, files)
