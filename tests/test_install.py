@@ -1,8 +1,9 @@
 """A non-editable install works: the wheel ships the package and its default URDF.
 
-The wheel is built with this interpreter's hatchling when it has one (no
-build isolation, no index: offline), else in pip's isolated build env; it is installed with ``--no-deps`` into a fresh venv that sees
-the system's dependencies (pin, numpy, ...), and used from an unrelated folder.
+The wheel is built with this interpreter's hatchling when it has one (no build
+isolation, no index: offline), else in pip's isolated build environment. It is
+installed with ``--no-deps`` into a fresh venv that sees the system's
+dependencies (pin, numpy, ...), and used from an unrelated folder.
 """
 
 from __future__ import annotations
