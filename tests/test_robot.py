@@ -369,6 +369,13 @@ BAD_URDFS: dict[str, tuple[str, str]] = {
         _robot(_link("l1").replace('value="1"', 'value="heavy"'), _joint("j1", "base", "l1")),
         "mass is 'heavy'",
     ),
+    "no_inertia": (
+        _robot(
+            _link("l1").replace('<inertia ixx="0.1"', '<nertia ixx="0.1"'),
+            _joint("j1", "base", "l1"),
+        ),
+        "<inertial> has no inertia ixx",
+    ),
     "negative_mass": (
         _robot(_link("l1").replace('value="1"', 'value="-2"'), _joint("j1", "base", "l1")),
         "mass -2.0",

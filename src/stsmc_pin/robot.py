@@ -205,9 +205,12 @@ def _check_inertial(path: Path, link: ET.Element) -> None:
         values[key] = inertia.get(key) if inertia is not None else None
     numbers: dict[str, float] = {}
     for key, text in values.items():
+        if text is None:
+            element = "mass value" if key == "mass" else f"inertia {key}"
+            raise RobotModelError(f"URDF {path}: link '{name}' <inertial> has no {element}")
         try:
-            numbers[key] = float(text)  # type: ignore[arg-type]
-        except (TypeError, ValueError):
+            numbers[key] = float(text)
+        except ValueError:
             raise RobotModelError(
                 f"URDF {path}: link '{name}' inertial {key} is {text!r}, expected a number"
             ) from None
