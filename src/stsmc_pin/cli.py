@@ -101,7 +101,10 @@ def run_paper_case(
     The default arm, ``q_d = [sin(pi t), cos(pi t)]``, the paper's disturbance,
     ``q(0) = [0, 0]``, ``v(0) = 0``, the ``"paper"`` preset, and a plant
     integrated by RK4 with a step of at most 0.1 ms whatever the control rate
-    (so rates are compared on the same plant).
+    (so rates are compared on the same plant). The divergence bound is the
+    arm's URDF velocity limit (50 rad/s, about 16 times the reference's peak
+    speed): beyond it the run means nothing for the arm and is reported as
+    diverged.
 
     Args:
         kind: Controller kind for :func:`stsmc_pin.control.make_controller`.
@@ -130,6 +133,7 @@ def run_paper_case(
         substeps=_demo_substeps(dt),
         q0=[0.0, 0.0],
         v0=[0.0, 0.0],
+        v_max=float(robot.velocity_limit.max()),
         progress=progress,
     )
 

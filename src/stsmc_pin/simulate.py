@@ -78,6 +78,12 @@ def _plain(x: np.ndarray) -> list[float | None]:
     return [float(e) if math.isfinite(e) else None for e in np.asarray(x, dtype=float)]
 
 
+def _controller_params(controller: Controller) -> dict[str, Any] | None:
+    """The controller's parameter record, if it has one (``params.to_dict()``)."""
+    to_dict = getattr(getattr(controller, "params", None), "to_dict", None)
+    return to_dict() if callable(to_dict) else None
+
+
 class _Progress:
     """A one-line text progress bar on a stream, shown only when enabled."""
 
@@ -309,6 +315,7 @@ def simulate(
         "controller": str(getattr(controller, "kind", type(controller).__name__)),
         "discretization": getattr(controller, "discretization", None),
         "preset": getattr(controller, "preset", None),
+        "controller_params": _controller_params(controller),
         "rate_hz": 1.0 / dt,
         "dt": dt,
         "substeps": int(substeps),
