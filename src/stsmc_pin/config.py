@@ -24,7 +24,8 @@ Defaults:
 - Any other robot: a ``"sine"`` of 0.3 rad at 0.5 Hz about the robot's home
   configuration (the middle of each joint's range, inside the limits), no
   disturbance, starting at rest at home, 5 s.
-- 1 kHz control rate; the controller ``"bf-sta"`` with the ``"paper"`` preset
+- 1 kHz control rate, the plant integrated by RK4 with steps of at most
+  0.1 ms (``substeps = 10`` at 1 kHz); the controller ``"bf-sta"`` with the ``"paper"`` preset
   and the controller package's default discretization.
 
 Joint limits are enforced, not warned about: a trajectory whose ``q_d``
@@ -40,6 +41,7 @@ loads back to the same run.
 from __future__ import annotations
 
 import math
+import re
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -96,6 +98,9 @@ DEFAULT_SINE_FREQUENCY = 0.5
 #: Default duration [s] and control rate [Hz].
 DEFAULT_DURATION = 5.0
 DEFAULT_RATE = 1000.0
+#: Largest plant integration step the default ``substeps`` gives [s] (RK4 sub-steps
+#: of the control period; 10 at 1 kHz), whatever the rate, so rates compare on one plant.
+DEFAULT_PLANT_STEP = 1e-4
 #: Slack allowed on joint limits when checking a trajectory [rad or m].
 LIMIT_TOLERANCE = 1e-9
 
@@ -367,10 +372,17 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not UTF-8 text ({exc})") from None
 
 
-def _wrap(prefix: str, exc: Exception) -> ConfigError:
-    """A ConfigError for ``exc`` raised while building ``prefix`` (``table`` or ``table.key``)."""
+def _wrap(table: str, exc: Exception) -> ConfigError:
+    """A ConfigError for ``exc`` raised while building ``table``.
+
+    Messages of the package start with the parameter's name (``"alpha: ..."``),
+    which becomes the key (``"controller.alpha: ..."``).
+    """
     text = str(exc)
-    return ConfigError(text if text.startswith(prefix.split(".")[0] + ".") else f"{prefix}: {text}")
+    match = re.match(r"([A-Za-z_]\w*): ", text)
+    if match:
+        return ConfigError(f"{table}.{text}")
+    return ConfigError(f"{table}: {text}")
 
 
 def _resolve_robot(table: _Table, base_dir: Path) -> tuple[dict[str, Any], RobotModel]:
@@ -451,7 +463,9 @@ def _resolve_simulation(table: _Table, robot: RobotModel) -> _Simulation:
             f"simulation.duration: must be at least one control period (1 / rate = {1.0 / rate:g} s), "
             f"got {duration:g}"
         )
-    substeps = table.integer("substeps", 1, low=1)
+    substeps = table.integer(
+        "substeps", max(1, math.ceil(1.0 / (rate * DEFAULT_PLANT_STEP) - 1e-9)), low=1
+    )
     q0 = table.vector("initial_q", robot.home())
     v0 = table.vector("initial_v", 0.0)
     _check_limits("simulation.initial_q", np.array(q0), robot)
@@ -528,7 +542,7 @@ def _resolve_trajectory(
     except ParameterError as exc:
         raise _wrap("trajectory", exc) from None
     t = np.arange(int(round(sim.duration * sim.rate)) + 1) / sim.rate
-    q_d = np.array([reference.sample(float(tk))[0] for tk in t])
+    q_d = np.array([reference.sample(float(tk))[0].copy() for tk in t])
     _check_limits("trajectory", q_d, robot, t)
     return {"kind": kind, **params}, reference
 
