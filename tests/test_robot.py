@@ -441,6 +441,38 @@ def test_mimic_pair_locked_together_loads(tmp_path: Path) -> None:
         RobotModel.from_urdf(path, locked_joints=["j3"])
 
 
+def test_locked_mimic_joint_follows_its_leader(tmp_path: Path) -> None:
+    """A locked mimic joint sits at multiplier * q_leader + offset, not at 0."""
+    path = tmp_path / "offset.urdf"
+    mimic = _LIMIT + '<mimic joint="j2" multiplier="-1" offset="0.3"/>'
+    path.write_text(
+        _robot(
+            _link("l1"),
+            _link("f1"),
+            _link(
+                "f2",
+                '<visual><origin xyz="0 0 0.5"/><geometry><sphere radius="0.1"/></geometry></visual>',
+            ),
+            _joint("j1", "base", "l1"),
+            _joint("j2", "l1", "f1"),
+            _joint("j3", "l1", "f2", extra=mimic),
+        ),
+        encoding="utf-8",
+    )
+    robot = RobotModel.from_urdf(path, locked_joints=["j2", "j3"])
+    full = pin.buildModelFromUrdf(str(path))
+    data = full.createData()
+    q = np.array([0.4])
+    for q3, same in ((0.3, True), (0.0, False)):
+        M_full = pin.crba(full, data, np.array([0.4, 0.0, q3]))[:1, :1]
+        assert np.allclose(robot.mass_matrix(q), M_full, rtol=0, atol=1e-12) == same
+    # The visual model is locked at the same configuration.
+    full_geom = pin.buildGeomFromUrdf(full, str(path), pin.GeometryType.VISUAL)
+    expected = _placements(full, full_geom, np.array([0.4, 0.0, 0.3]))
+    for key, T in _placements(robot.model, robot.visual_model(), q).items():
+        np.testing.assert_allclose(T, expected[key], atol=1e-12, err_msg=key)
+
+
 # --------------------------------------------------------------------- meshes
 _OBJ = "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
 

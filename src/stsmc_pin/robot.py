@@ -87,6 +87,8 @@ class _UrdfInfo:
     path: Path
     package_dirs: list[str]
     mimic: dict[str, str] = field(default_factory=dict)
+    #: Mimic joint -> (multiplier, offset): q = multiplier q_leader + offset.
+    mimic_affine: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
 def _default_package_dirs(path: Path) -> list[str]:
@@ -143,6 +145,7 @@ def _read_urdf(path: Path, package_dirs: Sequence[str] | None) -> _UrdfInfo:
     if not links:
         raise RobotModelError(f"URDF {path}: no <link> element")
     mimic: dict[str, str] = {}
+    mimic_affine: dict[str, tuple[float, float]] = {}
     children = set()
     for joint in root.findall("joint"):
         name = joint.get("name", "?")
@@ -174,6 +177,15 @@ def _read_urdf(path: Path, package_dirs: Sequence[str] | None) -> _UrdfInfo:
         m = joint.find("mimic")
         if m is not None:
             mimic[name] = m.get("joint", "?")
+            try:
+                mimic_affine[name] = (
+                    float(m.get("multiplier", "1")),
+                    float(m.get("offset", "0")),
+                )
+            except ValueError:
+                raise RobotModelError(
+                    f"URDF {path}: mimic joint '{name}' has a non-numeric multiplier or offset"
+                ) from None
     for link_element in root.findall("link"):
         _check_inertial(path, link_element)
     roots = links - children
@@ -188,7 +200,7 @@ def _read_urdf(path: Path, package_dirs: Sequence[str] | None) -> _UrdfInfo:
                 f"URDF {path}: mesh '{filename}' not found (searched the URDF folder and "
                 f"package_dirs {dirs})"
             )
-    return _UrdfInfo(xml=xml, path=path, package_dirs=dirs, mimic=mimic)
+    return _UrdfInfo(xml=xml, path=path, package_dirs=dirs, mimic=mimic, mimic_affine=mimic_affine)
 
 
 def _check_inertial(path: Path, link: ET.Element) -> None:
@@ -387,7 +399,7 @@ class RobotModel:
             raise ParameterError(f"gravity: expected a finite number [m/s^2], got {source.gravity}")
         model = full
         if source.locked_joints:
-            model = pin.buildReducedModel(full, *_lock_arguments(full, source.locked_joints))
+            model = pin.buildReducedModel(full, *_lock_arguments(full, source.locked_joints, info))
         if model.nv == 0:
             raise RobotModelError(f"URDF {info.path}: the model has no moving joint")
         model.gravity.linear = np.array([0.0, 0.0, -source.gravity])
@@ -527,7 +539,8 @@ class RobotModel:
     # ------------------------------------------------------------- geometry
     def visual_model(self) -> pin.GeometryModel:
         """The visual geometry from the URDF, placed on this (reduced) model."""
-        xml = _read_urdf(self.urdf_path, self.package_dirs).xml
+        info = _read_urdf(self.urdf_path, self.package_dirs)
+        xml = info.xml
         try:
             full = pin.buildModelFromXML(xml)
             geom = pin.buildGeomFromUrdfString(
@@ -539,18 +552,31 @@ class RobotModel:
             ) from None
         if self.source.locked_joints:
             _, geom = pin.buildReducedModel(
-                full, geom, *_lock_arguments(full, self.source.locked_joints)
+                full, geom, *_lock_arguments(full, self.source.locked_joints, info)
             )
         return geom
 
 
-def _lock_arguments(full: pin.Model, locked_joints: Sequence[str]) -> tuple[list[int], np.ndarray]:
+def _lock_arguments(
+    full: pin.Model, locked_joints: Sequence[str], info: _UrdfInfo
+) -> tuple[list[int], np.ndarray]:
     """Joint ids and the full-model configuration at which ``locked_joints`` are frozen.
 
-    Each locked joint stays at its neutral position (0) clipped into its limits.
+    Each locked joint stays at its neutral position (0) clipped into its limits;
+    a locked mimic joint follows its (locked) leader: ``multiplier q + offset``,
+    clipped into its own limits.
     """
     ids = [int(full.getJointId(j)) for j in locked_joints]
     q_lock = np.clip(pin.neutral(full), full.lowerPositionLimit, full.upperPositionLimit)
+    for name, (multiplier, offset) in info.mimic_affine.items():
+        if name in locked_joints:
+            i = full.idx_qs[full.getJointId(name)]
+            leader = full.idx_qs[full.getJointId(info.mimic[name])]
+            q_lock[i] = np.clip(
+                multiplier * q_lock[leader] + offset,
+                full.lowerPositionLimit[i],
+                full.upperPositionLimit[i],
+            )
     return ids, q_lock
 
 
