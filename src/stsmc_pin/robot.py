@@ -7,8 +7,14 @@ dynamics from ABA.
 
 Scope: fixed-base arms whose moving joints are revolute (with limits) or
 prismatic. Floating bases, continuous joints (``nq != nv``), planar or
-floating joints and unlocked mimic joints are refused with a
-:class:`~stsmc_pin.errors.RobotModelError`, never silently modelled wrong.
+floating joints, mimic joints not locked together with their leader, unreadable
+or negative inertials and moving bodies without mass (singular ``M``) are
+refused with a :class:`~stsmc_pin.errors.RobotModelError`, never silently
+modelled wrong. URDFs with a DOCTYPE (entities) are refused too.
+
+Locking joints (``pin.buildReducedModel``) merges each locked or fixed child
+into the body of the moving joint that carries it: joint ``i`` of the model
+carries one rigid body, the unit :meth:`RobotModel.perturbed` scales.
 """
 
 from __future__ import annotations
@@ -290,9 +296,11 @@ class RobotModel:
         Args:
             path: URDF file.
             package_dirs: Folders searched for ``package://`` and relative
-                meshes; default: the URDF's folder and all its parents.
+                meshes; default: the URDF's folder and all its parents. The
+                URDF's folder is always searched first.
             locked_joints: Joints to lock at their neutral position (clipped
-                into their limits), e.g. a gripper's fingers.
+                into their limits), e.g. a gripper's fingers; a locked mimic
+                joint follows its locked leader (``multiplier q + offset``).
             gravity: Magnitude of gravity along the URDF's ``-z`` [m/s^2].
 
         Raises:
@@ -500,8 +508,9 @@ class RobotModel:
 
         Args:
             mass_scale: One factor for every body, one per moving joint (the
-                body it carries), or a mapping from joint name to factor
-                (others keep 1). Factors must be positive and finite.
+                body it carries, with the fixed and locked links merged into
+                it), or a mapping from joint name to factor (others keep 1).
+                Factors must be positive and finite.
 
         Raises:
             ParameterError: Wrong size, unknown joint name, or a factor <= 0.
