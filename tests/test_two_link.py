@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import RobotModel, default_urdf_path
 from stsmc_pin.two_link import (
     PAPER_GRAVITY,
@@ -141,8 +142,16 @@ def test_generator_has_visual_geometry(two_link: RobotModel) -> None:
 
 
 @pytest.mark.parametrize(
-    ("name", "value"), [("m1", 0.0), ("m2", -1.0), ("r1", float("nan")), ("r2", float("inf"))]
+    ("name", "value"),
+    [
+        ("m1", 0.0),
+        ("m2", -1.0),
+        ("r1", float("nan")),
+        ("r2", float("inf")),
+        ("effort_limit", 0.0),
+        ("velocity_limit", -5.0),
+    ],
 )
 def test_generator_rejects_bad_parameters(name: str, value: float) -> None:
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ParameterError, match=name):
         two_link_urdf(**{name: value})

@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import yourdfpy
 
+from stsmc_pin.errors import ParameterError
+
 #: Paper values: masses [kg], link lengths [m] and gravity [m/s^2].
 PAPER_M1 = 10.0
 PAPER_M2 = 1.0
@@ -92,11 +94,14 @@ def two_link_urdf(
         The URDF object (write it with :func:`write_two_link_urdf`).
 
     Raises:
-        ValueError: If a mass or length is not a positive finite number.
+        ParameterError: If a mass, length or limit is not a positive finite
+            number (a ``ValueError``).
     """
-    for name, value in (("m1", m1), ("m2", m2), ("r1", r1), ("r2", r2)):
+    params = {"m1": m1, "m2": m2, "r1": r1, "r2": r2}
+    params |= {"effort_limit": effort_limit, "velocity_limit": velocity_limit}
+    for name, value in params.items():
         if not (np.isfinite(value) and value > 0.0):
-            raise ValueError(
+            raise ParameterError(
                 f"two_link_urdf: {name} must be a positive finite number, got {value!r}"
             )
     colors = {
