@@ -22,18 +22,12 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from stsmc_pin import __version__
-from stsmc_pin.disturbance import PaperDisturbance
+from stsmc_pin.config import Experiment, run_experiment
 from stsmc_pin.errors import StsmcError
-from stsmc_pin.figures import write_figures
-from stsmc_pin.metrics import comparison_table, compute_metrics, write_metrics
-from stsmc_pin.reference import PaperReference
+from stsmc_pin.metrics import comparison_table, compute_metrics
 from stsmc_pin.result import Result, write_text_atomic
-from stsmc_pin.robot import RobotModel
-from stsmc_pin.simulate import simulate
 
 PROG = "stsmc-pin"
-#: Plant integration step the demo uses at every control rate [s].
-DEMO_PLANT_STEP = 1e-4
 #: Default demo output folder.
 DEMO_OUT = "stsmc-demo"
 DISCRETIZATION_CHOICES = ("implicit", "implicit-dc", "explicit")
@@ -83,9 +77,51 @@ def _add_demo(subparsers: Any, common: argparse.ArgumentParser) -> None:
     p.set_defaults(func=cmd_demo)
 
 
-def _demo_substeps(dt: float) -> int:
-    """RK4 sub-steps so that the plant step is at most :data:`DEMO_PLANT_STEP`."""
-    return max(1, math.ceil(dt / DEMO_PLANT_STEP - 1e-9))
+#: Divergence bound of the demo: the 2-link arm's URDF velocity limit [rad/s],
+#: about 16 times the reference's peak speed; beyond it a run means nothing
+#: for the arm and is reported as diverged.
+DEMO_V_MAX = 50.0
+
+
+def paper_case_config(
+    kind: str = "bf-sta",
+    rate: float = 1000.0,
+    discretization: str | None = None,
+    duration: float = 5.0,
+    mass_scale: float = 1.0,
+) -> dict[str, dict[str, Any]]:
+    """The configuration tables of the paper's 2-link case (spec section 6).
+
+    The default arm, ``q_d = [sin(pi t), cos(pi t)]``, the paper's disturbance,
+    ``q(0) = [0, 0]``, ``v(0) = 0``, the ``"paper"`` preset, the plant
+    integrated by RK4 with steps of at most 0.1 ms whatever the control rate
+    (the configuration's default, so rates are compared on the same plant)
+    and :data:`DEMO_V_MAX` as divergence bound.
+
+    Args:
+        kind: Controller kind (``"bf-sta"``, ``"fixed-sta"``, ``"ct-pd"``).
+        rate: Control rate [Hz].
+        discretization: STA discretization; None: the controller's default
+            (leave None for ``"ct-pd"``).
+        duration: Simulated time [s].
+        mass_scale: Plant masses relative to the controller's model.
+    """
+    controller: dict[str, Any] = {"kind": kind, "preset": "paper"}
+    if discretization is not None:
+        controller["discretization"] = discretization
+    return {
+        "plant": {"mass_scale": mass_scale},
+        "trajectory": {"kind": "paper"},
+        "controller": controller,
+        "disturbance": {"kind": "paper"},
+        "simulation": {
+            "duration": duration,
+            "rate": rate,
+            "initial_q": [0.0, 0.0],
+            "initial_v": [0.0, 0.0],
+            "v_max": DEMO_V_MAX,
+        },
+    }
 
 
 def run_paper_case(
@@ -96,46 +132,13 @@ def run_paper_case(
     mass_scale: float = 1.0,
     progress: bool | None = None,
 ) -> Result:
-    """The paper's 2-link case (spec section 6) with one controller.
+    """Simulate the paper's case with one controller; arguments as :func:`paper_case_config`.
 
-    The default arm, ``q_d = [sin(pi t), cos(pi t)]``, the paper's disturbance,
-    ``q(0) = [0, 0]``, ``v(0) = 0``, the ``"paper"`` preset, and a plant
-    integrated by RK4 with a step of at most 0.1 ms whatever the control rate
-    (so rates are compared on the same plant). The divergence bound is the
-    arm's URDF velocity limit (50 rad/s, about 16 times the reference's peak
-    speed): beyond it the run means nothing for the arm and is reported as
-    diverged.
-
-    Args:
-        kind: Controller kind for :func:`stsmc_pin.control.make_controller`.
-        rate: Control rate [Hz].
-        discretization: STA discretization (None: the controller's default;
-            ignored by controllers without an STA).
-        duration: Simulated time [s].
-        mass_scale: Plant masses relative to the controller's model.
-        progress: As :func:`~stsmc_pin.simulate.simulate`.
+    Raises:
+        ConfigError: An invalid argument (named by its configuration key).
     """
-    from stsmc_pin.control import make_controller
-
-    robot = RobotModel.default()
-    dt = 1.0 / rate
-    options: dict[str, Any] = {"preset": "paper"}
-    if discretization is not None:
-        options["discretization"] = discretization
-    controller = make_controller(kind, robot, dt, **options)
-    plant = robot.copy() if mass_scale == 1.0 else robot.perturbed(mass_scale)
-    return simulate(
-        controller,
-        PaperReference(),
-        duration=duration,
-        plant=plant,
-        disturbance=PaperDisturbance(robot.nv),
-        substeps=_demo_substeps(dt),
-        q0=[0.0, 0.0],
-        v0=[0.0, 0.0],
-        v_max=float(robot.velocity_limit.max()),
-        progress=progress,
-    )
+    config = paper_case_config(kind, rate, discretization, duration, mass_scale)
+    return Experiment.from_dict(config).run(progress=progress)
 
 
 #: The comparison of ``stsmc-pin demo``: (label, kind, discretization, rate [Hz]).
@@ -149,93 +152,39 @@ DEMO_VARIANTS: tuple[tuple[str, str, str | None, float], ...] = (
 )
 
 
-def _toml_value(value: object) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int | float):
-        return repr(value)
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {type(value).__name__} to TOML")
-
-
-def _toml(tables: dict[str, dict[str, object]]) -> str:
-    """Minimal TOML for flat tables of numbers, strings, booleans and lists."""
-    lines = ["# Resolved configuration of `stsmc-pin demo`."]
-    for name, entries in tables.items():
-        lines += ["", f"[{name}]"]
-        lines += [f"{k} = {_toml_value(v)}" for k, v in entries.items() if v is not None]
-    return "\n".join(lines) + "\n"
-
-
-def _demo_config(result: Result, duration: float) -> dict[str, dict[str, object]]:
-    meta = result.meta
-    return {
-        "robot": {},
-        "plant": {"mass_scale": 1.0},
-        "trajectory": {"kind": "paper"},
-        "controller": {
-            "kind": "bf-sta",
-            "discretization": meta.get("discretization"),
-            "preset": meta.get("preset") or "paper",
-        },
-        "disturbance": {"kind": "paper"},
-        "simulation": {
-            "duration": float(duration),
-            "rate": float(meta["rate_hz"]),
-            "substeps": int(meta["substeps"]),
-            "initial_q": list(meta["q0"]),
-            "initial_v": list(meta["v0"]),
-        },
-    }
-
-
 def cmd_demo(args: argparse.Namespace) -> int:
     """``stsmc-pin demo``: the paper's case, its files, and the comparison table."""
     out: Path = args.out
     wall0 = time.perf_counter()
-    result = run_paper_case("bf-sta", args.rate, args.discretization, args.duration)
-    out.mkdir(parents=True, exist_ok=True)
-    result.save(out / "run.npz")
-    metrics = compute_metrics(result)
-    write_metrics(metrics, out / "metrics.json")
-    write_text_atomic(out / "config.toml", _toml(_demo_config(result, args.duration)))
-    write_figures(result, out)
+    main_exp = Experiment.from_dict(
+        paper_case_config("bf-sta", args.rate, args.discretization, args.duration)
+    )
+    outputs = run_experiment(main_exp, out)
+    main_key = ("bf-sta", outputs.result.meta.get("discretization"), float(args.rate))
 
     rows = []
     for label, kind, discretization, rate in DEMO_VARIANTS:
-        rows.append(
-            (label, compute_metrics(run_paper_case(kind, rate, discretization, args.duration)))
-        )
+        if (kind, discretization, rate) == main_key:
+            metrics = outputs.metrics  # the main run is one of the variants: reuse it
+        else:
+            result = run_paper_case(kind, rate, discretization, args.duration)
+            metrics = compute_metrics(result)
+        rows.append((label, metrics))
     table = comparison_table(rows)
     header = (
         f"# The paper's 2-link case, {args.duration:g} s\n\n"
         "Same arm, reference, disturbance and plant (RK4, 0.1 ms step) for every row; "
-        "settle times are per joint (q1, q2), after which |e| stays below the bound.\n\n"
+        "per-joint values are (q1, q2); a settle time is the time after which |e| stays "
+        "below the bound. The paper claims q1 tracks within 0.12 s and q2 within 0.21 s.\n\n"
     )
     write_text_atomic(out / "comparison.md", header + table)
-
-    replay_note = _write_replay(result, out / "replay.html")
     print(table, end="")
     print(
-        f"{PROG} demo: wrote {out} (run.npz, metrics.json, config.toml, 6 figures, "
-        f"comparison.md{replay_note}) in {time.perf_counter() - wall0:.1f} s; "
-        f"main run {result.status}",
+        f"{PROG} demo: wrote {len(outputs.files) + 1} files to {out} in "
+        f"{time.perf_counter() - wall0:.1f} s; main run {outputs.result.status}",
         file=sys.stderr,
     )
     return 0
-
-
-def _write_replay(result: Result, path: Path) -> str:
-    """Write the replay page if :mod:`stsmc_pin.replay` is available; a note for the summary."""
-    try:
-        from stsmc_pin.replay import export_html  # type: ignore[import-not-found, unused-ignore]
-    except ImportError:
-        return "; replay.html skipped: stsmc_pin.replay not installed"
-    export_html(result, path)
-    return ", replay.html"
 
 
 # ------------------------------------------------------------------- main

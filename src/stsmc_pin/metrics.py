@@ -203,15 +203,18 @@ def comparison_table(rows: Sequence[tuple[str, dict[str, Any]]]) -> str:
     lines = [header, "|" + "|".join(["---"] * 9) + "|"]
     for label, m in rows:
         status = m["status"]
+        rms, ripple = _cell(m["rms_error"], ".2e"), _cell(m["ripple"], ".2e")
         if status == "diverged":
+            # A log cut short has no steady state worth an RMS or a ripple.
             status = f"diverged at t = {m['t_end']:.4g} s"
+            rms = ripple = "n/a"
         claims = paper_claims(m)
         claim_cells = ["yes" if c else "no" for c in claims]
         claim_cells += ["n/a"] * (len(PAPER_CLAIMS) - len(claim_cells))
         lines.append(
             f"| {label} | {status} | {_cell(m['settle_time']['0.01'], '.3f', 'never')} "
-            f"| {_cell(m['settle_time']['0.001'], '.3f', 'never')} | {_cell(m['rms_error'], '.2e')} "
-            f"| {_cell(m['peak_torque'], '.4g')} | {_cell(m['ripple'], '.2e')} "
+            f"| {_cell(m['settle_time']['0.001'], '.3f', 'never')} | {rms} "
+            f"| {_cell(m['peak_torque'], '.4g')} | {ripple} "
             f"| {claim_cells[0]} | {claim_cells[1]} |"
         )
     return "\n".join(lines) + "\n"
