@@ -524,6 +524,12 @@ class LoopbackServer:
                 return self.server
 
         class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
+            def __init__(self, **kwargs: Any) -> None:
+                # An own context (meshcat shares one per class): terminating it
+                # waits until the listening socket is really closed.
+                self.context = zmq.Context()
+                super().__init__(**kwargs)
+
             def make_app(self) -> tornado.web.Application:
                 return LoopbackApp(
                     [
@@ -555,6 +561,7 @@ class LoopbackServer:
                 ws.close()
             bridge.zmq_stream.close()
             bridge.zmq_socket.close(linger=0)
+            bridge.context.term()
             bridge.ioloop.close(all_fds=True)
 
     def stop(self, timeout: float = DEFAULT_TIMEOUT) -> None:

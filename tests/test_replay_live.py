@@ -1,0 +1,208 @@
+"""Live replay: the server binds 127.0.0.1 only, streams the scene, and leaves nothing behind."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import urllib.request
+from pathlib import Path
+
+import pytest
+import umsgpack
+from replay_helpers import synthetic_run
+
+from stsmc_pin.replay import LoopbackServer, ReplayError, play_live
+from stsmc_pin.robot import RobotModel
+
+#: Long enough for a slow CI machine to import pinocchio and start; a hang guard only.
+PROCESS_WAIT = 60.0
+
+
+def listening_sockets(pid: int) -> list[tuple[str, int]]:
+    """(address, port) of every TCP socket process ``pid`` listens on, read from /proc."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        match = re.fullmatch(r"socket:\[(\d+)\]", target)
+        if match:
+            inodes.add(match.group(1))
+    found = []
+    for table, width in (("/proc/net/tcp", 8), ("/proc/net/tcp6", 32)):
+        for line in Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            local, state, inode = fields[1], fields[3], fields[9]
+            if state == "0A" and inode in inodes:  # 0A: LISTEN
+                address, port = local.split(":")
+                assert len(address) == width
+                found.append((_decode_address(address), int(port, 16)))
+    return found
+
+
+def _decode_address(hex_address: str) -> str:
+    raw = bytes.fromhex(hex_address)
+    if len(raw) == 4:
+        return socket.inet_ntop(socket.AF_INET, raw[::-1])
+    # /proc/net/tcp6 stores four little-endian 32-bit words.
+    words = b"".join(raw[i : i + 4][::-1] for i in range(0, 16, 4))
+    return socket.inet_ntop(socket.AF_INET6, words)
+
+
+def port_is_listening(port: int) -> bool:
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] == "0A" and int(fields[1].split(":")[1], 16) == port:
+                return True
+    return False
+
+
+def _port(url: str) -> int:
+    match = re.search(r":(\d+)(/|$)", url)
+    assert match, url
+    return int(match.group(1))
+
+
+def test_proc_reader_sees_an_all_interfaces_socket() -> None:
+    """Control for the checks below: a socket on 0.0.0.0 is reported as such."""
+    with socket.socket() as s:
+        s.bind(("0.0.0.0", 0))
+        s.listen()
+        assert ("0.0.0.0", s.getsockname()[1]) in listening_sockets(os.getpid())
+
+
+def test_server_listens_on_loopback_only_and_closes() -> None:
+    with LoopbackServer() as server:
+        sockets = listening_sockets(os.getpid())
+        ports = {_port(server.web_url), _port(server.zmq_url)}
+        assert ports <= {p for _, p in sockets}
+        assert all(address == "127.0.0.1" for address, _ in sockets), sockets
+        with urllib.request.urlopen(server.web_url, timeout=10) as page:
+            assert b"main.min.js" in page.read()
+    assert not [p for p in ports if port_is_listening(p)], ports
+
+
+def test_live_scene_reaches_a_browser_connection(two_link: RobotModel) -> None:
+    """A WebSocket client (what the viewer page opens) receives the whole animation."""
+    import tornado.websocket
+
+    run = synthetic_run(two_link, duration=2.0)
+    with LoopbackServer() as server:
+        url = play_live(run, zmq_url=server.zmq_url, out=open(os.devnull, "w"))  # noqa: SIM115
+        assert url == server.web_url
+
+        async def receive() -> list[dict]:
+            ws_url = f"ws://127.0.0.1:{_port(server.web_url)}/"
+            conn = await tornado.websocket.websocket_connect(ws_url)
+            messages: list[dict] = []
+            # Until the animation and every object (5 visuals, 2 paths, marker) arrived.
+            while not (
+                any(m["type"] == "set_animation" for m in messages)
+                and sum(m["type"] == "set_object" for m in messages) >= 8
+            ):
+                data = await asyncio.wait_for(conn.read_message(), 10.0)
+                assert data is not None, "server closed the connection"
+                messages.append(umsgpack.unpackb(data))
+            conn.close()
+            return messages
+
+        messages = asyncio.run(receive())
+    animation = next(m for m in messages if m["type"] == "set_animation")
+    keys = animation["animations"][0]["clip"]["tracks"][0]["keys"]
+    assert len(keys) == 61  # 2 s at 30 fps
+
+
+def test_unanswered_zmq_url_fails_within_the_timeout(two_link: RobotModel) -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # free once closed: nothing listens there
+    run = synthetic_run(two_link, duration=0.5)
+    outcome: list[BaseException] = []
+
+    def attempt() -> None:
+        try:
+            play_live(run, zmq_url=f"tcp://127.0.0.1:{port}", timeout=0.5)
+        except BaseException as exc:
+            outcome.append(exc)
+
+    worker = threading.Thread(target=attempt, daemon=True)
+    worker.start()
+    worker.join(PROCESS_WAIT)  # a hang guard, not a speed test
+    assert not worker.is_alive(), "play_live hung on a server that does not answer"
+    assert len(outcome) == 1 and isinstance(outcome[0], ReplayError)
+    assert f"127.0.0.1:{port}" in str(outcome[0]) and "0.5 s" in str(outcome[0])
+
+
+_LIVE_SCRIPT = """
+import sys
+sys.path.insert(0, {tests!r})
+from replay_helpers import synthetic_run
+from stsmc_pin.replay import play_live
+from stsmc_pin.robot import RobotModel
+play_live(synthetic_run(RobotModel.default(), duration=2.0))
+print("play_live returned", flush=True)
+"""
+
+
+def _start(args: list[str]) -> subprocess.Popen[str]:
+    # Own session, so the test can prove afterwards that its whole group is gone.
+    return subprocess.Popen(
+        args,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def _wait_for_url(proc: subprocess.Popen[str]) -> str:
+    assert proc.stdout is not None
+    lines = []
+    timer = threading.Timer(PROCESS_WAIT, proc.kill)
+    timer.start()
+    try:
+        for line in proc.stdout:
+            lines.append(line)
+            match = re.search(r"http://\S+", line)
+            if match:
+                return match.group(0)
+    finally:
+        timer.cancel()
+    raise AssertionError(f"no URL printed: {lines} {proc.stderr.read() if proc.stderr else ''}")
+
+
+def check_live_process(proc: subprocess.Popen[str], sig: int) -> str:
+    """Loopback-only while serving; after ``sig`` it exits cleanly and its ports close."""
+    try:
+        url = _wait_for_url(proc)
+        sockets = listening_sockets(proc.pid)
+        assert len(sockets) == 2, sockets  # the web server and the zmq socket
+        assert all(address == "127.0.0.1" for address, _ in sockets), sockets
+        assert _port(url) in {p for _, p in sockets}
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=PROCESS_WAIT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert not any(port_is_listening(p) for _, p in sockets)
+    with pytest.raises(ProcessLookupError):
+        os.killpg(proc.pid, 0)  # no process of its session is left
+    return out
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_play_live_process_cleans_up_on_signal(sig: int) -> None:
+    tests = str(Path(__file__).parent)
+    proc = _start([sys.executable, "-c", _LIVE_SCRIPT.format(tests=tests)])
+    out = check_live_process(proc, sig)
+    assert "play_live returned" in out
