@@ -1,4 +1,8 @@
-"""Shared fixtures: robot models are loaded once per session (loading costs ~10 ms each)."""
+"""Shared fixtures.
+
+The robot models are loaded once per session and shared by every test: do not
+mutate them (their ``model``); take ``robot.copy()`` or ``robot.perturbed(...)``.
+"""
 
 from __future__ import annotations
 
