@@ -120,6 +120,11 @@ def test_unknown_locked_joint_is_named(two_link: RobotModel) -> None:
     assert "joint1" in str(info.value)  # lists the joints that exist
 
 
+def test_locked_joints_must_be_a_list() -> None:
+    with pytest.raises(ParameterError, match="locked_joints"):
+        RobotModel.from_example("panda", locked_joints="panda_finger_joint1")
+
+
 def test_locking_a_revolute_joint_keeps_its_mass(ur5: RobotModel) -> None:
     """Locking the UR5 wrist merges its bodies: gravity on the other joints is unchanged."""
     locked = RobotModel.from_example("ur5", locked_joints=["wrist_3_joint"])

@@ -242,6 +242,15 @@ def _check_inertial(path: Path, link: ET.Element) -> None:
         )
 
 
+def _joint_names(locked_joints: Sequence[str]) -> tuple[str, ...]:
+    """``locked_joints`` as a tuple; a bare string would otherwise split into letters."""
+    if isinstance(locked_joints, str):
+        raise ParameterError(
+            f"locked_joints: expected a list of joint names, got the string {locked_joints!r}"
+        )
+    return tuple(str(j) for j in locked_joints)
+
+
 def _as_joint_vector(value: float | Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
@@ -312,7 +321,7 @@ class RobotModel:
         source = RobotSource(
             kind="urdf",
             name=str(info.path),
-            locked_joints=tuple(locked_joints),
+            locked_joints=_joint_names(locked_joints),
             package_dirs=tuple(package_dirs) if package_dirs is not None else (),
             gravity=gravity,
         )
@@ -343,7 +352,7 @@ class RobotModel:
         urdf_path, package_dir = example_urdf_path(name)
         info = _read_urdf(urdf_path.resolve(), [package_dir, *_default_package_dirs(urdf_path)])
         source = RobotSource(
-            kind="example", name=name, locked_joints=tuple(locked_joints), gravity=gravity
+            kind="example", name=name, locked_joints=_joint_names(locked_joints), gravity=gravity
         )
         return cls._build(info, source)
 
