@@ -7,7 +7,7 @@ A configuration has six tables, every key optional::
     [trajectory]   kind = "paper" | "sine" | "quintic" | "waypoints" and its parameters
     [controller]   kind = "bf-sta" | "fixed-sta" | "ct-pd"; discretization; preset; overrides
     [disturbance]  kind = "paper" | "sine" | "none" and its parameters
-    [simulation]   duration, rate, substeps, initial_q, initial_v, torque_limit
+    [simulation]   duration, rate, substeps, initial_q, initial_v, torque_limit, v_max
 
 Per-joint parameters take one number (every joint) or one number per moving
 joint. Relative paths resolve from the configuration file's folder. Unknown
@@ -31,7 +31,9 @@ Defaults:
 Joint limits are enforced, not warned about: a trajectory whose ``q_d``
 leaves a joint's ``[lower, upper]`` range at any control sample of the run,
 or an initial position outside it, is refused (the simulated plant has no
-joint stops, so such a run would not mean anything on the real arm).
+joint stops, so such a run would not mean anything on the real arm). A joint
+whose URDF limits are equal (``lower = upper``, what a URDF that leaves the
+values out reads as) counts as unlimited.
 
 :meth:`Experiment.to_toml` writes the fully resolved configuration (every
 default filled in, every per-joint value spelled out, paths absolute), which
@@ -69,7 +71,7 @@ from stsmc_pin.metrics import compute_metrics, write_metrics
 from stsmc_pin.reference import WAYPOINT_BOUNDARY_CONDITIONS, Reference, make_reference
 from stsmc_pin.result import Result, write_text_atomic
 from stsmc_pin.robot import STANDARD_GRAVITY, RobotModel, RobotSource
-from stsmc_pin.simulate import simulate
+from stsmc_pin.simulate import DEFAULT_V_MAX, simulate
 from stsmc_pin.two_link import PAPER_GRAVITY
 
 if sys.version_info >= (3, 11):
@@ -443,6 +445,7 @@ class _Simulation:
     initial_q: list[float]
     initial_v: list[float]
     torque_limit: str | list[float]
+    v_max: float
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -452,6 +455,7 @@ class _Simulation:
             "initial_q": self.initial_q,
             "initial_v": self.initial_v,
             "torque_limit": self.torque_limit,
+            "v_max": self.v_max,
         }
 
 
@@ -482,16 +486,19 @@ def _resolve_simulation(table: _Table, robot: RobotModel) -> _Simulation:
         )
     else:
         limit = table.vector("torque_limit", None, low=0.0, low_open=True)
+    v_max = table.number("v_max", DEFAULT_V_MAX, low=0.0, low_open=True)
     table.finish()
-    return _Simulation(duration, rate, substeps, q0, v0, limit)
+    return _Simulation(duration, rate, substeps, q0, v0, limit, v_max)
 
 
 def _check_limits(name: str, q: np.ndarray, robot: RobotModel, t: np.ndarray | None = None) -> None:
     """Refuse positions outside the joint limits; ``q`` is (nv,) or (N, nv) at times ``t``."""
     lo = robot.lower_position_limit - LIMIT_TOLERANCE
     hi = robot.upper_position_limit + LIMIT_TOLERANCE
+    # lower == upper is what a URDF without limit values reads as: treat it as unlimited.
+    limited = robot.upper_position_limit > robot.lower_position_limit
     rows = np.atleast_2d(q)
-    bad = (rows < lo) | (rows > hi)
+    bad = ((rows < lo) | (rows > hi)) & limited
     if not np.any(bad):
         return
     k, j = (int(i[0]) for i in np.nonzero(bad))
@@ -822,6 +829,7 @@ class Experiment:
             q0=sim.initial_q,
             v0=sim.initial_v,
             torque_limit=None if sim.torque_limit == "none" else sim.torque_limit,
+            v_max=sim.v_max,
             progress=progress,
         )
         result.meta["config"] = self.config
