@@ -2,8 +2,8 @@
 
 The wheel is built with this interpreter's hatchling when it has one (no build
 isolation, no index: offline), else in pip's isolated build environment. It is
-installed with ``--no-deps`` into a fresh venv that sees the system's
-dependencies (pin, numpy, ...), and used from an unrelated folder.
+installed with ``--no-deps`` into a fresh venv whose dependencies (pin, numpy,
+...) come from the running environment, and used from an unrelated folder.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import json
 import os
 import subprocess
 import sys
+import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -62,9 +63,24 @@ def test_wheel_install_loads_default_arm_from_another_folder(tmp_path: Path) -> 
     assert not any(n.startswith(("tests/", "src/")) for n in names)
 
     venv = tmp_path / "venv"
-    _run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], tmp_path, env)
+    _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], tmp_path, env)
     python = venv / "bin" / "python"
-    _run([str(python), "-m", "pip", "install", "-q", "--no-deps", str(wheel)], tmp_path, env)
+    venv_site = Path(
+        _run(
+            [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            tmp_path,
+            env,
+        ).strip()
+    )
+    # The dependencies (pin, numpy, ...) come from this interpreter's environment,
+    # which may itself be a venv: --system-site-packages would only reach the base.
+    # They sit after the venv's own site-packages, so the installed wheel wins.
+    deps = sorted({sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]})
+    (venv_site / "_test_deps.pth").write_text(
+        "".join(f"import site; site.addsitedir({d!r})\n" for d in deps), encoding="utf-8"
+    )
+    install = ["install", "-q", "--no-deps", "--no-index", str(wheel)]
+    _run([sys.executable, "-m", "pip", "--python", str(python), *install], tmp_path, env)
 
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
