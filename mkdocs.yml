@@ -27,8 +27,16 @@ nav:
       - Overview: api/index.md
       - stsmc_pin.robot: api/robot.md
       - stsmc_pin.two_link: api/two_link.md
-      - stsmc_pin.result: api/result.md
       - stsmc_pin.control: api/control.md
+      - stsmc_pin.reference: api/reference.md
+      - stsmc_pin.disturbance: api/disturbance.md
+      - stsmc_pin.simulate: api/simulate.md
+      - stsmc_pin.result: api/result.md
+      - stsmc_pin.metrics: api/metrics.md
+      - stsmc_pin.figures: api/figures.md
+      - stsmc_pin.replay: api/replay.md
+      - stsmc_pin.config: api/config.md
+      - stsmc_pin.cli: api/cli.md
       - stsmc_pin.errors: api/errors.md
   - Changelog: changelog.md
 

@@ -4,11 +4,13 @@
   order and in one namespace per page (a later block may use an earlier
   one's names), in a fresh temporary folder, so snippets that write files
   write there.
-- Every ```bash block line that calls ``stsmc-pin`` runs as a subprocess in a
-  temporary folder, in page order, and must exit 0. Other lines of a bash
-  block (``pip install``, ``cd``) are not run: the test runs in an installed
-  environment. Interactive commands (a live replay that serves until Ctrl-C)
+- Every ```bash block line that calls ``stsmc-pin`` runs as a subprocess in
+  the page's folder, in page order with the Python blocks, and must exit 0.
+  Other lines of a bash block (``pip install``, ``cd``) are not run: the
+  test runs in an installed environment. Interactive commands (a live replay that serves until Ctrl-C)
   belong in ```console blocks, which are shown but not run.
+- Every ```toml block parses and validates as an experiment configuration
+  (every key of a configuration is optional, so a fragment is a whole one).
 - Fences may only use the languages listed in ``KNOWN_LANGUAGES``, so a typo
   (```pyhton) cannot silently drop a snippet from the test.
 - Every ``::: module`` directive of the API reference names a module that
@@ -24,6 +26,7 @@ import re
 import shlex
 import shutil
 import subprocess
+import sys
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +34,12 @@ from pathlib import Path
 import pytest
 
 import stsmc_pin
+from stsmc_pin.errors import StsmcError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10, as stsmc_pin.config
+    import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -92,12 +101,17 @@ def _commands(snippet: Snippet) -> list[str]:
 
 
 ALL_SNIPPETS = [s for page in PAGES for s in extract_snippets(page)]
-PYTHON_PAGES = sorted({s.page for s in ALL_SNIPPETS if s.lang == "python"})
-COMMAND_PAGES = sorted({s.page for s in ALL_SNIPPETS if s.lang == "bash" and _commands(s)})
+RUN_PAGES = sorted(
+    {
+        s.page
+        for s in ALL_SNIPPETS
+        if s.lang in ("python", "toml") or (s.lang == "bash" and _commands(s))
+    }
+)
 
 
-def _page_param(page: Path, commands: bool = False) -> object:
-    slow = commands and any(
+def _page_param(page: Path) -> object:
+    slow = any(
         c.startswith(_SLOW_COMMANDS)
         for s in ALL_SNIPPETS
         if s.page == page and s.lang == "bash"
@@ -113,49 +127,76 @@ def test_fences_use_known_languages() -> None:
     assert not unknown, f"code fences with a language this test does not know: {unknown}"
 
 
-def test_docs_have_python_snippets() -> None:
-    # Guards the extractor itself: the theory page checks the 2-link model in code.
-    assert DOCS / "theory.md" in PYTHON_PAGES
+def test_docs_have_runnable_snippets() -> None:
+    # Guards the extractor itself: these pages hold code, a command and a config.
+    assert {DOCS / "theory.md", DOCS / "index.md", ROOT / "README.md"} <= set(RUN_PAGES)
+    assert any(s.lang == "toml" for s in ALL_SNIPPETS)
 
 
-@pytest.mark.parametrize("page", [_page_param(p) for p in PYTHON_PAGES])
-def test_python_snippets_run(page: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+# Command -> the files it created, so a command that two pages show (the demo is
+# on the README and the quickstart) runs once; its outputs are copied instead.
+_RAN: dict[str, list[Path]] = {}
+
+
+def _run_python(snippet: Snippet, namespace: dict[str, object]) -> None:
+    where = f"{_rel(snippet.page)}:{snippet.line}"
+    try:
+        exec(compile(snippet.code, where, "exec"), namespace)
+    except Exception as exc:
+        raise AssertionError(f"snippet at {where} failed: {exc!r}\n{snippet.code}") from exc
+
+
+def _run_commands(snippet: Snippet, cwd: Path) -> None:
+    exe = shutil.which("stsmc-pin")
+    assert exe is not None, "the stsmc-pin command is not installed (pip install -e .)"
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    for command in _commands(snippet):
+        if command in _RAN:
+            for made in _RAN[command]:
+                if made.is_dir():
+                    shutil.copytree(made, cwd / made.name, dirs_exist_ok=True)
+                else:
+                    shutil.copy2(made, cwd / made.name)
+            continue
+        before = set(cwd.iterdir())
+        argv = [exe, *shlex.split(command)[1:]]
+        done = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, (
+            f"{_rel(snippet.page)}:{snippet.line}: `{command}` exited {done.returncode}\n"
+            f"stdout:\n{done.stdout[-2000:]}\nstderr:\n{done.stderr[-2000:]}"
+        )
+        _RAN[command] = sorted(set(cwd.iterdir()) - before)
+
+
+def _check_toml(snippet: Snippet, cwd: Path) -> None:
+    # A config fragment is a whole config (every key is optional): it must validate.
+    from stsmc_pin.config import Experiment
+
+    where = f"{_rel(snippet.page)}:{snippet.line}"
+    try:
+        data = tomllib.loads(snippet.code)
+    except tomllib.TOMLDecodeError as exc:
+        raise AssertionError(f"TOML block at {where} does not parse: {exc}") from exc
+    try:
+        Experiment.from_dict(data, base_dir=cwd)
+    except StsmcError as exc:
+        raise AssertionError(f"TOML block at {where} is not a valid configuration: {exc}") from exc
+
+
+@pytest.mark.parametrize("page", [_page_param(p) for p in RUN_PAGES])
+def test_page_snippets_run(page: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Python, ``stsmc-pin`` commands and TOML configs of one page, in page order."""
     monkeypatch.chdir(tmp_path)
     # Figures are drawn off-screen; no window may open.
     monkeypatch.setenv("MPLBACKEND", "Agg")
     namespace: dict[str, object] = {"__name__": "__docs__"}
-    for snippet in (s for s in ALL_SNIPPETS if s.page == page and s.lang == "python"):
-        where = f"{_rel(page)}:{snippet.line}"
-        try:
-            exec(compile(snippet.code, where, "exec"), namespace)
-        except Exception as exc:
-            raise AssertionError(f"snippet at {where} failed: {exc!r}\n{snippet.code}") from exc
-
-
-# Command -> folder it ran in, so a command that two pages show (the demo is on
-# the README and the quickstart) runs once; its outputs are copied instead.
-_RAN: dict[str, Path] = {}
-
-
-@pytest.mark.parametrize("page", [_page_param(p, commands=True) for p in COMMAND_PAGES])
-def test_cli_commands_run(page: Path, tmp_path: Path) -> None:
-    exe = shutil.which("stsmc-pin")
-    assert exe is not None, "the stsmc-pin command is not installed (pip install -e .)"
-    env = {**os.environ, "MPLBACKEND": "Agg"}
-    for snippet in (s for s in ALL_SNIPPETS if s.page == page and s.lang == "bash"):
-        for command in _commands(snippet):
-            if command in _RAN:
-                shutil.copytree(_RAN[command], tmp_path, dirs_exist_ok=True)
-                continue
-            argv = [exe, *shlex.split(command)[1:]]
-            done = subprocess.run(
-                argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300
-            )
-            assert done.returncode == 0, (
-                f"{_rel(page)}:{snippet.line}: `{command}` exited {done.returncode}\n"
-                f"stdout:\n{done.stdout[-2000:]}\nstderr:\n{done.stderr[-2000:]}"
-            )
-            _RAN[command] = tmp_path
+    for snippet in (s for s in ALL_SNIPPETS if s.page == page):
+        if snippet.lang == "python":
+            _run_python(snippet, namespace)
+        elif snippet.lang == "bash":
+            _run_commands(snippet, tmp_path)
+        elif snippet.lang == "toml":
+            _check_toml(snippet, tmp_path)
 
 
 def _api_directives() -> list[tuple[Path, str]]:
