@@ -8,24 +8,30 @@ status 2 (``--debug`` shows the traceback instead).
 Subcommands:
     demo: the paper's 2-link case end to end (run, metrics, figures, the
         comparison of discretizations and baselines, replay page).
+    run: one experiment configuration (TOML), with the same files as demo.
+    compare: several controllers on one configuration, a metrics table.
+    robots: the example robots that load as fixed-base arms.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import time
 import traceback
+import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
 from stsmc_pin import __version__
 from stsmc_pin.config import Experiment, run_experiment
-from stsmc_pin.errors import StsmcError
+from stsmc_pin.errors import RobotModelError, StsmcError
 from stsmc_pin.metrics import comparison_table, compute_metrics
 from stsmc_pin.result import Result, write_text_atomic
+from stsmc_pin.robot import RobotModel, example_urdf_path, list_example_robots
 
 PROG = "stsmc-pin"
 #: Default demo output folder.
@@ -187,6 +193,240 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------- run, compare, robots
+
+#: Default output folder of ``run`` and ``compare``: ``<RUNS_OUT>/<config name>``.
+RUNS_OUT = "stsmc-runs"
+
+
+def _default_out(config: Path, out: Path | None) -> Path:
+    return out if out is not None else Path(RUNS_OUT) / config.stem
+
+
+def _worst_rms(metrics: dict[str, Any]) -> str:
+    """``"<value> rad (<joint>)"`` for the worst RMS error after 1 s, or why there is none."""
+    rms = metrics["rms_error"]
+    values = [
+        (v, name) for v, name in zip(rms, metrics["joint_names"], strict=True) if v is not None
+    ]
+    if not values:
+        return f"no samples after {metrics['t_steady']:g} s"
+    value, name = max(values)
+    return f"{value:.2e} rad ({name})"
+
+
+def _add_run(subparsers: Any, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "run",
+        parents=[common],
+        help="run an experiment configuration (TOML): run.npz, metrics, figures, replay",
+        description=(
+            "Simulate the experiment a TOML configuration describes and write run.npz, "
+            "metrics.json, the resolved config.toml (which repeats the run), the six "
+            "figures and replay.html. Exit status 0 if the run completed, 1 if it "
+            "diverged (its outputs are written all the same), 2 on a bad configuration."
+        ),
+    )
+    p.add_argument("config", type=Path, help="experiment configuration (TOML)")
+    p.add_argument(
+        "--out", type=Path, default=None, help=f"output folder ({RUNS_OUT}/<config name>)"
+    )
+    p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    p.add_argument("--no-replay", action="store_true", help="do not write replay.html")
+    p.set_defaults(func=cmd_run)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """``stsmc-pin run CONFIG``: one experiment and its files."""
+    wall0 = time.perf_counter()
+    experiment = Experiment.from_toml(args.config)
+    out = _default_out(args.config, args.out)
+    outputs = run_experiment(
+        experiment, out, figures=not args.no_figures, replay=not args.no_replay
+    )
+    result = outputs.result
+    print(
+        f"{PROG} run: {result.status}; worst RMS error after 1 s {_worst_rms(outputs.metrics)}; "
+        f"wrote {len(outputs.files)} files to {out} in {time.perf_counter() - wall0:.1f} s",
+        file=sys.stderr,
+    )
+    if not result.completed:
+        print(f"{PROG} run: {result.message}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _controller_table(base: dict[str, Any], spec: str) -> tuple[str, dict[str, Any]]:
+    """Label and ``[controller]`` table for ``kind[:discretization]``.
+
+    The configured controller keeps its whole table (overrides included);
+    another kind gets the configured preset and, if it has an STA, the
+    configured discretization.
+    """
+    kind, _, discretization = spec.partition(":")
+    if kind == base["kind"] and not discretization:
+        table = dict(base)
+    else:
+        table = {"kind": kind, "preset": base["preset"]}
+        if kind != "ct-pd" and (discretization or "discretization" in base):
+            table["discretization"] = discretization or base["discretization"]
+    label = kind if "discretization" not in table else f"{kind} {table['discretization']}"
+    return label, table
+
+
+def _controller_list(text: str) -> list[str]:
+    specs = [s.strip() for s in text.split(",") if s.strip()]
+    if not specs:
+        raise argparse.ArgumentTypeError("expected a comma-separated list, e.g. bf-sta,ct-pd")
+    return specs
+
+
+def _add_compare(subparsers: Any, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "compare",
+        parents=[common],
+        help="run several controllers on one configuration and tabulate their metrics",
+        description=(
+            "Run the experiment of a TOML configuration once per controller (same robot, "
+            "plant, trajectory, disturbance and simulation), print a Markdown table of "
+            "their metrics and write comparison.md, comparison.json (every metric) and "
+            "config-<controller>.toml (each resolved run)."
+        ),
+    )
+    p.add_argument("config", type=Path, help="experiment configuration (TOML)")
+    p.add_argument(
+        "--controllers",
+        type=_controller_list,
+        default=["bf-sta", "fixed-sta", "ct-pd"],
+        help=(
+            "comma-separated kind[:discretization], e.g. bf-sta,bf-sta:explicit,fixed-sta,ct-pd "
+            "(bf-sta,fixed-sta,ct-pd)"
+        ),
+    )
+    p.add_argument(
+        "--out", type=Path, default=None, help=f"output folder ({RUNS_OUT}/<config name>)"
+    )
+    p.set_defaults(func=cmd_compare)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """``stsmc-pin compare CONFIG --controllers ...``: one setup, several controllers."""
+    wall0 = time.perf_counter()
+    experiment = Experiment.from_toml(args.config)
+    out = _default_out(args.config, args.out)
+    base = experiment.config["controller"]
+    # Build every variant before running any, so a bad name fails at once.
+    variants = []
+    for spec in args.controllers:
+        label, controller = _controller_table(base, spec)
+        variants.append((label, experiment.with_changes({"controller": controller})))
+    rows = []
+    files = []
+    for label, variant in variants:
+        rows.append((label, compute_metrics(variant.run())))
+        name = label.replace(" ", "-")
+        files.append(write_text_atomic(out / f"config-{name}.toml", variant.to_toml()))
+    table = comparison_table(rows)
+    sim = experiment.config["simulation"]
+    robot = experiment.robot
+    header = (
+        f"# {args.config.name}: {len(rows)} controllers\n\n"
+        f"Robot {robot.source.name or 'the 2-link arm'} ({robot.nv} joints), trajectory "
+        f"{experiment.config['trajectory']['kind']}, plant mass scale "
+        f"{experiment.config['plant']['mass_scale']}, {sim['duration']:g} s at "
+        f"{sim['rate']:g} Hz. Per-joint values in joint order; a settle time is the time "
+        "after which |e| stays below the bound. The last two columns are the paper's "
+        "claims for its 2-link arm.\n\n"
+    )
+    files.append(write_text_atomic(out / "comparison.md", header + table))
+    files.append(
+        write_text_atomic(
+            out / "comparison.json",
+            json.dumps(dict(rows), indent=2, allow_nan=False) + "\n",
+        )
+    )
+    print(table, end="")
+    print(
+        f"{PROG} compare: wrote {len(files)} files to {out} in {time.perf_counter() - wall0:.1f} s",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def _mimic_pairs(urdf: Path) -> dict[str, str]:
+    """Mimic joint -> the joint it follows, read from a URDF."""
+    root = ET.parse(urdf).getroot()
+    pairs = {}
+    for joint in root.iter("joint"):
+        mimic = joint.find("mimic")
+        if mimic is not None:
+            pairs[joint.get("name", "?")] = mimic.get("joint", "?")
+    return pairs
+
+
+def example_robot_status(name: str) -> tuple[RobotModel | None, tuple[str, ...], str]:
+    """Whether an example-robot-data robot loads as a fixed-base arm.
+
+    Returns:
+        ``(model, locked_joints, note)``: the model (None if it does not
+        load), the joints that had to be locked (its mimic joints and the
+        joints they follow), and why it does not load (empty if it does).
+    """
+    try:
+        return RobotModel.from_example(name), (), ""
+    except RobotModelError as exc:
+        reason = str(exc)
+    pairs = _mimic_pairs(example_urdf_path(name)[0]) if "mimic" in reason else {}
+    if pairs:
+        locked = tuple(dict.fromkeys([*pairs.values(), *pairs]))
+        try:
+            return RobotModel.from_example(name, locked), locked, ""
+        except RobotModelError as exc:
+            reason = f"has mimic joints, and locking them with the joints they follow fails: {exc}"
+    # Drop the long file path (the name says which robot) and cut long joint lists.
+    reason = reason.split(": ", 1)[-1] if reason.startswith("URDF ") else reason
+    return None, (), reason if len(reason) <= 200 else reason[:197] + "..."
+
+
+def _add_robots(subparsers: Any, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "robots",
+        parents=[common],
+        help="list the example robots that load as fixed-base arms",
+        description=(
+            "Load every fixed-base robot of example-robot-data and list those that load, "
+            "with their joint count. Robots with mimic joints (grippers) load once those "
+            "are locked: the listing gives the locked_joints to put in [robot]."
+        ),
+    )
+    p.add_argument("--all", action="store_true", help="also list the robots that do not load")
+    p.set_defaults(func=cmd_robots)
+
+
+def cmd_robots(args: argparse.Namespace) -> int:
+    """``stsmc-pin robots``: the example arms usable as ``[robot] example = ...``."""
+    refused = []
+    print(f"{'example':26s} {'joints':>6s}  notes")
+    for name in list_example_robots():
+        model, locked, reason = example_robot_status(name)
+        if model is None:
+            refused.append((name, reason))
+            continue
+        note = ""
+        if locked:
+            note = f"mimic joints: needs locked_joints = {list(locked)}"
+        print(f"{name:26s} {model.nv:6d}  {note}".rstrip())
+    if args.all:
+        for name, reason in refused:
+            print(f"{name:26s} {'-':>6s}  does not load: {reason}")
+    else:
+        print(
+            f"({len(refused)} more fixed-base robots do not load, e.g. continuous joints: "
+            f"`{PROG} robots --all` says why; floating-base robots are not listed)"
+        )
+    return 0
+
+
 # ------------------------------------------------------------------- main
 
 
@@ -202,6 +442,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", default=False, help="show tracebacks")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_demo(subparsers, common)
+    _add_run(subparsers, common)
+    _add_compare(subparsers, common)
+    _add_robots(subparsers, common)
     return parser
 
 
