@@ -28,13 +28,18 @@ FIGURES: dict[str, tuple[str, str, str, str | None]] = {
     "velocities": ("Joint velocities and reference", "velocity [rad/s]", "v", "v_ref"),
     "velocity_errors": ("Velocity error de = v - v_ref", "de [rad/s]", "de", None),
     "torques": ("Applied joint torques", "tau [N m]", "tau", None),
-    "sliding_surfaces": ("Sliding variables s = de + beta sig(e)^alpha", "s [rad/s]", "s", None),
+    "sliding_surfaces": ("Sliding variables s", "s [rad/s]", "s", None),
 }
 
 
 def _subtitle(result: Result) -> str:
     meta = result.meta
-    parts = [str(meta.get("controller", "controller"))]
+    # The configuration's kind ("bf-sta") reads better than a class name.
+    kind = (meta.get("config") or {}).get("controller", {}).get("kind")
+    parts = [str(kind or meta.get("controller", "controller"))]
+    surface = (meta.get("controller_params") or {}).get("surface", {})
+    if isinstance(surface, dict) and surface.get("surface"):
+        parts.append(f"{surface['surface']} surface")
     if meta.get("discretization"):
         parts.append(str(meta["discretization"]))
     if meta.get("rate_hz"):
