@@ -196,14 +196,19 @@ def simulate(
     t_grid = np.arange(n_samples) * dt
     # One stacked log: per sample [q, v, q_ref, v_ref, tau, s, k1, k2].
     log = np.empty((n_samples, 8, nv))
-    # Stacked state x = [q, v]; q and v are views, so one RK4 update moves both.
-    x = np.concatenate([q_init, v_init])
+    # RK4 stages in one buffer, row i = [q_i, v_i, a_i]: the stage state is
+    # row[:2nv] and its derivative [v_i, a_i] is row[nv:], both contiguous, so
+    # each stage costs one ABA copy and two vector operations. Row 0 holds the
+    # plant state x = [q, v] itself (q, v are views: one update moves both).
+    stages = np.zeros((4, 3 * nv))
+    x = stages[0, : 2 * nv]
+    x[:nv], x[nv:] = q_init, v_init
     q, v = x[:nv], x[nv:]
     x_rows = x.reshape(2, nv)
-    xs = np.empty(2 * nv)  # stage state
-    qs, vs = xs[:nv], xs[nv:]
-    stages = np.empty((4, 2 * nv))  # stage derivatives [v, a]
-    k_rows = [(stages[i], stages[i, :nv], stages[i, nv:]) for i in range(4)]
+    rows = [(stages[i, :nv], stages[i, nv : 2 * nv], stages[i, 2 * nv :]) for i in range(4)]
+    states = [stages[i, : 2 * nv] for i in range(4)]
+    derivs = [stages[i, nv:] for i in range(4)]
+    all_derivs = stages[:, nv:]
     weights = np.array([1.0, 2.0, 2.0, 1.0]) * (h / 6.0)
     incr = np.empty(2 * nv)
     tau = np.zeros(nv)
@@ -250,32 +255,24 @@ def simulate(
 
             for j in range(substeps):
                 ts = t + j * h
-                # Stage 1 at (ts, x).
-                kx, kq, kv = k_rows[0]
+                q1, v1, a1 = rows[0]  # stage 1 at (ts, x)
                 u = tau if dist is None else np.add(tau, dist(ts), out=tau_in)
-                kq[:] = v
-                kv[:] = aba(model, data, q, v, u)
-                # Stage 2 at ts + h/2.
-                np.multiply(kx, half_h, out=xs)
-                xs += x
-                kx, kq, kv = k_rows[1]
+                a1[:] = aba(model, data, q1, v1, u)
+                np.multiply(derivs[0], half_h, out=states[1])  # stage 2 at ts + h/2
+                states[1] += x
+                q2, v2, a2 = rows[1]
                 u = tau if dist is None else np.add(tau, dist(ts + half_h), out=tau_in)
-                kq[:] = vs
-                kv[:] = aba(model, data, qs, vs, u)
-                # Stage 3 at ts + h/2 (same input as stage 2).
-                np.multiply(kx, half_h, out=xs)
-                xs += x
-                kx, kq, kv = k_rows[2]
-                kq[:] = vs
-                kv[:] = aba(model, data, qs, vs, u)
-                # Stage 4 at ts + h.
-                np.multiply(kx, h, out=xs)
-                xs += x
-                kx, kq, kv = k_rows[3]
+                a2[:] = aba(model, data, q2, v2, u)
+                np.multiply(derivs[1], half_h, out=states[2])  # stage 3, same time and input
+                states[2] += x
+                q3, v3, a3 = rows[2]
+                a3[:] = aba(model, data, q3, v3, u)
+                np.multiply(derivs[2], h, out=states[3])  # stage 4 at ts + h
+                states[3] += x
+                q4, v4, a4 = rows[3]
                 u = tau if dist is None else np.add(tau, dist(ts + h), out=tau_in)
-                kq[:] = vs
-                kv[:] = aba(model, data, qs, vs, u)
-                np.dot(weights, stages, out=incr)
+                a4[:] = aba(model, data, q4, v4, u)
+                np.dot(weights, all_derivs, out=incr)
                 x += incr
 
             # Cheap test first (v.v bounds max|v|^2; x.x is non-finite iff some
