@@ -105,12 +105,21 @@ def _delta_integrals(t0: float, h: float) -> tuple[float, float]:
     return single, double
 
 
-def _tail_peak(discretization: str, h: float, k1: np.ndarray, k2: float, t_end: float = 4.0):
+def _tail_peak(
+    discretization: str,
+    h: float,
+    k1: np.ndarray,
+    k2: float,
+    t_end: float = 4.0,
+    delayed: bool = False,
+    delay_compensation: bool = False,
+):
     """max |s| over the second half of a run of x'' = tau + delta(t), tau held (ZOH).
 
     The plant is integrated exactly. Each joint has its own k1. The surface is
     s = de + 1e-3 e (linear, nearly s = v), so ds/dt = u + delta up to a
-    negligible term.
+    negligible term. ``delayed``: the torque computed at a sample is applied
+    over the next sample instead (one sample of computation delay).
     """
     nv = k1.size
     robot = _UnitDoubleIntegrator(nv)
@@ -118,15 +127,19 @@ def _tail_peak(discretization: str, h: float, k1: np.ndarray, k2: float, t_end: 
         TerminalSurfaceParams(beta=1e-3, alpha=1.0),
         FixedGainParams(k1=tuple(k1), k2=k2),
         discretization=discretization,
+        delay_compensation=delay_compensation,
     )
     ctrl = FixedGainSta(robot, h, params)  # type: ignore[arg-type]
     x, v = np.zeros(nv), np.full(nv, 0.5)
     zero = np.zeros(nv)
     n = int(round(t_end / h))
     peak = np.zeros(nv)
+    held = np.zeros(nv)
     for k in range(n):
         t = k * h
-        tau = ctrl.step(t, x, v, zero, zero, zero)
+        computed = ctrl.step(t, x, v, zero, zero, zero)
+        tau = held.copy() if delayed else computed
+        held[:] = computed
         single, double = _delta_integrals(t, h)
         x = x + h * v + 0.5 * h * h * tau + double
         v = v + h * tau + single
@@ -160,3 +173,18 @@ def test_chattering_levels_and_orders_on_a_double_integrator(discretization: str
             assert peaks[h][1] < 1.1 * peaks[h][0]
     expected = 1.0 if discretization == "implicit" else 2.0
     np.testing.assert_allclose(order, expected, atol=0.2)
+
+
+@pytest.mark.parametrize("discretization", ["implicit", "implicit-dc"])
+def test_delay_compensation_under_one_sample_of_delay(discretization: str) -> None:
+    """Delayed by one sample, the compensated schemes keep their level within a
+    small factor (implicit: about 2 h |delta|, the prediction s_k + h u_(k-1)
+    ignoring delta; implicit-dc: about h^2 |d delta / dt| again); without the
+    compensation implicit-dc is far worse."""
+    h, k1 = 1e-3, np.array([10.0, 100.0])
+    on_time = _tail_peak(discretization, h, k1, 5.0)
+    compensated = _tail_peak(discretization, h, k1, 5.0, delayed=True, delay_compensation=True)
+    assert np.all(compensated < 3.0 * on_time), (compensated, on_time)
+    if discretization == "implicit-dc":
+        uncompensated = _tail_peak(discretization, h, k1, 5.0, delayed=True)
+        assert np.all(~(uncompensated < 10.0 * compensated)), (uncompensated, compensated)

@@ -25,6 +25,15 @@ instead of ``s_k`` (the gains are evaluated there too). For
 force over the last sample (``u_(k-1)``, or ``u_(k-2)`` with delay
 compensation); with delay compensation the prediction also adds ``h d_k``.
 ``d = 0`` at the first sample after a reset.
+
+Use delay compensation only when the loop really has that sample of delay.
+Measured on the paper's case at 1 kHz (RK4 plant, paper disturbance): with a
+one-sample delay, "implicit" without compensation hits the clamp and
+diverges, with it the RMS error after 1 s is about 3e-5 rad; without delay,
+compensation makes the deadbeat inner loop ``u_k = -s_k / h - u_(k-1)``
+unstable (root -1.618) and the run diverges. On a delayed plant the
+compensated "implicit" level is about ``2 h |delta|`` (the prediction ignores
+the disturbance), "implicit-dc" keeps about ``h^2 |d delta / dt|``.
 """
 
 from __future__ import annotations
@@ -247,10 +256,11 @@ class SlidingStaController:
         surf = self.surface
         surf.update(self._e, self._de)
         s = surf.s
-        u, s0 = self._u, self._s0
+        u = self._u
         if self.delay_compensation:
             np.copyto(self._u_prev2, self._u_prev)
-        np.copyto(self._u_prev, u)  # u_(k-1); u is overwritten below
+        if self.delay_compensation or self._dc:
+            np.copyto(self._u_prev, u)  # u_(k-1); u is overwritten below
         d: np.ndarray | None = None
         if self._dc:
             d = self._d
@@ -260,14 +270,14 @@ class SlidingStaController:
                 d -= self._u_prev2 if self.delay_compensation else self._u_prev
             np.copyto(self._s_prev, s)
             self._have_prev = True
+        s0 = s
         if self.delay_compensation:
+            s0 = self._s0
             np.multiply(self._u_prev, h, out=s0)
             s0 += s
             if d is not None:
                 np.multiply(d, h, out=self._a)  # _a is free until surf.command
                 s0 += self._a
-        else:
-            np.copyto(s0, s)
         gains = self.gains
         gains.update(t, s0)
         if self._implicit:

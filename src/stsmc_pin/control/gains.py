@@ -216,6 +216,10 @@ class BarrierGains:
         self._s_max = (1.0 - params.delta) * self._eps
         eps_sw = self._eps.min(axis=0)
         self._eps_switch = 0.5 * eps_sw if params.mode == "event" else eps_sw
+        self._compare = np.less_equal if params.mode == "event" else np.less
+        # Clamped for either gain <=> |s| > (1 - delta) min(eps_1, eps_2).
+        self._s_max_joint = (1.0 - params.delta) * eps_sw
+        self._all_switched = False
         self._mode = params.mode
         self._t1 = params.t1
         self._k = np.zeros((2, nv))
@@ -227,7 +231,6 @@ class BarrierGains:
         self._abs_s = np.zeros(nv)
         self._near = np.zeros(nv, dtype=bool)
         self._s_clamped = np.zeros((2, nv))
-        self._hit2 = np.zeros((2, nv), dtype=bool)
         self._barrier = np.zeros((2, nv))
 
     def _pairs(self) -> tuple[tuple[str, GainSchedule], tuple[str, GainSchedule]]:
@@ -239,36 +242,37 @@ class BarrierGains:
         self.switched.fill(False)
         self.clamp_hit.fill(False)
         self.clamp_count.fill(0)
+        self._all_switched = False
 
     def update(self, t: float, s: np.ndarray) -> None:
         """Evaluate the gains at time ``t`` [s] and sliding variable ``s``."""
-        abs_s = self._abs_s
+        abs_s, switched, k = self._abs_s, self.switched, self._k
         np.abs(s, out=abs_s)
-        if self._mode == "latch":
-            if t >= self._t1:
-                np.less(abs_s, self._eps_switch, out=self._near)
-                self.switched |= self._near
-        elif self._mode == "time":
-            if t >= self._t1:
-                self.switched.fill(True)
-        else:  # event
-            np.less_equal(abs_s, self._eps_switch, out=self._near)
-            self.switched |= self._near
-        k = self._k
-        np.multiply(self._rho, t, out=k)
-        k += self._zeta
-        if not self.switched.any():
-            self.clamp_hit.fill(False)
-            return
-        # Barrier eps b / (eps - min(|s|, (1 - delta) eps)), both gains at once.
+        if not self._all_switched:
+            if self._mode == "event" or t >= self._t1:
+                if self._mode == "time":
+                    switched.fill(True)
+                else:
+                    self._compare(abs_s, self._eps_switch, out=self._near)
+                    switched |= self._near
+                self._all_switched = bool(switched.all())
+            if not self._all_switched:
+                np.multiply(self._rho, t, out=k)  # the ramp
+                k += self._zeta
+                if not switched.any():
+                    self.clamp_hit.fill(False)
+                    return
+        # The barrier eps b / (eps - min(|s|, (1 - delta) eps)), both gains at once.
         sc = self._s_clamped
-        np.greater(abs_s, self._s_max, out=self._hit2)
         np.minimum(abs_s, self._s_max, out=sc)
         np.subtract(self._eps, sc, out=sc)
-        np.divide(self._eps_b, sc, out=self._barrier)
-        np.copyto(k, self._barrier, where=self.switched)
-        np.logical_or(self._hit2[0], self._hit2[1], out=self.clamp_hit)
-        self.clamp_hit &= self.switched
+        if self._all_switched:
+            np.divide(self._eps_b, sc, out=k)
+        else:
+            np.divide(self._eps_b, sc, out=self._barrier)
+            np.copyto(k, self._barrier, where=switched)
+        np.greater(abs_s, self._s_max_joint, out=self.clamp_hit)
+        self.clamp_hit &= switched
         self.clamp_count += self.clamp_hit
 
 

@@ -50,6 +50,7 @@ class StaStep:
         self._abs = np.zeros(shape)
         self._dd = np.zeros(shape)
         self._hk1 = np.zeros(shape)
+        self._hk2 = np.zeros(shape)
         self._den = np.zeros(shape)
         self._x = np.zeros(shape)
         self._sx = np.zeros(shape)
@@ -114,7 +115,7 @@ class StaStep:
             s_next: Optional output, the predicted ``s+``.
             sigma: Optional output, the selection of ``Sign(s+)`` used.
         """
-        z, thr, az, dd, hk1, den, x, sx = (
+        z, thr, az, dd, c, den, x, sx = (
             self._z,
             self._thr,
             self._abs,
@@ -131,29 +132,28 @@ class StaStep:
             np.add(w, d, out=z)
             z *= h
         z += s
-        np.multiply(k2, h, out=thr)
-        thr *= h  # h^2 k2
+        hk2 = self._hk2
+        np.multiply(k2, h, out=hk2)
+        np.multiply(hk2, h, out=thr)  # h^2 k2
+        np.maximum(thr, _TINY, out=thr)  # so that z / max(thr, |z|) below is never 0 / 0
         np.abs(z, out=az)
         np.subtract(az, thr, out=dd)
         np.maximum(dd, 0.0, out=dd)  # zero in the inner region, so x = 0 there
-        np.multiply(k1, h, out=hk1)
-        np.multiply(hk1, hk1, out=den)
-        np.multiply(dd, 4.0, out=x)
-        den += x
+        # x = 2 dd / (h k1 + sqrt(h^2 k1^2 + 4 dd)) = dd / (c + sqrt(c^2 + dd)), c = h k1 / 2.
+        np.multiply(k1, 0.5 * h, out=c)
+        np.multiply(c, c, out=den)
+        den += dd
         np.sqrt(den, out=den)
-        den += hk1
-        np.maximum(den, _TINY, out=den)  # h k1 = 0 and dd = 0 together
+        den += c
+        np.maximum(den, _TINY, out=den)  # c = 0 and dd = 0 together
         np.divide(dd, den, out=x)
-        x *= 2.0
         np.copysign(x, z, out=sx)  # sig(s+)^(1/2)
         if s_next is not None:
             np.multiply(sx, x, out=s_next)
         # sigma = z / max(h^2 k2, |z|): z / (h^2 k2) inside, sign(z) outside.
         np.maximum(thr, az, out=sig)
-        np.maximum(sig, _TINY, out=sig)
         np.divide(z, sig, out=sig)
-        np.multiply(k2, sig, out=den)
-        den *= h
+        np.multiply(hk2, sig, out=den)
         np.subtract(w, den, out=w_next)
         np.multiply(k1, sx, out=u)
         np.subtract(w_next, u, out=u)
