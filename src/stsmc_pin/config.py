@@ -882,10 +882,6 @@ def run_experiment(
         replay: Write the replay page.
         progress: As :func:`~stsmc_pin.simulate.simulate`.
     """
-    # Imported here: matplotlib and meshcat cost time that loading a config need not pay.
-    from stsmc_pin.figures import write_figures
-    from stsmc_pin.replay import export_html
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     result = experiment.run(progress=progress)
@@ -894,9 +890,14 @@ def run_experiment(
     files["run"] = result.save(out / "run.npz")
     metrics = compute_metrics(result)
     files["metrics"] = write_metrics(metrics, out / "metrics.json")
+    # Imported here: matplotlib and meshcat cost time that loading a config need not pay.
     if figures:
+        from stsmc_pin.figures import write_figures
+
         for path in write_figures(result, out):
             files[path.stem] = path
     if replay:
+        from stsmc_pin.replay import export_html
+
         files["replay"] = export_html(result, out / "replay.html")
     return RunOutputs(result, metrics, files)

@@ -1,0 +1,171 @@
+"""The examples never rot: every config loads, every script runs (briefly), the CLI serves them."""
+
+from __future__ import annotations
+
+import runpy
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stsmc_pin.cli import main
+from stsmc_pin.config import Experiment, read_toml
+from stsmc_pin.result import Result
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+CONFIGS = sorted(EXAMPLES.glob("*.toml"))
+SCRIPTS = sorted(EXAMPLES.glob("*.py"))
+#: Simulated time for the scripts here: long enough to start, short enough for CI [s].
+SHORT = "0.3"
+
+
+def test_the_examples_are_there() -> None:
+    names = {p.name for p in CONFIGS} | {p.name for p in SCRIPTS}
+    assert {"paper_2link.toml", "ur5_sine.toml", "panda_waypoints.toml"} <= names
+    assert {"paper_2link.py", "ur5_sine.py", "panda_waypoints.py", "own_urdf.py"} <= names
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
+def test_every_example_config_loads(path: Path) -> None:
+    experiment = Experiment.from_toml(path)
+    # The resolved form reloads to itself: what `run` writes back is loadable.
+    again = Experiment.from_dict(read_toml(path) | experiment.config)
+    assert again.config == experiment.config
+
+
+def test_the_paper_example_spells_out_the_defaults() -> None:
+    # Its comment says an empty file gives the same run: hold it to that.
+    assert (
+        Experiment.from_toml(EXAMPLES / "paper_2link.toml").config
+        == Experiment.from_dict({}).config
+    )
+
+
+def test_the_panda_example_locks_the_fingers_and_has_model_error() -> None:
+    experiment = Experiment.from_toml(EXAMPLES / "panda_waypoints.toml")
+    assert experiment.robot.nv == 7
+    assert not any("finger" in j for j in experiment.robot.joint_names)
+    np.testing.assert_allclose(experiment.plant.mass_scale, 1.2)
+    assert experiment.config["trajectory"]["kind"] == "waypoints"
+
+
+def _run_script(script: Path, args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    """Run an example's ``main`` in this process (no interpreter start-up); its stdout."""
+    namespace = runpy.run_path(str(script), run_name="example")
+    assert namespace["main"](args) == 0
+    return capsys.readouterr().out
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)
+def test_every_example_script_runs(script: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert "completed" in _run_script(script, ["--duration", SHORT], capsys)
+
+
+def test_own_urdf_script_takes_a_urdf_path(capsys: pytest.CaptureFixture[str]) -> None:
+    from stsmc_pin.robot import default_urdf_path
+
+    out = _run_script(
+        EXAMPLES / "own_urdf.py", [str(default_urdf_path()), "--duration", SHORT], capsys
+    )
+    assert "two_link.urdf: 2 joints" in out
+
+
+def test_an_example_runs_as_a_standalone_script() -> None:
+    done = subprocess.run(
+        [sys.executable, str(EXAMPLES / "paper_2link.py"), "--duration", SHORT],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "completed" in done.stdout
+
+
+# --------------------------------------------------------------------- CLI
+
+
+def _short_config(tmp_path: Path, source: str, duration: float = 0.2) -> Path:
+    """A copy of an example config with a short duration (robot paths stay valid)."""
+    text = (EXAMPLES / source).read_text()
+    text = text.replace("duration = 5.0", f"duration = {duration}")
+    path = tmp_path / source
+    path.write_text(text)
+    return path
+
+
+def test_cli_run_writes_the_outputs_and_a_config_that_repeats_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = _short_config(tmp_path, "paper_2link.toml")
+    out = tmp_path / "out"
+    assert main(["run", str(config), "--out", str(out), "--no-replay"]) == 0
+    for name in ("run.npz", "metrics.json", "config.toml", "positions.png"):
+        assert (out / name).is_file(), name
+    assert "completed" in capsys.readouterr().err
+    first = Result.load(out / "run.npz")
+    out2 = tmp_path / "again"
+    assert (
+        main(["run", str(out / "config.toml"), "--out", str(out2), "--no-replay", "--no-figures"])
+        == 0
+    )
+    second = Result.load(out2 / "run.npz")
+    np.testing.assert_array_equal(first.q, second.q)
+    np.testing.assert_array_equal(first.tau, second.tau)
+
+
+def test_cli_compare_tabulates_each_controller(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = _short_config(tmp_path, "paper_2link.toml", duration=0.1)
+    out = tmp_path / "cmp"
+    code = main(
+        ["compare", str(config), "--controllers", "bf-sta,bf-sta:explicit,ct-pd", "--out", str(out)]
+    )
+    assert code == 0
+    printed = capsys.readouterr().out
+    rows = [line for line in printed.splitlines() if line.startswith("| ")][1:]
+    assert [r.split("|")[1].strip() for r in rows] == [
+        "bf-sta implicit",
+        "bf-sta explicit",
+        "ct-pd",
+    ]
+    assert (out / "comparison.md").read_text().endswith(printed)
+    assert read_toml(out / "config-ct-pd.toml")["controller"]["kind"] == "ct-pd"
+
+
+def test_cli_robots_lists_arms_and_says_what_to_lock(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["robots"]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line}
+    assert lines["ur5"].split()[1] == "6"
+    assert lines["panda"].split()[1] == "7"
+    assert "panda_finger_joint1" in lines["panda"] and "panda_finger_joint2" in lines["panda"]
+    assert "kinova" not in lines  # continuous joints: refused, counted at the end
+
+
+@pytest.mark.parametrize(
+    ("toml", "key"),
+    [
+        ("[simulation]\nrate = 0\n", "simulation.rate"),
+        ("[simulation]\nduration = -1.0\n", "simulation.duration"),
+        ("[trajectory]\nkind = 'sine'\nwobble = 1\n", "trajectory.wobble"),
+        ("[robot]\nexample = 'ur5'\n[trajectory]\namplitude = [1, 2]\n", "trajectory.amplitude"),
+        ("[simulation]\nrate = nan\n", "simulation.rate"),
+        ("[simulation\n", "invalid TOML"),
+    ],
+)
+@pytest.mark.parametrize("command", ["run", "compare"])
+def test_cli_bad_config_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str, toml: str, key: str
+) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(toml)
+    assert main([command, str(path), "--out", str(tmp_path / "o")]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"stsmc-pin {command}: error: "), captured.err
+    assert key in lines[0]
+    assert not (tmp_path / "o").exists()  # nothing written for a refused config
