@@ -11,6 +11,7 @@ Subcommands:
     run: one experiment configuration (TOML), with the same files as demo.
     compare: several controllers on one configuration, a metrics table.
     robots: the example robots that load as fixed-base arms.
+    replay: a run.npz in meshcat, as a self-contained page or live.
 """
 
 from __future__ import annotations
@@ -427,6 +428,53 @@ def cmd_robots(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------------------- replay
+
+
+def _add_replay(subparsers: Any, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "replay",
+        parents=[common],
+        help="replay a run.npz in meshcat: a self-contained page or a live viewer",
+        description=(
+            "Replay a saved run on the robot's own geometry, rebuilt from what run.npz "
+            "records. --html writes one page that plays offline from a file; --live starts "
+            "a meshcat server on 127.0.0.1 (or uses --zmq-url), prints the URL and serves "
+            "until Ctrl-C."
+        ),
+    )
+    p.add_argument("run", type=Path, help="result file (run.npz)")
+    mode = p.add_mutually_exclusive_group(required=True)
+    mode.add_argument("--html", type=Path, metavar="OUT.html", help="write a self-contained page")
+    mode.add_argument("--live", action="store_true", help="play in a live meshcat viewer")
+    p.add_argument("--fps", type=_positive_float, default=30.0, help="frames per second (30)")
+    p.add_argument(
+        "--time-scale", type=_positive_float, default=1.0, help="playback speed, 2 = twice (1)"
+    )
+    p.add_argument("--zmq-url", default=None, help="existing meshcat server (with --live)")
+    p.add_argument(
+        "--timeout", type=_positive_float, default=5.0, help="server reply timeout [s] (5)"
+    )
+    p.add_argument("--no-reference", action="store_true", help="do not draw the reference")
+    p.set_defaults(func=cmd_replay)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """``stsmc-pin replay``: a page (``--html``) or a live viewer (``--live``)."""
+    from stsmc_pin.errors import ParameterError
+    from stsmc_pin.replay import export_html, play_live
+
+    if args.zmq_url is not None and not args.live:
+        raise ParameterError("--zmq-url: only with --live")
+    result = Result.load(args.run)
+    options = dict(fps=args.fps, time_scale=args.time_scale, show_reference=not args.no_reference)
+    if args.live:
+        play_live(result, zmq_url=args.zmq_url, timeout=args.timeout, **options)
+    else:
+        print(f"wrote {export_html(result, args.html, **options)}", file=sys.stderr)
+    return 0
+
+
 # ------------------------------------------------------------------- main
 
 
@@ -445,6 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(subparsers, common)
     _add_compare(subparsers, common)
     _add_robots(subparsers, common)
+    _add_replay(subparsers, common)
     return parser
 
 
