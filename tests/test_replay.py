@@ -12,6 +12,7 @@ import pytest
 from replay_helpers import animation_of, page_commands, synthetic_run
 
 from stsmc_pin import ParameterError
+from stsmc_pin.cli import main
 from stsmc_pin.replay import ReplayError, export_html, frame_times
 from stsmc_pin.result import Result
 from stsmc_pin.robot import RobotModel
@@ -216,3 +217,35 @@ def test_downsampling_bounds_the_page_whatever_the_log_rate(
     double = export_html(synthetic_run(two_link, 2.0, 1e-3), tmp_path / "c.html", fps=60.0)
     grown = double.stat().st_size - slow.stat().st_size
     assert 10_000 < grown < 150_000
+
+
+# ---------------------------------------------------------------- command
+def test_cli_writes_the_page(tmp_path: Path, two_link: RobotModel) -> None:
+    run = synthetic_run(two_link, duration=1.0).save(tmp_path / "run.npz")
+    out = tmp_path / "replay.html"
+    assert main(["replay", str(run), "--html", str(out), "--fps", "20", "--time-scale", "0.5"]) == 0
+    keys = animation_of(page_commands(out))[0]["clip"]["tracks"][0]["keys"]
+    assert len(keys) == 41  # 1 s in slow motion: 2 s of playback at 20 fps
+
+
+@pytest.mark.parametrize("damage", ["missing", "truncated"])
+def test_cli_bad_run_file_is_one_line_and_status_2(
+    damage: str, tmp_path: Path, two_link: RobotModel, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run.npz"
+    if damage == "truncated":
+        synthetic_run(two_link, duration=1.0).save(run)
+        run.write_bytes(run.read_bytes()[: run.stat().st_size // 2])
+    assert main(["replay", str(run), "--html", str(tmp_path / "r.html")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "run.npz" in err
+    assert not (tmp_path / "r.html").exists()
+
+
+def test_cli_needs_one_mode(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["replay", str(tmp_path / "run.npz")])
+    assert stop.value.code == 2
+    assert "--html" in capsys.readouterr().err
+    assert main(["replay", "x.npz", "--html", "x.html", "--zmq-url", "tcp://127.0.0.1:1"]) == 2
+    assert "--zmq-url" in capsys.readouterr().err

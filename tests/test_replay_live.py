@@ -163,7 +163,8 @@ def _start(args: list[str]) -> subprocess.Popen[str]:
     )
 
 
-def _wait_for_url(proc: subprocess.Popen[str]) -> str:
+def _wait_for_url(proc: subprocess.Popen[str]) -> tuple[str, str]:
+    """The URL the process prints, and its output up to that line."""
     assert proc.stdout is not None
     lines = []
     timer = threading.Timer(PROCESS_WAIT, proc.kill)
@@ -173,7 +174,7 @@ def _wait_for_url(proc: subprocess.Popen[str]) -> str:
             lines.append(line)
             match = re.search(r"http://\S+", line)
             if match:
-                return match.group(0)
+                return match.group(0), "".join(lines)
     finally:
         timer.cancel()
     raise AssertionError(f"no URL printed: {lines} {proc.stderr.read() if proc.stderr else ''}")
@@ -182,7 +183,7 @@ def _wait_for_url(proc: subprocess.Popen[str]) -> str:
 def check_live_process(proc: subprocess.Popen[str], sig: int) -> str:
     """Loopback-only while serving; after ``sig`` it exits cleanly and its ports close."""
     try:
-        url = _wait_for_url(proc)
+        url, printed = _wait_for_url(proc)
         sockets = listening_sockets(proc.pid)
         assert len(sockets) == 2, sockets  # the web server and the zmq socket
         assert all(address == "127.0.0.1" for address, _ in sockets), sockets
@@ -197,12 +198,19 @@ def check_live_process(proc: subprocess.Popen[str], sig: int) -> str:
     assert not any(port_is_listening(p) for _, p in sockets)
     with pytest.raises(ProcessLookupError):
         os.killpg(proc.pid, 0)  # no process of its session is left
-    return out
+    return printed + out
+
+
+def test_play_live_process_cleans_up_on_sigterm() -> None:
+    tests = str(Path(__file__).parent)
+    proc = _start([sys.executable, "-c", _LIVE_SCRIPT.format(tests=tests)])
+    out = check_live_process(proc, signal.SIGTERM)
+    assert "play_live returned" in out
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_play_live_process_cleans_up_on_signal(sig: int) -> None:
-    tests = str(Path(__file__).parent)
-    proc = _start([sys.executable, "-c", _LIVE_SCRIPT.format(tests=tests)])
+def test_cli_live_cleans_up_on_signal(sig: int, tmp_path: Path, two_link: RobotModel) -> None:
+    run = synthetic_run(two_link, duration=2.0).save(tmp_path / "run.npz")
+    proc = _start([sys.executable, "-m", "stsmc_pin.cli", "replay", str(run), "--live"])
     out = check_live_process(proc, sig)
-    assert "play_live returned" in out
+    assert "61 frames" in out
