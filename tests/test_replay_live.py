@@ -120,6 +120,19 @@ def test_live_scene_reaches_a_browser_connection(two_link: RobotModel) -> None:
     assert len(keys) == 61  # 2 s at 30 fps
 
 
+def test_play_live_serves_for_a_while_then_closes(two_link: RobotModel) -> None:
+    run = synthetic_run(two_link, duration=1.0)
+    seen: list[list[tuple[str, int]]] = []
+    sampler = threading.Timer(0.8, lambda: seen.append(listening_sockets(os.getpid())))
+    sampler.start()
+    url = play_live(run, serve_for=2.0, out=open(os.devnull, "w"))  # noqa: SIM115
+    sampler.join()
+    # While serving (sampled after 0.8 s of set-up and serving): loopback only.
+    assert _port(url) in {p for _, p in seen[0]}
+    assert all(address == "127.0.0.1" for address, _ in seen[0]), seen
+    assert not [p for _, p in seen[0] if port_is_listening(p)]
+
+
 def test_unanswered_zmq_url_fails_within_the_timeout(two_link: RobotModel) -> None:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

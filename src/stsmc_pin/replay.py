@@ -50,6 +50,7 @@ import pinocchio as pin
 import umsgpack
 import zmq
 from meshcat.servers.tree import SceneTree, find_node, walk
+from pinocchio.visualize import MeshcatVisualizer
 
 from stsmc_pin.errors import ParameterError, StsmcError
 from stsmc_pin.result import Result, write_text_atomic
@@ -61,6 +62,9 @@ ROOT = "stsmc_pin"
 DEFAULT_TIMEOUT = 5.0
 #: Loopback address every server started here binds to.
 LOOPBACK = "127.0.0.1"
+#: Highest accepted playback frame rate [1/s]: beyond screens' refresh rates
+#: frames only grow the page.
+MAX_FPS = 240.0
 
 _REFERENCE_COLOR = 0x1B9E3A  # green: reference path and marker
 _ACTUAL_COLOR = 0xE07B00  # orange: path the end effector took
@@ -83,14 +87,16 @@ def frame_times(t: np.ndarray, fps: float, time_scale: float = 1.0) -> np.ndarra
 
     Args:
         t: Logged sample times [s], increasing, shape (N,).
-        fps: Frames per second of playback [1/s], > 0.
+        fps: Frames per second of playback [1/s], in (0, MAX_FPS].
         time_scale: Playback speed relative to real time, > 0.
 
     Raises:
-        ParameterError: ``fps`` or ``time_scale`` not positive and finite, or
-            ``t`` empty.
+        ParameterError: ``fps`` not in (0, MAX_FPS], ``time_scale`` not
+            positive and finite, or ``t`` empty.
     """
     fps = _positive(fps, "fps")
+    if fps > MAX_FPS:
+        raise ParameterError(f"fps: at most {MAX_FPS:g} frames per second, got {fps:g}")
     time_scale = _positive(time_scale, "time_scale")
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size == 0:
@@ -202,8 +208,6 @@ def build_scene(
     model, data = robot.model, robot.data
     visual_model = robot.visual_model()
     visual_data = visual_model.createData()
-    from pinocchio.visualize import MeshcatVisualizer
-
     viz = MeshcatVisualizer(model, None, visual_model, data=data, visual_data=visual_data)
     viz.initViewer(viewer=vis[ROOT])
     # Pinocchio converts URDF primitives and meshes (textures as data URLs).
