@@ -16,24 +16,74 @@ tables or keys, wrong types, wrong vector lengths and non-finite numbers
 whose message starts with the key, e.g.
 ``trajectory.amplitude: expected a number or 6 numbers, got 3``.
 
-Defaults:
+Keys (defaults in brackets; "home" is ``robot.home()``, the middle of each
+joint's range):
 
-- No ``urdf`` and no ``example``: the paper's 2-link arm (gravity 9.8 m/s^2),
-  and then every default is the paper's case: trajectory ``"paper"``,
-  disturbance ``"paper"``, ``initial_q = [0, 0]``, 5 s.
-- Any other robot: a ``"sine"`` of 0.3 rad at 0.5 Hz about the robot's home
-  configuration (the middle of each joint's range, inside the limits), no
-  disturbance, starting at rest at home, 5 s.
-- 1 kHz control rate, the plant integrated by RK4 with steps of at most
-  0.1 ms (``substeps = 10`` at 1 kHz); the controller ``"bf-sta"`` with the ``"paper"`` preset
-  and the controller package's default discretization.
+- ``[robot]``: ``urdf`` (a URDF path) or ``example`` (an example-robot-data
+  name, ``stsmc-pin robots`` lists those that load), neither: the packaged
+  2-link arm of the paper; ``locked_joints`` ([]: joints locked at their
+  neutral position, e.g. gripper fingers; a mimic joint is locked together
+  with the joint it follows); ``package_dirs`` ([]: folders searched for
+  ``package://`` meshes, URDF only); ``gravity`` [m/s^2] along ``-z`` (9.81;
+  9.8 for the 2-link arm).
+- ``[plant]``: ``mass_scale`` (1: factor > 0 on the mass and inertia of the
+  body each joint carries, in the simulated plant only; 1.2 = 20 % heavier).
+- ``[trajectory]``: ``kind`` ("paper" for the 2-link arm, else "sine").
+  "paper": no parameter, 2 joints. "sine": ``amplitude`` [rad] (0.3),
+  ``frequency`` [Hz] (0.5), ``phase`` [rad] (0), ``offset`` [rad] (home).
+  "quintic": ``q0`` (``initial_q``), ``q1`` (``q0`` + 0.3), ``t0`` [s] (0),
+  ``t1`` [s] (``t0`` + half the duration). "waypoints": ``times`` [s]
+  (required, at least 2, increasing), ``positions`` (required, one row per
+  time), ``bc_type`` ("clamped": zero velocity at both ends, or "natural":
+  zero acceleration); the end waypoints are held before and after.
+- ``[controller]``: ``kind`` ("bf-sta", "fixed-sta" or "ct-pd"),
+  ``discretization`` (the controller package's default; "explicit",
+  "implicit", "implicit-dc"; none for "ct-pd"), ``preset`` ("paper" or
+  "paper-set2-joint2"), and any override of
+  :data:`stsmc_pin.control.OVERRIDES`: ``surface``, ``beta``, ``alpha``,
+  ``e_min``, ``gamma``, ``de_min``, ``delay_compensation``, ``w0``; for
+  "bf-sta" the tables ``[controller.k1]`` and ``[controller.k2]`` (some of
+  ``rho``, ``zeta``, ``b``, ``eps``, merged onto the preset's) and ``t1``,
+  ``mode``, ``delta``; for "fixed-sta" ``k1``, ``k2``; for "ct-pd" ``kp``,
+  ``kd``.
+- ``[disturbance]``: ``kind`` ("paper" for the 2-link arm, else "none");
+  "paper": ``amplitude`` [N m] (1); "sine": ``amplitude`` [N m] (1),
+  ``frequency`` [Hz] (10), ``phase`` [rad] (0).
+- ``[simulation]``: ``duration`` [s] (5), ``rate`` [Hz] (1000), ``substeps``
+  (RK4 steps per control period; default: plant steps of at most 0.1 ms, 10
+  at 1 kHz), ``initial_q`` [rad] (home; [0, 0] on the 2-link arm),
+  ``initial_v`` [rad/s] (0), ``torque_limit`` ("none", "urdf" for the URDF
+  effort limits, or a bound [N m]), ``v_max`` [rad/s] (1000: divergence bound).
 
-Joint limits are enforced, not warned about: a trajectory whose ``q_d``
-leaves a joint's ``[lower, upper]`` range at any control sample of the run,
-or an initial position outside it, is refused (the simulated plant has no
-joint stops, so such a run would not mean anything on the real arm). A joint
-whose URDF limits are equal (``lower = upper``, what a URDF that leaves the
-values out reads as) counts as unlimited.
+So an empty file is the paper's case, and a file naming only a robot (and
+perhaps a trajectory kind) tracks a 0.3 rad, 0.5 Hz sine about home with the
+BF-STA and the "paper" preset.
+
+Gains and tuning: the controller's gains are in acceleration units (the
+closed loop is ``ds/dt = u + M0^-1 (torque error)``), so the presets carry
+over to any arm unchanged: what differs between arms is the size of the
+model error and disturbance once divided by the inertia. With the "paper"
+preset, the default "implicit" scheme at 1 kHz and a plant 20 % heavier
+than the model, the UR5 and Panda examples and random 3- to 6-joint chains
+tracked with an RMS error after 1 s between 3e-5 and 2.2e-4 rad on their
+worst joint (tests/test_any_arm.py holds them below 1e-3).
+What to tune first:
+
+1. Start at rest on the trajectory. The default sine starts at home with
+   velocity ``2 pi frequency amplitude`` while the arm is at rest: the first
+   samples correct that jump with a torque peak several times the steady
+   torque (and with ``torque_limit = "urdf"`` the clipped arm can lose the
+   trajectory). ``phase = pi/2`` (a cosine) with ``initial_q = offset +
+   amplitude``, waypoints (at rest at the ends) or a quintic start at rest.
+2. The error floor: the implicit scheme leaves ``|s|`` of about
+   ``h |delta|`` (``h = 1 / rate``, ``delta`` the disturbance in
+   acceleration units), i.e. ``|e|`` of about ``(|s| / beta)^(1 / alpha)``.
+   Raise ``rate``, or choose ``discretization = "implicit-dc"``, which
+   compensates the measured disturbance and lowers the floor to about
+   ``h^2 |d delta / dt|`` (1e-4 to 1e-8 rad on the UR5 example).
+3. ``beta``, then the barrier values ``b`` of ``[controller.k1]`` and
+   ``[controller.k2]``, then ``rho`` and ``eps``, as the controller
+   package's notes say (:mod:`stsmc_pin.control.factory`).
 
 :meth:`Experiment.to_toml` writes the fully resolved configuration (every
 default filled in, every per-joint value spelled out, paths absolute), which
@@ -683,7 +733,7 @@ def _resolve_controller(
     return {**{k: v for k, v in head.items() if v is not None}, **flat}, controller
 
 
-def resolve(
+def _resolve_all(
     data: Mapping[str, Any], base_dir: str | Path | None = None
 ) -> tuple[dict[str, dict[str, Any]], _Built]:
     """Validate a parsed configuration and build every part of the run.
@@ -773,7 +823,7 @@ class Experiment:
             ConfigError: Missing file, invalid TOML or an invalid key (named).
         """
         path = Path(path).resolve()
-        config, built = resolve(read_toml(path), path.parent)
+        config, built = _resolve_all(read_toml(path), path.parent)
         return cls(config, built, path)
 
     @classmethod
@@ -788,7 +838,7 @@ class Experiment:
         Raises:
             ConfigError: An invalid key (named).
         """
-        config, built = resolve(data, base_dir)
+        config, built = _resolve_all(data, base_dir)
         return cls(config, built, None)
 
     @property
@@ -809,7 +859,7 @@ class Experiment:
                 ``{"controller": {"kind": "ct-pd"}}``.
         """
         data = {**self.config, **{k: dict(v) for k, v in changes.items()}}
-        config, built = resolve(data, self.path.parent if self.path else None)
+        config, built = _resolve_all(data, self.path.parent if self.path else None)
         return Experiment(config, built, self.path)
 
     def run(self, progress: bool | None = None) -> Result:
