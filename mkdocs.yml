@@ -17,6 +17,7 @@ nav:
   - Home and quickstart: index.md
   - Theory: theory.md
   - Results: results.md
+  - Command line: cli.md
   - Tutorials:
       - Your own URDF: tutorials/own-urdf.md
       - Tuning the gains: tutorials/tuning.md

@@ -13,12 +13,15 @@
   (every key of a configuration is optional, so a fragment is a whole one).
 - Fences may only use the languages listed in ``KNOWN_LANGUAGES``, so a typo
   (```pyhton) cannot silently drop a snippet from the test.
+- docs/cli.md has one section per ``stsmc-pin`` subcommand, and every option
+  it mentions exists.
 - Every ``::: module`` directive of the API reference names a module that
   imports, and every public module of the package has an API page.
 """
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import os
 import pkgutil
@@ -233,3 +236,24 @@ def test_every_public_module_has_an_api_page() -> None:
         if not any(m == d or m.startswith(d + ".") for d in documented - {"stsmc_pin"})
     )
     assert not missing, f"public modules without an API page in docs/api: {missing}"
+
+
+def _subparsers() -> dict[str, argparse.ArgumentParser]:
+    from stsmc_pin.cli import build_parser
+
+    actions = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    assert len(actions) == 1
+    return dict(actions[0].choices)
+
+
+def test_cli_page_documents_every_subcommand_and_only_real_options() -> None:
+    text = (DOCS / "cli.md").read_text(encoding="utf-8")
+    sections = dict(
+        re.findall(r"^## `stsmc-pin ([\w-]+)`\n(.*?)(?=^## |\Z)", text, flags=re.M | re.S)
+    )
+    parsers = _subparsers()
+    assert sorted(sections) == sorted(parsers), "docs/cli.md needs one section per subcommand"
+    for name, body in sections.items():
+        known = {opt for action in parsers[name]._actions for opt in action.option_strings}
+        shown = set(re.findall(r"(?<![\w-])--[a-z][a-z-]*", body))
+        assert shown <= known, f"docs/cli.md, {name}: options {sorted(shown - known)} do not exist"
