@@ -159,6 +159,8 @@ class _ResourceCollector(HTMLParser):
             if name in self.LOADING_ATTRIBUTES or (name == "style" and value and "url(" in value):
                 self.references.append(f"{tag} {name}={value}")
         self._in = tag
+        if tag == "script":
+            self.scripts.append("")
 
     def handle_endtag(self, tag: str) -> None:
         self._in = None
@@ -167,7 +169,7 @@ class _ResourceCollector(HTMLParser):
         if self._in == "style":
             self.references += re.findall(r"url\([^)]*\)|@import[^;]*", data)
         if self._in == "script":
-            self.scripts.append(data)
+            self.scripts[-1] += data  # the parser may hand a script over in pieces
 
 
 def _strings(obj: Any, key: str = "") -> list[tuple[str, str]]:
