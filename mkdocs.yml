@@ -18,6 +18,7 @@ nav:
   - Theory: theory.md
   - Results: results.md
   - Command line: cli.md
+  - Configuration files: configuration.md
   - Tutorials:
       - Your own URDF: tutorials/own-urdf.md
       - Tuning the gains: tutorials/tuning.md

@@ -11,6 +11,8 @@
   belong in ```console blocks, which are shown but not run.
 - Every ```toml block parses and validates as an experiment configuration
   (every key of a configuration is optional, so a fragment is a whole one).
+- A ``--8<-- "file"`` line in a block (pymdownx.snippets) is replaced by the
+  file, so included examples are checked like the rest.
 - Fences may only use the languages listed in ``KNOWN_LANGUAGES``, so a typo
   (```pyhton) cannot silently drop a snippet from the test.
 - docs/cli.md has one section per ``stsmc-pin`` subcommand, and every option
@@ -63,6 +65,19 @@ class Snippet:
     code: str
 
 
+_INCLUDE = re.compile(r'^\s*--8<--\s+"([^"]+)"\s*$')
+
+
+def _include(page: Path, line: str) -> str:
+    """A pymdownx.snippets line (``--8<-- "examples/x.toml"``) replaced by the file it names."""
+    m = _INCLUDE.match(line)
+    if m is None:
+        return line
+    path = ROOT / m.group(1)  # mkdocs.yml: snippets base_path is the repository root
+    assert path.is_file(), f"{page}: included file {m.group(1)} does not exist"
+    return path.read_text(encoding="utf-8").rstrip("\n")
+
+
 def extract_snippets(page: Path) -> list[Snippet]:
     """Fenced code blocks of a Markdown page, in order, dedented."""
     lines = page.read_text(encoding="utf-8").splitlines()
@@ -82,6 +97,7 @@ def extract_snippets(page: Path) -> list[Snippet]:
             i += 1
         if i >= len(lines):
             raise AssertionError(f"{page}:{start + 1}: code fence never closed")
+        body = [_include(page, line) for line in body]
         snippets.append(Snippet(page, start + 1, lang, textwrap.dedent("\n".join(body)) + "\n"))
         i += 1
     return snippets
