@@ -169,3 +169,18 @@ def test_cli_bad_config_is_one_line_and_exit_2(
     assert len(lines) == 1 and lines[0].startswith(f"stsmc-pin {command}: error: "), captured.err
     assert key in lines[0]
     assert not (tmp_path / "o").exists()  # nothing written for a refused config
+
+
+def test_cli_run_of_a_diverging_config_exits_1_and_keeps_the_outputs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The explicit STA at 1 kHz with the paper's gains is unstable (spec section 5).
+    path = tmp_path / "explicit.toml"
+    path.write_text(
+        '[controller]\ndiscretization = "explicit"\n[simulation]\nduration = 2.5\nv_max = 50.0\n'
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--no-replay", "--no-figures"]) == 1
+    assert "diverged at t = " in capsys.readouterr().err
+    assert Result.load(out / "run.npz").status == "diverged"
+    assert (out / "config.toml").is_file() and (out / "metrics.json").is_file()
