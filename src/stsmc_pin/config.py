@@ -422,6 +422,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: invalid TOML ({exc})") from None
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{path}: not UTF-8 text ({exc})") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
 
 
 def _wrap(table: str, exc: Exception) -> ConfigError:
@@ -472,7 +474,8 @@ def _resolve_robot(table: _Table, base_dir: Path) -> tuple[dict[str, Any], Robot
     try:
         robot = RobotModel.from_source(source)
     except RobotModelError as exc:
-        text = str(exc)
+        # One line: a message quoting a parser's output may span several.
+        text = " ".join(str(exc).split())
         raise ConfigError(
             f"robot.{text}" if text.startswith("locked_joints") else f"{where}: {text}"
         ) from None
