@@ -3,6 +3,9 @@
 site_name: stsmc_pin
 site_description: BF-STA-TSMC trajectory tracking for any URDF arm, on Pinocchio
 strict: true
+# The griffe extension is build code, not a page.
+exclude_docs: |
+  _griffe/
 
 theme:
   name: material
@@ -60,6 +63,8 @@ plugins:
         python:
           paths: [src]
           options:
+            extensions:
+              - docs/_griffe/sphinx_roles.py
             docstring_style: google
             show_source: false
             show_root_heading: true

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import os
 import pkgutil
 import re
@@ -273,3 +274,15 @@ def test_cli_page_documents_every_subcommand_and_only_real_options() -> None:
         known = {opt for action in parsers[name]._actions for opt in action.option_strings}
         shown = set(re.findall(r"(?<![\w-])--[a-z][a-z-]*", body))
         assert shown <= known, f"docs/cli.md, {name}: options {sorted(shown - known)} do not exist"
+
+
+def test_api_reference_turns_sphinx_roles_into_code() -> None:
+    # The griffe extension of mkdocs.yml; without it roles show as ":class:" text.
+    spec = importlib.util.spec_from_file_location(
+        "sphinx_roles", DOCS / "_griffe" / "sphinx_roles.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    text = "See :class:`~stsmc_pin.robot.RobotModel` and :func:`make_controller`, as::\n\n    code"
+    assert module.strip_roles(text) == "See `RobotModel` and `make_controller`, as:\n\n    code"
