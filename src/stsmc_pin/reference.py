@@ -22,7 +22,6 @@ from collections.abc import Sequence
 from typing import Any, Protocol
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import _as_joint_vector as _joint_vector
@@ -281,6 +280,8 @@ class WaypointsReference:
         self.times = t
         self.positions = p
         self.bc_type = bc_type
+        from scipy.interpolate import CubicSpline  # SciPy loads slowly; only waypoints need it
+
         self._spline = CubicSpline(t, p, axis=0, bc_type=bc_type)
         self._d1 = self._spline.derivative(1)
         self._d2 = self._spline.derivative(2)

@@ -14,9 +14,12 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import yourdfpy
+
+if TYPE_CHECKING:  # yourdfpy (and trimesh) load slowly: import it only to generate
+    import yourdfpy
 
 from stsmc_pin.errors import ParameterError
 
@@ -50,6 +53,8 @@ def _along_x(length: float) -> np.ndarray:
 def _arm_link(
     name: str, mass: float, length: float, colors: dict[str, yourdfpy.Material]
 ) -> yourdfpy.Link:
+    import yourdfpy
+
     inertial = yourdfpy.Inertial(
         origin=_translation(length), mass=mass, inertia=np.eye(3) * _POINT_INERTIA
     )
@@ -97,6 +102,8 @@ def two_link_urdf(
         ParameterError: If a mass, length or limit is not a positive finite
             number (a ``ValueError``).
     """
+    import yourdfpy
+
     params = {"m1": m1, "m2": m2, "r1": r1, "r2": r2}
     params |= {"effort_limit": effort_limit, "velocity_limit": velocity_limit}
     for name, value in params.items():
