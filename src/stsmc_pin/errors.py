@@ -29,3 +29,7 @@ class ConfigError(StsmcError):
 
 class ResultFileError(StsmcError):
     """A saved result (``run.npz``) is missing, truncated or not a result."""
+
+
+class ReplayError(StsmcError):
+    """A replay cannot be built or shown (no meshcat server answering, bad run)."""

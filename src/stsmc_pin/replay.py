@@ -52,7 +52,7 @@ import zmq
 from meshcat.servers.tree import SceneTree, find_node, walk
 from pinocchio.visualize import MeshcatVisualizer
 
-from stsmc_pin.errors import ParameterError, StsmcError
+from stsmc_pin.errors import ParameterError, ReplayError
 from stsmc_pin.result import Result, write_text_atomic
 from stsmc_pin.robot import RobotModel
 
@@ -69,10 +69,6 @@ MAX_FPS = 240.0
 _REFERENCE_COLOR = 0x1B9E3A  # green: reference path and marker
 _ACTUAL_COLOR = 0xE07B00  # orange: path the end effector took
 _VIEWER_JS = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
-
-
-class ReplayError(StsmcError):
-    """A replay cannot be built or shown (no meshcat server answering, bad run)."""
 
 
 # ---------------------------------------------------------------- resampling
