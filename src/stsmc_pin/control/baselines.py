@@ -83,6 +83,8 @@ class ComputedTorquePD:
         ParameterError: Invalid ``dt`` or gains of the wrong length.
     """
 
+    kind = "ct-pd"
+
     def __init__(self, robot: RobotModel, dt: float, params: CtPdParams) -> None:
         if not isinstance(params, CtPdParams):
             raise ParameterError(f"params: expected CtPdParams, got {params!r}")
@@ -206,6 +208,8 @@ class FixedGainSta(SlidingStaController):
         ParameterError: Invalid ``dt`` or a per-joint parameter whose length
             is not ``robot.nv``.
     """
+
+    kind = "fixed-sta"
 
     def __init__(self, robot: RobotModel, dt: float, params: FixedStaParams) -> None:
         if not isinstance(params, FixedStaParams):

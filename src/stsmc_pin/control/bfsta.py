@@ -61,9 +61,14 @@ from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import RobotModel
 
 DEFAULT_DISCRETIZATION = "implicit"
-"""The STA discretization used unless one is given (provisional: the choice
-between ``"implicit"`` and ``"implicit-dc"`` is to be settled by closed-loop
-measurement)."""
+"""The STA discretization used unless one is given. Chosen over
+``"implicit-dc"`` by closed-loop measurement: implicit-dc is far more accurate
+(RMS error after 1 s of about 2e-8 rad against 1e-5 on the paper's case, 2e-7
+against 1e-4 on the Panda with a 20 % heavier plant) but it differentiates s,
+so it amplifies measurement noise (2.5x the torque ripple), and it diverges
+when the model is more than about 4/3 of the plant's inertia, where implicit
+holds to about 2x. The default favours robustness; pick implicit-dc for
+accuracy on a well-measured arm whose model is not heavier than the plant."""
 
 
 def check_dt(dt: object) -> float:
@@ -303,6 +308,8 @@ class BfStaController(SlidingStaController):
         ParameterError: Invalid ``dt`` or a per-joint parameter whose length
             is not ``robot.nv``.
     """
+
+    kind = "bf-sta"
 
     def __init__(self, robot: RobotModel, dt: float, params: BfStaParams) -> None:
         if not isinstance(params, BfStaParams):
