@@ -22,14 +22,11 @@ from stsmc_pin.control._validate import (
 )
 from stsmc_pin.control.base import ControllerSignals
 from stsmc_pin.control.bfsta import (
-    DEFAULT_DISCRETIZATION,
     SlidingStaController,
-    check_bool,
-    check_discretization,
+    StaParams,
     check_dt,
 )
 from stsmc_pin.control.gains import FixedGainParams, FixedGains
-from stsmc_pin.control.surface import SurfaceParams, surface_params_from_dict
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import RobotModel
 
@@ -129,71 +126,11 @@ class ComputedTorquePD:
         return tau
 
 
-@dataclass(frozen=True)
-class FixedStaParams:
-    """Parameters of the fixed-gain STA baseline.
+class FixedStaParams(StaParams[FixedGainParams]):
+    """Parameters of the fixed-gain STA baseline (constant gains)."""
 
-    Attributes:
-        surface: Sliding surface parameters.
-        gains: Constant STA gains.
-        discretization: ``"explicit"``, ``"implicit"`` or ``"implicit-dc"``.
-        delay_compensation: Start each step from ``s_k + h u_(k-1)``.
-        w0: Initial STA integral state per joint.
-    """
-
-    surface: SurfaceParams
-    gains: FixedGainParams
-    discretization: str = DEFAULT_DISCRETIZATION
-    delay_compensation: bool = False
-    w0: PerJoint = 0.0
-
-    def __init__(
-        self,
-        surface: SurfaceParams,
-        gains: FixedGainParams,
-        discretization: str = DEFAULT_DISCRETIZATION,
-        delay_compensation: bool = False,
-        w0: PerJointLike = 0.0,
-    ) -> None:
-        if not isinstance(gains, FixedGainParams):
-            raise ParameterError(f"gains: expected FixedGainParams, got {gains!r}")
-        object.__setattr__(self, "surface", surface)
-        object.__setattr__(self, "gains", gains)
-        object.__setattr__(self, "discretization", check_discretization(discretization))
-        object.__setattr__(
-            self, "delay_compensation", check_bool(delay_compensation, "delay_compensation")
-        )
-        object.__setattr__(self, "w0", per_joint(w0, "w0", np.isfinite, "(any real)"))
-
-    def to_dict(self) -> dict[str, object]:
-        """Plain-Python form, accepted back by :meth:`from_dict`."""
-        return {
-            "surface": self.surface.to_dict(),
-            "gains": self.gains.to_dict(),
-            "discretization": self.discretization,
-            "delay_compensation": self.delay_compensation,
-            "w0": as_plain(self.w0),
-        }
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, object]) -> FixedStaParams:
-        """Build from a dict such as :meth:`to_dict` returns.
-
-        Raises:
-            ParameterError: Missing or unknown key, or invalid value.
-        """
-        check_keys(
-            data, ("surface", "gains", "discretization", "delay_compensation", "w0"), "fixed-sta"
-        )
-        fields = dict(data)
-        surface, gains = fields.pop("surface", None), fields.pop("gains", None)
-        if not isinstance(surface, Mapping) or not isinstance(gains, Mapping):
-            raise ParameterError("fixed-sta: 'surface' and 'gains' must both be given as tables")
-        return cls(
-            surface_params_from_dict(dict(surface)),
-            FixedGainParams.from_dict(gains),
-            **fields,  # type: ignore[arg-type]
-        )
+    gains_type = FixedGainParams
+    kind = "fixed-sta"
 
 
 class FixedGainSta(SlidingStaController):
@@ -210,17 +147,5 @@ class FixedGainSta(SlidingStaController):
     """
 
     kind = "fixed-sta"
-
-    def __init__(self, robot: RobotModel, dt: float, params: FixedStaParams) -> None:
-        if not isinstance(params, FixedStaParams):
-            raise ParameterError(f"params: expected FixedStaParams, got {params!r}")
-        self.params = params
-        super().__init__(
-            robot,
-            dt,
-            params.surface,
-            FixedGains(params.gains, robot.nv),
-            params.discretization,
-            params.delay_compensation,
-            params.w0,
-        )
+    params_type = FixedStaParams
+    gains_law = FixedGains

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 
@@ -54,7 +55,7 @@ from stsmc_pin.control._validate import (
     scalar,
 )
 from stsmc_pin.control.base import ControllerSignals
-from stsmc_pin.control.gains import BarrierGainParams, BarrierGains, FixedGains
+from stsmc_pin.control.gains import BarrierGainParams, BarrierGains, FixedGainParams, FixedGains
 from stsmc_pin.control.sta import DISCRETIZATIONS, StaStep
 from stsmc_pin.control.surface import SurfaceParams, make_surface, surface_params_from_dict
 from stsmc_pin.errors import ParameterError
@@ -100,20 +101,26 @@ def check_bool(value: object, name: str) -> bool:
     return value
 
 
-@dataclass(frozen=True)
-class BfStaParams:
-    """Parameters of the BF-STA-TSMC controller.
+GainParamsT = TypeVar("GainParamsT", BarrierGainParams, FixedGainParams)
+
+
+@dataclass(frozen=True, init=False)
+class StaParams(Generic[GainParamsT]):
+    """Parameters shared by the STA controllers; subclasses fix the gain law.
 
     Attributes:
         surface: Sliding surface parameters.
-        gains: The ramp-then-barrier gain law.
+        gains: The gain law's parameters (:attr:`gains_type`).
         discretization: ``"explicit"``, ``"implicit"`` or ``"implicit-dc"``.
         delay_compensation: Start each step from ``s_k + h u_(k-1)``.
         w0: Initial STA integral state per joint [unit of s / s].
     """
 
+    gains_type: ClassVar[type[BarrierGainParams] | type[FixedGainParams]]
+    kind: ClassVar[str]
+
     surface: SurfaceParams
-    gains: BarrierGainParams
+    gains: GainParamsT
     discretization: str = DEFAULT_DISCRETIZATION
     delay_compensation: bool = False
     w0: PerJoint = 0.0
@@ -121,13 +128,13 @@ class BfStaParams:
     def __init__(
         self,
         surface: SurfaceParams,
-        gains: BarrierGainParams,
+        gains: GainParamsT,
         discretization: str = DEFAULT_DISCRETIZATION,
         delay_compensation: bool = False,
         w0: PerJointLike = 0.0,
     ) -> None:
-        if not isinstance(gains, BarrierGainParams):
-            raise ParameterError(f"gains: expected BarrierGainParams, got {gains!r}")
+        if not isinstance(gains, self.gains_type):
+            raise ParameterError(f"gains: expected {self.gains_type.__name__}, got {gains!r}")
         object.__setattr__(self, "surface", surface)
         object.__setattr__(self, "gains", gains)
         object.__setattr__(self, "discretization", check_discretization(discretization))
@@ -147,24 +154,34 @@ class BfStaParams:
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, object]) -> BfStaParams:
+    def from_dict(cls: type[_StaParamsT], data: Mapping[str, object]) -> _StaParamsT:
         """Build from a dict such as :meth:`to_dict` returns.
 
         Raises:
             ParameterError: Missing or unknown key, or invalid value.
         """
         check_keys(
-            data, ("surface", "gains", "discretization", "delay_compensation", "w0"), "bf-sta"
+            data, ("surface", "gains", "discretization", "delay_compensation", "w0"), cls.kind
         )
         fields = dict(data)
         surface, gains = fields.pop("surface", None), fields.pop("gains", None)
         if not isinstance(surface, Mapping) or not isinstance(gains, Mapping):
-            raise ParameterError("bf-sta: 'surface' and 'gains' must both be given as tables")
+            raise ParameterError(f"{cls.kind}: 'surface' and 'gains' must both be given as tables")
         return cls(
             surface_params_from_dict(dict(surface)),
-            BarrierGainParams.from_dict(gains),
+            cls.gains_type.from_dict(gains),
             **fields,  # type: ignore[arg-type]
         )
+
+
+_StaParamsT = TypeVar("_StaParamsT", bound=StaParams)
+
+
+class BfStaParams(StaParams[BarrierGainParams]):
+    """Parameters of the BF-STA-TSMC controller (ramp-then-barrier gains)."""
+
+    gains_type = BarrierGainParams
+    kind = "bf-sta"
 
 
 class SlidingStaController:
@@ -174,38 +191,41 @@ class SlidingStaController:
     :meth:`step` calls ``robot.mass_matrix`` and ``robot.nle`` once and
     allocates no array.
 
+    Subclasses set :attr:`params_type` (their parameter record) and
+    :attr:`gains_law` (the runtime gain law built from ``params.gains``).
+
     Args:
         robot: Nominal model (M0, C0, G0).
         dt: Sample period [s].
-        surface: Sliding surface parameters.
-        gains: Runtime gain law (:class:`BarrierGains` or :class:`FixedGains`).
-        discretization: ``"explicit"``, ``"implicit"`` or ``"implicit-dc"``.
-        delay_compensation: Start each step from ``s_k + h u_(k-1)``.
-        w0: Initial STA integral state.
+        params: The controller's parameter record (:attr:`params_type`).
 
     Attributes:
         signals: Signals of the last step. Its arrays are the controller's own
             buffers, updated in place: copy them to keep them.
+
+    Raises:
+        ParameterError: Invalid ``dt``, a record of the wrong type, or a
+            per-joint parameter whose length is not ``robot.nv``.
     """
 
-    def __init__(
-        self,
-        robot: RobotModel,
-        dt: float,
-        surface: SurfaceParams,
-        gains: BarrierGains | FixedGains,
-        discretization: str = DEFAULT_DISCRETIZATION,
-        delay_compensation: bool = False,
-        w0: PerJoint = 0.0,
-    ) -> None:
+    kind: ClassVar[str]
+    params_type: ClassVar[type[StaParams[Any]]]
+    gains_law: ClassVar[type[BarrierGains] | type[FixedGains]]
+
+    def __init__(self, robot: RobotModel, dt: float, params: StaParams[Any]) -> None:
+        if not isinstance(params, self.params_type):
+            raise ParameterError(f"params: expected {self.params_type.__name__}, got {params!r}")
+        self.params = params
+        discretization = params.discretization
+        gains = self.gains_law(params.gains, robot.nv)
         nv = robot.nv
         self.robot = robot
         self.dt = check_dt(dt)
-        self.discretization = check_discretization(discretization)
-        self.delay_compensation = check_bool(delay_compensation, "delay_compensation")
-        self.surface = make_surface(surface, nv)
+        self.discretization = discretization
+        self.delay_compensation = params.delay_compensation
+        self.surface = make_surface(params.surface, nv)
         self.gains = gains
-        self._w0 = joint_array(w0, nv, "w0")
+        self._w0 = joint_array(params.w0, nv, "w0")
         self._sta = StaStep(nv)
         self._implicit = discretization != "explicit"
         self._dc = discretization == "implicit-dc"
@@ -310,17 +330,5 @@ class BfStaController(SlidingStaController):
     """
 
     kind = "bf-sta"
-
-    def __init__(self, robot: RobotModel, dt: float, params: BfStaParams) -> None:
-        if not isinstance(params, BfStaParams):
-            raise ParameterError(f"params: expected BfStaParams, got {params!r}")
-        self.params = params
-        super().__init__(
-            robot,
-            dt,
-            params.surface,
-            BarrierGains(params.gains, robot.nv),
-            params.discretization,
-            params.delay_compensation,
-            params.w0,
-        )
+    params_type = BfStaParams
+    gains_law = BarrierGains
