@@ -1,0 +1,225 @@
+"""Faults of a real control loop, as wrappers around any controller.
+
+Each wrapper implements :class:`~stsmc_pin.control.base.Controller` around an
+inner controller, so :func:`~stsmc_pin.simulate.simulate` runs it unchanged:
+
+* :class:`MeasurementNoise`: seeded Gaussian noise on the measured ``q`` and
+  ``v`` before the inner controller sees them (the plant and the log keep the
+  true state);
+* :class:`ComputationDelay`: the torque computed at sample ``k`` is applied
+  from sample ``k + samples`` on (zero torque until the first one arrives),
+  as when the computation takes a whole sample period.
+
+Wrappers nest (``ComputationDelay(MeasurementNoise(c, ...))``) and forward
+``robot``, ``dt``, ``signals`` and any other attribute (``params``,
+``discretization``) to the inner controller; ``reset()`` resets the inner
+controller and the fault's own state (the noise generator is re-seeded, so a
+reset run repeats bit for bit). Torque saturation needs no wrapper: it is
+``simulate(..., torque_limit=...)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from stsmc_pin.control.base import Controller, ControllerSignals
+from stsmc_pin.errors import ParameterError
+from stsmc_pin.robot import RobotModel
+
+
+def _sigma(value: float | Sequence[float] | np.ndarray, nv: int, name: str) -> np.ndarray:
+    """A standard deviation per joint (>= 0, finite) from a scalar or ``nv`` values."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"{name}: expected a number >= 0 or {nv} numbers >= 0, got {value!r}"
+        ) from None
+    if arr.ndim == 0:
+        arr = np.full(nv, float(arr))
+    if arr.shape != (nv,) or not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
+        raise ParameterError(
+            f"{name}: expected a finite number >= 0 or {nv} such numbers, got {np.asarray(value).tolist()}"
+        )
+    return arr
+
+
+class _ControllerWrapper:
+    """Forwards the :class:`Controller` interface to ``inner``."""
+
+    def __init__(self, controller: Controller) -> None:
+        if not callable(getattr(controller, "step", None)) or not hasattr(controller, "robot"):
+            raise ParameterError(
+                f"controller: expected a Controller (robot, dt, signals, reset, step), "
+                f"got {type(controller).__name__}"
+            )
+        self.inner = controller
+
+    @property
+    def robot(self) -> RobotModel:
+        """The inner controller's nominal model."""
+        return self.inner.robot
+
+    @robot.setter
+    def robot(self, value: RobotModel) -> None:
+        self.inner.robot = value
+
+    @property
+    def dt(self) -> float:
+        """The inner controller's sample period [s]."""
+        return self.inner.dt
+
+    @dt.setter
+    def dt(self, value: float) -> None:
+        self.inner.dt = value
+
+    @property
+    def signals(self) -> ControllerSignals:
+        """The inner controller's signals of the last step."""
+        return self.inner.signals
+
+    @signals.setter
+    def signals(self, value: ControllerSignals) -> None:
+        self.inner.signals = value
+
+    @property
+    def kind(self) -> str:
+        """What the run's record calls the controller: the inner one's kind."""
+        return str(getattr(self.inner, "kind", type(self.inner).__name__))
+
+    def __getattr__(self, name: str) -> Any:
+        # Only called for attributes not found here: params, discretization, preset...
+        if name == "inner":  # not set yet (during unpickling): no recursion
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+    def reset(self) -> None:
+        """Reset the inner controller."""
+        self.inner.reset()
+
+
+class MeasurementNoise(_ControllerWrapper):
+    """Gaussian noise on the measured positions and velocities.
+
+    At every step the inner controller receives ``q + sigma_q n_q`` and
+    ``v + sigma_v n_v`` with ``n_q, n_v`` independent standard normal draws
+    from a generator seeded with ``seed`` (re-seeded by :meth:`reset`).
+
+    Args:
+        controller: The controller the noisy measurements go to.
+        sigma_q: Standard deviation of the position noise [rad or m], one
+            value or one per joint, >= 0.
+        sigma_v: Standard deviation of the velocity noise [rad/s or m/s], one
+            value or one per joint, >= 0.
+        seed: Seed of the noise generator (``numpy.random.default_rng``).
+
+    Raises:
+        ParameterError: A negative, non-finite or wrong-length sigma, or a
+            seed that is not a non-negative integer.
+    """
+
+    def __init__(
+        self,
+        controller: Controller,
+        sigma_q: float | Sequence[float] | np.ndarray,
+        sigma_v: float | Sequence[float] | np.ndarray,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(controller)
+        nv = controller.robot.nv
+        self.sigma_q = _sigma(sigma_q, nv, "sigma_q")
+        self.sigma_v = _sigma(sigma_v, nv, "sigma_v")
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ParameterError(f"seed: expected an integer >= 0, got {seed!r}")
+        self.seed = int(seed)
+        self._rng = np.random.default_rng(self.seed)
+        self._q = np.zeros(nv)
+        self._v = np.zeros(nv)
+
+    def reset(self) -> None:
+        """Reset the inner controller and re-seed the noise."""
+        super().reset()
+        self._rng = np.random.default_rng(self.seed)
+
+    def step(
+        self,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        q_d: np.ndarray,
+        v_d: np.ndarray,
+        a_d: np.ndarray,
+    ) -> np.ndarray:
+        """The inner controller's torque for the noisy measurement of ``(q, v)`` [N m]."""
+        rng = self._rng
+        rng.standard_normal(out=self._q)
+        self._q *= self.sigma_q
+        self._q += q
+        rng.standard_normal(out=self._v)
+        self._v *= self.sigma_v
+        self._v += v
+        return self.inner.step(t, self._q, self._v, q_d, v_d, a_d)
+
+
+class ComputationDelay(_ControllerWrapper):
+    """The torque reaches the plant ``samples`` control periods after its measurement.
+
+    The inner controller runs at every sample on the current measurement; the
+    torque returned is the one it computed ``samples`` samples earlier (zero
+    before that). One sample is what a controller whose computation takes
+    its whole period gives; the BF-STA's ``delay_compensation=True`` is made
+    for exactly that case.
+
+    Args:
+        controller: The controller whose output is delayed.
+        samples: Delay in control periods, an integer >= 0 (0: no delay).
+
+    Raises:
+        ParameterError: ``samples`` not an integer >= 0.
+    """
+
+    def __init__(self, controller: Controller, samples: int = 1) -> None:
+        super().__init__(controller)
+        if isinstance(samples, bool) or not isinstance(samples, int | np.integer) or samples < 0:
+            raise ParameterError(f"samples: expected an integer >= 0, got {samples!r}")
+        self.samples = int(samples)
+        nv = controller.robot.nv
+        # Ring of the last `samples` torques; slot k % samples holds tau_(k - samples).
+        self._queue = np.zeros((self.samples, nv))
+        self._out = np.zeros(nv)
+        self._k = 0
+
+    @property
+    def delay(self) -> float:
+        """The delay [s]."""
+        return self.samples * float(self.dt)
+
+    def reset(self) -> None:
+        """Reset the inner controller and empty the queue (zero torque pending)."""
+        super().reset()
+        self._queue.fill(0.0)
+        self._k = 0
+
+    def step(
+        self,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        q_d: np.ndarray,
+        v_d: np.ndarray,
+        a_d: np.ndarray,
+    ) -> np.ndarray:
+        """The torque the inner controller computed ``samples`` samples ago [N m]."""
+        tau = self.inner.step(t, q, v, q_d, v_d, a_d)
+        if self.samples == 0:
+            return tau
+        slot = self._queue[self._k % self.samples]
+        np.copyto(self._out, slot)
+        # Non-finite torques travel through the queue too, so a diverging inner
+        # controller is still reported (late, as the plant would see it).
+        np.copyto(slot, tau)
+        self._k += 1
+        return self._out

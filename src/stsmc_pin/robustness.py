@@ -1,0 +1,445 @@
+"""How far the BF-STA-TSMC can be pushed: the paper's case under faults.
+
+:func:`robustness_study` runs the paper's 2-link case (spec section 6: the
+default arm, ``q_d = [sin(pi t), cos(pi t)]``, the paper's disturbance, RK4
+plant with 0.1 ms steps) at 1 kHz with each STA discretization, under one
+fault at a time:
+
+* ``inertia``: the plant's masses and inertias ``f`` times the model's
+  (``robot.perturbed(f)``), ``f`` from 0.5 to 2;
+* ``delay``: one sample of computation delay
+  (:class:`~stsmc_pin.faults.ComputationDelay`), with and without the
+  controller's ``delay_compensation``, and the compensation alone (no delay);
+* ``noise``: seeded Gaussian noise on the measured ``q`` and ``v``
+  (:class:`~stsmc_pin.faults.MeasurementNoise`), ``sigma_q`` from
+  encoder-like to poor and ``sigma_v = sigma_q / dt`` (what a finite
+  difference of such positions gives);
+* ``torque limit``: the torque clipped at a fraction of the peak the
+  unconstrained implicit run needs (per joint).
+
+Each run gets a verdict: ``converged`` (completed, and every joint stays
+within :data:`CONVERGED_BOUND` of the reference from ``t_steady`` = 1 s to
+the end), ``bounded`` (completed, but not that close) or ``diverged``
+(the simulator stopped it: a non-finite state or ``|v| > 50 rad/s``). The
+report is a Markdown table per fault and a JSON record with every metric,
+and says, per fault and discretization, from which level on it stops
+converging.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from stsmc_pin.cli import paper_case_config
+from stsmc_pin.config import Experiment
+from stsmc_pin.control import DISCRETIZATIONS, Controller, make_controller
+from stsmc_pin.errors import ParameterError
+from stsmc_pin.faults import ComputationDelay, MeasurementNoise
+from stsmc_pin.metrics import STEADY_AFTER, compute_metrics
+from stsmc_pin.result import Result, write_text_atomic
+from stsmc_pin.simulate import simulate
+
+#: Control rate of the study [Hz].
+RATE = 1000.0
+#: A run converges when every joint keeps ``|e|`` at or below this after 1 s [rad].
+CONVERGED_BOUND = 0.01
+#: Plant inertia factors (plant = model x factor).
+INERTIA_FACTORS = (0.5, 0.6, 0.7, 0.75, 0.8, 0.9, 1.25, 1.5, 2.0)
+#: Position noise levels [rad] (velocity noise ``sigma_q * RATE`` [rad/s]).
+NOISE_LEVELS = (1e-6, 1e-5, 1e-4, 1e-3)
+#: Torque limits as fractions of the unconstrained implicit run's peak, per joint.
+TORQUE_FRACTIONS = (0.5, 0.25, 0.1, 0.05)
+#: Delay cases: (label, delay in samples, delay compensation).
+DELAY_CASES = (
+    ("1 sample, no compensation", 1, False),
+    ("1 sample, compensated", 1, True),
+    ("none, compensated", 0, True),
+)
+#: Levels of ``quick=True`` (for tests and a first look).
+QUICK_INERTIA = (0.5, 2.0)
+QUICK_NOISE = (1e-6, 1e-3)
+QUICK_TORQUE = (0.1,)
+#: Simulated time of a full study and of a quick one [s].
+FULL_DURATION = 5.0
+QUICK_DURATION = 2.0
+#: Seed of the measurement noise.
+NOISE_SEED = 1
+
+
+@dataclass
+class Case:
+    """One run of the study.
+
+    Attributes:
+        fault: ``"nominal"``, ``"inertia"``, ``"delay"``, ``"noise"`` or
+            ``"torque limit"``.
+        level: The fault's level, as shown in the table.
+        discretization: STA discretization.
+        value: The level as a number, for ordering (factor, sigma_q [rad],
+            fraction of the peak torque; delay cases use their index).
+        verdict: ``"converged"``, ``"bounded"`` or ``"diverged"``.
+        metrics: :func:`~stsmc_pin.metrics.compute_metrics` of the run.
+        settings: What was changed from the paper's case (JSON-ready).
+    """
+
+    fault: str
+    level: str
+    discretization: str
+    value: float
+    verdict: str
+    metrics: dict[str, Any]
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record."""
+        return {
+            "fault": self.fault,
+            "level": self.level,
+            "discretization": self.discretization,
+            "value": self.value,
+            "verdict": self.verdict,
+            "settings": self.settings,
+            "metrics": self.metrics,
+        }
+
+
+@dataclass
+class RobustnessReport:
+    """The outcome of :func:`robustness_study`.
+
+    Attributes:
+        cases: Every run, in table order.
+        duration: Simulated time of each run [s].
+        rate: Control rate [Hz].
+        quick: Whether the quick level set was used.
+        wall_time: Wall-clock time of the study [s].
+    """
+
+    cases: list[Case]
+    duration: float
+    rate: float
+    quick: bool
+    wall_time: float
+
+    def limits(self) -> dict[str, dict[str, str]]:
+        """Per fault and discretization, one sentence: where it stops converging."""
+        out: dict[str, dict[str, str]] = {}
+        for fault in ("inertia", "noise", "torque limit", "delay"):
+            for disc in dict.fromkeys(c.discretization for c in self.cases):
+                cases = [c for c in self.cases if c.fault == fault and c.discretization == disc]
+                if cases:
+                    out.setdefault(fault, {})[disc] = _limit_sentence(fault, cases, self)
+        return out
+
+    def nominal(self, discretization: str) -> Case | None:
+        """The fault-free run of ``discretization``."""
+        for c in self.cases:
+            if c.fault == "nominal" and c.discretization == discretization:
+                return c
+        return None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record: settings, every case and the limits."""
+        return {
+            "case": "paper 2-link case",
+            "rate_hz": self.rate,
+            "duration": self.duration,
+            "quick": self.quick,
+            "converged_bound_rad": CONVERGED_BOUND,
+            "t_steady": STEADY_AFTER,
+            "noise_seed": NOISE_SEED,
+            "wall_time_s": self.wall_time,
+            "limits": self.limits(),
+            "cases": [c.to_dict() for c in self.cases],
+        }
+
+    def to_markdown(self) -> str:
+        """The report: where each variant stops converging, then a table per fault."""
+        lines = [
+            f"# Robustness of the BF-STA-TSMC: the paper's case at {self.rate:g} Hz",
+            "",
+            f"{self.duration:g} s per run{' (quick level set)' if self.quick else ''}; "
+            f"one fault at a time. converged: every joint within {CONVERGED_BOUND:g} rad of "
+            f"the reference from {STEADY_AFTER:g} s on; bounded: completed but not that close; "
+            "diverged: stopped at |v| > 50 rad/s or a non-finite state. Worst joint shown; "
+            "settle: the time after which |e| stays below the bound.",
+            "",
+            "## Where each variant stops converging",
+            "",
+        ]
+        for fault, by_disc in self.limits().items():
+            for disc, sentence in by_disc.items():
+                lines.append(f"- {fault}, {disc}: {sentence}")
+        titles = {
+            "nominal": "No fault",
+            "inertia": "Plant inertia (plant = model x factor)",
+            "delay": "One sample of computation delay",
+            "noise": "Measurement noise (sigma_v = sigma_q x rate)",
+            "torque limit": "Torque limit (fraction of the unconstrained peak, per joint)",
+        }
+        for fault, title in titles.items():
+            cases = [c for c in self.cases if c.fault == fault]
+            if not cases:
+                continue
+            lines += ["", f"## {title}", "", *_table(cases)]
+        return "\n".join(lines) + "\n"
+
+
+def _worst(values: Sequence[float | None] | None) -> float | None:
+    """The largest entry, None if any is None (a joint that never settles)."""
+    if not values or any(v is None for v in values):
+        return None
+    return max(float(v) for v in values if v is not None)
+
+
+def _fmt(x: float | None, spec: str, missing: str = "n/a") -> str:
+    return missing if x is None else format(x, spec)
+
+
+def _table(cases: Sequence[Case]) -> list[str]:
+    header = (
+        "| level | discretization | verdict | settle 0.01 rad [s] | settle 0.001 rad [s] "
+        "| RMS e after 1 s [rad] | ripple after 1 s [N m] | peak abs(tau) [N m] | peak k1 "
+        "| clamp hits |"
+    )
+    rows = [header, "|" + "|".join(["---"] * 10) + "|"]
+    for c in cases:
+        m = c.metrics
+        verdict = c.verdict
+        rms, ripple = _fmt(_worst(m["rms_error"]), ".2e"), _fmt(_worst(m["ripple"]), ".2e")
+        if verdict == "diverged":
+            verdict = f"diverged at {m['t_end']:.3g} s"
+            rms = ripple = "n/a"
+        never = "n/a" if c.verdict == "diverged" else "never"
+        clamp = sum(m["barrier_clamp_hits"] or [])
+        rows.append(
+            f"| {c.level} | {c.discretization} | {verdict} "
+            f"| {_fmt(_worst(m['settle_time']['0.01']), '.3f', never)} "
+            f"| {_fmt(_worst(m['settle_time']['0.001']), '.3f', never)} | {rms} | {ripple} "
+            f"| {_fmt(_worst(m['peak_torque']), '.4g')} | {_fmt(_worst(m['peak_k1']), '.4g')} "
+            f"| {clamp} |"
+        )
+    return rows
+
+
+def _limit_sentence(fault: str, cases: Sequence[Case], report: RobustnessReport) -> str:
+    """Where the converged range of one fault and discretization ends."""
+    nominal = report.nominal(cases[0].discretization)
+    if fault == "delay":
+        return "; ".join(f"{c.level}: {c.verdict}" for c in cases)
+    if nominal is not None and nominal.verdict != "converged":
+        return f"does not converge even without a fault ({nominal.verdict})"
+    if fault == "inertia":
+        lower = sorted((c for c in cases if c.value < 1.0), key=lambda c: -c.value)
+        upper = sorted((c for c in cases if c.value > 1.0), key=lambda c: c.value)
+        return "; ".join([_side(lower, "lighter plant", "x"), _side(upper, "heavier plant", "x")])
+    if fault == "noise":
+        return _side(sorted(cases, key=lambda c: c.value), "noise", " rad")
+    return _side(sorted(cases, key=lambda c: -c.value), "torque limit", " of the peak")
+
+
+def _side(ordered: Sequence[Case], what: str, unit: str) -> str:
+    """``converges up to A, stops at B`` along increasingly hard levels."""
+    if not ordered:
+        return f"{what}: not run"
+    good = None
+    for c in ordered:
+        if c.verdict != "converged":
+            last = f"converges up to {good.level}" if good else "does not converge at any level"
+            return f"{what}: {last}, {c.verdict} at {c.level}"
+        good = c
+    return f"{what}: converges at every level run (up to {ordered[-1].level})"
+
+
+def verdict(result: Result, metrics: dict[str, Any] | None = None) -> str:
+    """``"converged"``, ``"bounded"`` or ``"diverged"`` (see the module docstring).
+
+    Args:
+        result: A run of at least :data:`~stsmc_pin.metrics.STEADY_AFTER` seconds.
+        metrics: Its metrics, if already computed.
+    """
+    if result.status != "completed":
+        return "diverged" if result.status == "diverged" else result.status
+    m = compute_metrics(result) if metrics is None else metrics
+    settle = _worst(m["settle_time"][f"{CONVERGED_BOUND:g}"])
+    return "converged" if settle is not None and settle <= STEADY_AFTER + 1e-9 else "bounded"
+
+
+def run_case(
+    discretization: str,
+    *,
+    duration: float = FULL_DURATION,
+    mass_scale: float = 1.0,
+    delay: int = 0,
+    delay_compensation: bool = False,
+    sigma_q: float = 0.0,
+    torque_limit: Sequence[float] | None = None,
+    seed: int = NOISE_SEED,
+) -> Result:
+    """One run of the paper's case at :data:`RATE` with the BF-STA under one set of faults.
+
+    Args:
+        discretization: ``"implicit"``, ``"implicit-dc"`` or ``"explicit"``.
+        duration: Simulated time [s].
+        mass_scale: Plant masses and inertias relative to the model.
+        delay: Computation delay [samples].
+        delay_compensation: The controller's delay compensation.
+        sigma_q: Position noise [rad]; velocity noise ``sigma_q * RATE`` [rad/s].
+        torque_limit: Per-joint bound on the applied torque [N m]; None: none.
+        seed: Seed of the noise.
+
+    Raises:
+        ConfigError: An invalid discretization, duration or mass scale.
+        ParameterError: An invalid fault level.
+    """
+    config = paper_case_config("bf-sta", RATE, discretization, duration, mass_scale)
+    if torque_limit is not None:
+        config["simulation"]["torque_limit"] = [float(x) for x in torque_limit]
+    experiment = Experiment.from_dict(config)
+    dt = 1.0 / RATE
+    controller: Controller = make_controller(
+        "bf-sta",
+        experiment.robot,
+        dt,
+        discretization=discretization,
+        delay_compensation=delay_compensation,
+    )
+    if sigma_q > 0.0:
+        controller = MeasurementNoise(controller, sigma_q, sigma_q / dt, seed=seed)
+    if delay > 0:
+        controller = ComputationDelay(controller, delay)
+    sim = experiment.config["simulation"]
+    limit = sim["torque_limit"]
+    return simulate(
+        controller,
+        experiment.reference,
+        duration=sim["duration"],
+        plant=experiment.plant,
+        disturbance=experiment.disturbance,
+        substeps=sim["substeps"],
+        q0=sim["initial_q"],
+        v0=sim["initial_v"],
+        torque_limit=None if limit == "none" else limit,
+        v_max=sim["v_max"],
+        progress=False,
+    )
+
+
+def _sci(x: float) -> str:
+    mantissa, exponent = f"{x:.0e}".split("e")
+    return f"{mantissa}e{int(exponent)}"
+
+
+def robustness_study(
+    *,
+    quick: bool = False,
+    discretizations: Sequence[str] = ("implicit", "implicit-dc", "explicit"),
+    duration: float | None = None,
+    on_case: Callable[[Case], None] | None = None,
+) -> RobustnessReport:
+    """Run the study (see the module docstring).
+
+    Args:
+        quick: Fewer levels (inertia 0.5 and 2, noise 1e-6 and 1e-3 rad,
+            torque at 10 % of the peak) and 2 s runs instead of 5 s.
+        discretizations: The STA discretizations to run.
+        duration: Simulated time per run [s]; None: 5 s, or 2 s when quick.
+            At least 1.5 s, so that the error after 1 s is measured.
+        on_case: Called with each case as soon as it is run (progress).
+
+    Raises:
+        ParameterError: An unknown discretization or a duration below 1.5 s.
+    """
+    for d in discretizations:
+        if d not in DISCRETIZATIONS:
+            raise ParameterError(
+                f"discretizations: '{d}' unknown; accepted: {', '.join(DISCRETIZATIONS)}"
+            )
+    if not discretizations:
+        raise ParameterError("discretizations: expected at least one")
+    dur = (QUICK_DURATION if quick else FULL_DURATION) if duration is None else float(duration)
+    if not (math.isfinite(dur) and dur >= STEADY_AFTER + 0.5):
+        raise ParameterError(f"duration: expected a time >= {STEADY_AFTER + 0.5:g} s, got {dur}")
+    inertia = QUICK_INERTIA if quick else INERTIA_FACTORS
+    noise = QUICK_NOISE if quick else NOISE_LEVELS
+    fractions = QUICK_TORQUE if quick else TORQUE_FRACTIONS
+    wall0 = time.perf_counter()
+    cases: list[Case] = []
+
+    def add(
+        fault: str, level: str, disc: str, value: float, result: Result, **settings: Any
+    ) -> None:
+        metrics = compute_metrics(result)
+        case = Case(fault, level, disc, value, verdict(result, metrics), metrics, settings)
+        cases.append(case)
+        if on_case is not None:
+            on_case(case)
+
+    # The nominal runs come first: the torque limits are fractions of the peak
+    # torque of the implicit one (else of the first that completed).
+    peaks: dict[str, list[float]] = {}
+    for disc in discretizations:
+        result = run_case(disc, duration=dur)
+        add("nominal", "none", disc, 0.0, result)
+        if result.completed:
+            peaks[disc] = [float(x) for x in abs(result.tau).max(axis=0)]
+    peak = peaks.get("implicit", next(iter(peaks.values()), None))
+    for factor in inertia:
+        for disc in discretizations:
+            result = run_case(disc, duration=dur, mass_scale=factor)
+            add("inertia", f"{factor:g}x", disc, factor, result, mass_scale=factor)
+    for index, (label, samples, compensation) in enumerate(DELAY_CASES):
+        for disc in discretizations:
+            result = run_case(disc, duration=dur, delay=samples, delay_compensation=compensation)
+            add(
+                "delay",
+                label,
+                disc,
+                float(index),
+                result,
+                delay_samples=samples,
+                delay_compensation=compensation,
+            )
+    for sigma in noise:
+        for disc in discretizations:
+            result = run_case(disc, duration=dur, sigma_q=sigma)
+            level = f"{_sci(sigma)} rad, {_sci(sigma * RATE)} rad/s"
+            add(
+                "noise",
+                level,
+                disc,
+                sigma,
+                result,
+                sigma_q=sigma,
+                sigma_v=sigma * RATE,
+                seed=NOISE_SEED,
+            )
+    if peak is not None:
+        for fraction in fractions:
+            limit = [fraction * p for p in peak]
+            level = f"{fraction:g} ({', '.join(f'{x:.0f}' for x in limit)} N m)"
+            for disc in discretizations:
+                result = run_case(disc, duration=dur, torque_limit=limit)
+                add("torque limit", level, disc, fraction, result, torque_limit=limit)
+    return RobustnessReport(cases, dur, RATE, quick, time.perf_counter() - wall0)
+
+
+def write_report(report: RobustnessReport, out_dir: str | os.PathLike[str]) -> list[Path]:
+    """Write ``robustness.md`` and ``robustness.json`` into ``out_dir`` atomically.
+
+    Returns:
+        The two paths.
+    """
+    out = Path(out_dir)
+    md = write_text_atomic(out / "robustness.md", report.to_markdown())
+    js = write_text_atomic(
+        out / "robustness.json", json.dumps(report.to_dict(), indent=2, allow_nan=False) + "\n"
+    )
+    return [md, js]
