@@ -1,0 +1,111 @@
+"""Shared helpers of the benchmark scripts: robots, timing, tables.
+
+Benchmarks are scripts (``python benchmarks/<name>.py``), never imported by
+the package. The machine they run on is shared and noisy, so every figure is
+a median over repeats and every ratio is taken between figures measured in
+the same run.
+"""
+
+from __future__ import annotations
+
+import gc
+import statistics
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from stsmc_pin import RobotModel
+
+#: The Panda's fingers are locked out of the model (7 arm joints remain).
+PANDA_FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
+ROBOT_NAMES = ("2-link", "ur5", "panda")
+
+
+def load_robot(name: str) -> RobotModel:
+    """The benchmark robots: the paper's 2-link arm, the UR5 and the Panda (fingers locked)."""
+    if name == "2-link":
+        return RobotModel.default()
+    if name == "panda":
+        return RobotModel.from_example("panda", locked_joints=PANDA_FINGERS)
+    return RobotModel.from_example(name)
+
+
+def benchmark_state(robot: RobotModel, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A reproducible (q, v, tau) inside the joint limits, for per-call timings."""
+    rng = np.random.default_rng(seed)
+    lo, hi = robot.lower_position_limit, robot.upper_position_limit
+    lo = np.where(np.isfinite(lo), lo, -np.pi)
+    hi = np.where(np.isfinite(hi), hi, np.pi)
+    q = rng.uniform(lo, hi)
+    v = rng.uniform(-1.0, 1.0, robot.nv)
+    tau = rng.uniform(-1.0, 1.0, robot.nv)
+    return q, v, tau
+
+
+def sine_reference(
+    robot: RobotModel, amplitude: float = 0.3, frequency: float = 0.5
+) -> Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """q_d(t) = home + A sin(2 pi f t + phase_i), with analytic v_d and a_d.
+
+    Args:
+        robot: Gives the home configuration and the number of joints.
+        amplitude: A [rad].
+        frequency: f [Hz].
+    """
+    home = robot.home()
+    phase = np.linspace(0.0, np.pi / 2, robot.nv)
+    omega = 2.0 * np.pi * frequency
+
+    def reference(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        arg = omega * t + phase
+        q_d = home + amplitude * np.sin(arg)
+        v_d = amplitude * omega * np.cos(arg)
+        a_d = -amplitude * omega**2 * np.sin(arg)
+        return q_d, v_d, a_d
+
+    return reference
+
+
+def per_call_us(fn: Callable[[], object], number: int, repeat: int) -> float:
+    """Median over ``repeat`` batches of the time of one call of ``fn`` [us]."""
+    samples = []
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(repeat):
+            start = time.perf_counter()
+            for _ in range(number):
+                fn()
+            samples.append((time.perf_counter() - start) / number * 1e6)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+    return statistics.median(samples)
+
+
+def timed(fn: Callable[[], object]) -> tuple[float, float, object]:
+    """Run ``fn()`` once: (wall time [s], CPU time of this process [s], its result).
+
+    On a shared machine the wall time includes the time other processes held
+    the CPU; the process CPU time does not, so its ratios are the steadier.
+    """
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.perf_counter() - wall0, time.process_time() - cpu0, out
+
+
+def print_table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> None:
+    """Print a Markdown table (floats with 3 significant digits)."""
+
+    def fmt(cell: object) -> str:
+        if isinstance(cell, float):
+            return f"{cell:.3g}"
+        return str(cell)
+
+    cells = [[fmt(c) for c in row] for row in rows]
+    widths = [max(len(h), *(len(r[i]) for r in cells)) for i, h in enumerate(headers)]
+    print("| " + " | ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True)) + " |")
+    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+    for row in cells:
+        print("| " + " | ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) + " |")
