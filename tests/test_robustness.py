@@ -1,0 +1,129 @@
+"""The robustness study: the verdicts the spec predicts, the report, the command."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from stsmc_pin.cli import main
+from stsmc_pin.errors import ParameterError
+from stsmc_pin.robustness import (
+    CONVERGED_BOUND,
+    QUICK_INERTIA,
+    QUICK_NOISE,
+    QUICK_TORQUE,
+    robustness_study,
+    run_case,
+    verdict,
+)
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """``stsmc-pin robustness --quick``: its output folder and stdout."""
+    out = tmp_path_factory.mktemp("robustness")
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        assert main(["robustness", "--quick", "--out", str(out)]) == 0
+    return out, buffer.getvalue()
+
+
+@pytest.fixture(scope="module")
+def cases(quick_run: tuple[Path, str]) -> dict[tuple[str, str, str], dict[str, Any]]:
+    record = json.loads((quick_run[0] / "robustness.json").read_text())
+    return {(c["fault"], c["level"], c["discretization"]): c for c in record["cases"]}
+
+
+def _verdicts(cases: dict, fault: str, disc: str) -> dict[str, str]:
+    return {lvl: c["verdict"] for (f, lvl, d), c in cases.items() if f == fault and d == disc}
+
+
+@pytest.mark.slow
+def test_quick_study_runs_every_fault_and_discretization(cases: dict) -> None:
+    per_disc = len(QUICK_INERTIA) + len(QUICK_NOISE) + len(QUICK_TORQUE) + 3 + 1
+    assert len(cases) == 3 * per_disc
+    assert {d for _, _, d in cases} == {"implicit", "implicit-dc", "explicit"}
+
+
+@pytest.mark.slow
+def test_nominal_verdicts_follow_the_spec(cases: dict) -> None:
+    # At 1 kHz the implicit schemes converge and the explicit one diverges.
+    assert cases[("nominal", "none", "implicit")]["verdict"] == "converged"
+    assert cases[("nominal", "none", "implicit-dc")]["verdict"] == "converged"
+    assert cases[("nominal", "none", "explicit")]["verdict"] == "diverged"
+    # implicit-dc leaves a far smaller error than implicit (spec: 1e-5 vs 2e-8 rad).
+    rms = {
+        d: max(cases[("nominal", "none", d)]["metrics"]["rms_error"])
+        for d in ("implicit", "implicit-dc")
+    }
+    assert rms["implicit-dc"] < rms["implicit"] / 100
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("disc", ["implicit", "implicit-dc"])
+def test_delay_needs_its_compensation_and_only_then(cases: dict, disc: str) -> None:
+    v = _verdicts(cases, "delay", disc)
+    assert v["1 sample, no compensation"] == "diverged"
+    assert v["1 sample, compensated"] == "converged"
+    assert v["none, compensated"] == "diverged"
+
+
+@pytest.mark.slow
+def test_poor_noise_breaks_convergence_and_encoder_noise_does_not(cases: dict) -> None:
+    for disc in ("implicit", "implicit-dc"):
+        v = _verdicts(cases, "noise", disc)
+        assert v["1e-6 rad, 1e-3 rad/s"] == "converged"
+        assert v["1e-3 rad, 1e0 rad/s"] != "converged"
+    # Noise erases most of implicit-dc's advantage: its error grows by orders of magnitude.
+    clean = max(cases[("nominal", "none", "implicit-dc")]["metrics"]["rms_error"])
+    noisy = max(cases[("noise", "1e-6 rad, 1e-3 rad/s", "implicit-dc")]["metrics"]["rms_error"])
+    assert noisy > 10 * clean
+
+
+@pytest.mark.slow
+def test_torque_limit_is_respected_and_a_heavier_plant_is_safe(cases: dict) -> None:
+    for (fault, _, _), case in cases.items():
+        if fault == "torque limit":
+            limit = case["settings"]["torque_limit"]
+            peaks = case["metrics"]["peak_torque"]
+            assert all(p <= lim * (1 + 1e-12) for p, lim in zip(peaks, limit, strict=True))
+    for disc in ("implicit", "implicit-dc"):
+        assert _verdicts(cases, "inertia", disc)["2x"] == "converged"
+
+
+@pytest.mark.slow
+def test_report_files_and_stdout(quick_run: tuple[Path, str], cases: dict) -> None:
+    out, stdout = quick_run
+    md = (out / "robustness.md").read_text()
+    assert stdout == md
+    for title in ("Where each variant stops converging", "Plant inertia", "computation delay"):
+        assert title in md
+    # One table row per case, and a limit sentence per fault and discretization.
+    rows = [line for line in md.splitlines() if line.startswith("| ") and "---" not in line]
+    assert len(rows) - md.count("| level |") == len(cases)
+    record = json.loads((out / "robustness.json").read_text())
+    assert set(record["limits"]) == {"inertia", "noise", "torque limit", "delay"}
+    assert "does not converge even without a fault" in record["limits"]["noise"]["explicit"]
+    assert record["converged_bound_rad"] == CONVERGED_BOUND and record["quick"] is True
+
+
+def test_implicit_dc_inertia_boundary() -> None:
+    # Spec: implicit-dc's inner loop is stable while the model is below about
+    # 4/3 of the plant's inertia, i.e. a plant lighter than about 0.75x diverges.
+    assert run_case("implicit-dc", duration=2.0, mass_scale=0.6).status == "diverged"
+    result = run_case("implicit-dc", duration=2.0, mass_scale=0.8)
+    assert verdict(result) == "converged"
+
+
+def test_study_refuses_bad_arguments() -> None:
+    with pytest.raises(ParameterError, match="^discretizations: 'trapezoid' unknown"):
+        robustness_study(discretizations=("trapezoid",))
+    with pytest.raises(ParameterError, match="^discretizations: "):
+        robustness_study(discretizations=())
+    with pytest.raises(ParameterError, match="^duration: "):
+        robustness_study(duration=1.0)
