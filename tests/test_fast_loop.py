@@ -1,0 +1,286 @@
+"""The package's closed loop computes what the plain reference loop computes.
+
+``benchmarks/reference_loop.py`` is the straightforward loop the benchmarks
+measure the package against (written for clarity: allocating numpy, one
+classic RK4 step per sample, ``pin.aba`` per stage). The package's simulator
+is written for speed (stacked state, preallocated stage buffers, optionally
+the compiled RK4 plant step ``stsmc_pin._rk4``): these tests prove the
+speed-ups change nothing, to 1e-12 on a short run, with the same controller
+and the same plant, and that the compiled and the pure-Python plant steps
+agree, divergence handling included.
+
+The compiled step is optional (``python -m stsmc_pin._build_rk4``); its tests
+skip without it, except in CI (``CI=true``), which builds it, where a missing
+extension is a failure.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import sys
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+import pytest
+
+import stsmc_pin.simulate as simulate_module
+from stsmc_pin import RobotModel
+from stsmc_pin.control import make_controller
+from stsmc_pin.disturbance import make_disturbance
+from stsmc_pin.reference import SineReference, make_reference
+from stsmc_pin.result import Result
+from stsmc_pin.simulate import simulate
+
+TOL = 1e-12
+DT = 1e-3
+DURATION = 0.2
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def _load_reference_loop() -> ModuleType:
+    """benchmarks/reference_loop.py, imported by path (benchmarks/ is not a package)."""
+    spec = importlib.util.spec_from_file_location(
+        "reference_loop", BENCHMARKS / "reference_loop.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses resolve their module by name
+    spec.loader.exec_module(module)
+    return module
+
+
+ref = _load_reference_loop()
+
+
+@pytest.fixture(scope="module")
+def ur5() -> RobotModel:
+    return RobotModel.from_example("ur5")
+
+
+def _sine(robot: RobotModel) -> SineReference:
+    return SineReference(0.3, 0.5, phase=np.linspace(0.0, np.pi / 2, robot.nv), offset=robot.home())
+
+
+def _plain_sine(robot: RobotModel) -> Any:
+    """The same sine as :func:`_sine`, written plainly (allocating, no shared buffers)."""
+    phase = np.linspace(0.0, np.pi / 2, robot.nv)
+    home, omega = robot.home(), 2.0 * np.pi * 0.5
+
+    def reference(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        arg = omega * t + phase
+        return (
+            home + 0.3 * np.sin(arg),
+            0.3 * omega * np.cos(arg),
+            -0.3 * omega**2 * np.sin(arg),
+        )
+
+    return reference
+
+
+def _assert_same_run(result: Result, run: Any) -> None:
+    n = run.q.shape[0]
+    assert result.completed
+    assert result.t.shape[0] == n + 1  # the package also logs the final sample
+    np.testing.assert_allclose(result.t[:n], run.t, rtol=0, atol=TOL)
+    np.testing.assert_allclose(result.q[:n], run.q, rtol=0, atol=TOL)
+    np.testing.assert_allclose(result.v[:n], run.v, rtol=0, atol=TOL)
+    np.testing.assert_allclose(result.tau[:n], run.tau, rtol=1e-9, atol=TOL)
+
+
+def test_ct_pd_package_loop_equals_reference_loop(ur5: RobotModel) -> None:
+    """Package simulator + package CT-PD vs plain loop + plain CT-PD, perturbed plant."""
+    plant = ur5.perturbed(1.2)
+    q0 = ur5.home() + 0.05
+    v0 = np.zeros(ur5.nv)
+    controller = make_controller("ct-pd", ur5, DT, kp=100.0, kd=20.0)
+    result = simulate(
+        controller, _sine(ur5), duration=DURATION, plant=plant, q0=q0, v0=v0, progress=False
+    )
+    run = ref.reference_closed_loop(
+        plant, ref.ReferenceComputedTorque(ur5, 100.0, 20.0), _plain_sine(ur5), q0, v0, DT, DURATION
+    )
+    # The run moves: a loop that did nothing would not match a moving reference.
+    assert np.max(np.abs(run.q[-1] - run.q[0])) > 1e-2
+    _assert_same_run(result, run)
+
+
+def test_bf_sta_package_loop_equals_reference_loop(ur5: RobotModel) -> None:
+    """The same package BF-STA controller driven by both loops gives the same run."""
+    plant = ur5.perturbed(0.9)
+    q0 = ur5.home() + 0.05
+    v0 = np.zeros(ur5.nv)
+    result = simulate(
+        make_controller("bf-sta", ur5, DT),
+        _sine(ur5),
+        duration=DURATION,
+        plant=plant,
+        q0=q0,
+        v0=v0,
+        progress=False,
+    )
+    run = ref.reference_closed_loop(
+        plant, make_controller("bf-sta", ur5, DT), _plain_sine(ur5), q0, v0, DT, DURATION
+    )
+    _assert_same_run(result, run)
+
+
+def test_two_link_paper_arm_equals_reference_loop() -> None:
+    robot = RobotModel.default()
+    q0, v0 = np.array([0.3, -0.2]), np.array([0.0, 0.5])
+    result = simulate(
+        make_controller("ct-pd", robot, DT, kp=100.0, kd=20.0),
+        _sine(robot),
+        duration=DURATION,
+        q0=q0,
+        v0=v0,
+        progress=False,
+    )
+    run = ref.reference_closed_loop(
+        robot.copy(),
+        ref.ReferenceComputedTorque(robot, 100.0, 20.0),
+        _plain_sine(robot),
+        q0,
+        v0,
+        DT,
+        DURATION,
+    )
+    _assert_same_run(result, run)
+
+
+# ------------------------------------------------------------ compiled plant step
+COMPILED = getattr(simulate_module, "_RK4", None)
+
+
+@pytest.fixture
+def compiled() -> Any:
+    """The compiled plant step; missing is a skip, or a failure in CI."""
+    if COMPILED is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail("stsmc_pin._rk4 is not built: CI must run python -m stsmc_pin._build_rk4")
+        pytest.skip("stsmc_pin._rk4 not built (python -m stsmc_pin._build_rk4)")
+    return COMPILED
+
+
+def _run(kernel: Any, monkeypatch: pytest.MonkeyPatch, *args: Any, **kwargs: Any) -> Result:
+    with monkeypatch.context() as patch:
+        patch.setattr(simulate_module, "_RK4", kernel)
+        return simulate(*args, progress=False, **kwargs)
+
+
+def _assert_close(a: Result, b: Result) -> None:
+    """Same trajectory to 1e-12; the torque to 1e-9 relative.
+
+    The two plant steps sum the RK4 increment in a different order (BLAS
+    ``dot`` against a plain loop), so states differ at round-off, about 1e-15.
+    The BF-STA's torque amplifies round-off in ``s`` (``sqrt|s|`` near
+    ``s = 0``, gains up to ~1e3): it agrees to about 1e-12 relative, so it is
+    held to 1e-9.
+    """
+    assert (a.status, a.t.shape) == (b.status, b.t.shape)
+    np.testing.assert_array_equal(a.t, b.t)
+    for name in ("q", "v", "q_ref", "v_ref", "s"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=TOL)
+    for name in ("tau", "k1", "k2"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-9, atol=TOL)
+    assert a.meta["torque_limit_hits"] == b.meta["torque_limit_hits"]
+    assert a.meta["barrier_clamp_hits"] == b.meta["barrier_clamp_hits"]
+
+
+@pytest.mark.parametrize(
+    ("disturbance", "substeps", "torque_limit"),
+    [(None, 1, None), ("paper", 1, None), ("paper", 3, None), ("sine", 2, 40.0)],
+)
+def test_compiled_plant_step_equals_python(
+    compiled: Any,
+    monkeypatch: pytest.MonkeyPatch,
+    disturbance: str | None,
+    substeps: int,
+    torque_limit: float | None,
+) -> None:
+    """The paper's case (BF-STA, heavier plant) through both plant steps."""
+    robot = RobotModel.default()
+    kwargs: dict[str, Any] = dict(
+        duration=0.3,
+        plant=robot.perturbed(1.2),
+        disturbance=None if disturbance is None else make_disturbance(disturbance, 2),
+        substeps=substeps,
+        torque_limit=torque_limit,
+    )
+    runs = [
+        _run(
+            kernel,
+            monkeypatch,
+            make_controller("bf-sta", robot, DT),
+            make_reference("paper", 2),
+            **kwargs,
+        )
+        for kernel in (None, compiled)
+    ]
+    assert runs[0].meta["plant_step"] == "python"
+    assert runs[1].meta["plant_step"] == "compiled"
+    _assert_close(*runs)
+    if torque_limit is not None:
+        assert sum(runs[0].meta["torque_limit_hits"]) > 0  # the limit path ran
+
+
+def test_compiled_plant_step_on_panda(compiled: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    robot = RobotModel.from_example(
+        "panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"]
+    )
+    runs = [
+        _run(
+            kernel,
+            monkeypatch,
+            make_controller("bf-sta", robot, DT),
+            _sine(robot),
+            duration=DURATION,
+            plant=robot.perturbed(1.2),
+        )
+        for kernel in (None, compiled)
+    ]
+    _assert_close(*runs)
+
+
+class _NanAfter:
+    """Wraps a controller; returns a non-finite torque from time ``t_bad`` on."""
+
+    def __init__(self, inner: Any, t_bad: float) -> None:
+        self.inner, self.t_bad = inner, t_bad
+        self.robot, self.dt, self.signals = inner.robot, inner.dt, inner.signals
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def step(self, t: float, *args: np.ndarray) -> np.ndarray:
+        tau = self.inner.step(t, *args)
+        return tau * np.nan if t >= self.t_bad else tau
+
+
+@pytest.mark.parametrize("torque_limit", [None, 100.0])
+def test_divergence_reported_alike(
+    compiled: Any, monkeypatch: pytest.MonkeyPatch, torque_limit: float | None
+) -> None:
+    """A non-finite torque and a runaway plant stop both paths at the same sample."""
+    robot = RobotModel.default()
+    for make, v_max in (
+        (lambda: _NanAfter(make_controller("ct-pd", robot, DT), 0.05), 1e3),
+        (lambda: make_controller("ct-pd", robot, DT), 0.5),  # the motion exceeds 0.5 rad/s
+    ):
+        runs = [
+            _run(
+                kernel,
+                monkeypatch,
+                make(),
+                make_reference("paper", 2),
+                duration=0.3,
+                v_max=v_max,
+                torque_limit=torque_limit,
+            )
+            for kernel in (None, compiled)
+        ]
+        assert runs[0].status == "diverged"
+        assert runs[0].message == runs[1].message
+        _assert_close(*runs)
