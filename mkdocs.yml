@@ -20,6 +20,7 @@ nav:
   - Home and quickstart: index.md
   - Theory: theory.md
   - Results: results.md
+  - Robustness: robustness.md
   - Command line: cli.md
   - Configuration files: configuration.md
   - Tutorials:
@@ -36,10 +37,12 @@ nav:
       - stsmc_pin.reference: api/reference.md
       - stsmc_pin.disturbance: api/disturbance.md
       - stsmc_pin.simulate: api/simulate.md
+      - stsmc_pin.faults: api/faults.md
       - stsmc_pin.result: api/result.md
       - stsmc_pin.metrics: api/metrics.md
       - stsmc_pin.figures: api/figures.md
       - stsmc_pin.replay: api/replay.md
+      - stsmc_pin.robustness: api/robustness.md
       - stsmc_pin.config: api/config.md
       - stsmc_pin.cli: api/cli.md
       - stsmc_pin.errors: api/errors.md
