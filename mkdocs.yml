@@ -20,6 +20,7 @@ nav:
   - Home and quickstart: index.md
   - Theory: theory.md
   - Results: results.md
+  - Performance: performance.md
   - Robustness: robustness.md
   - Command line: cli.md
   - Configuration files: configuration.md
