@@ -284,3 +284,43 @@ def test_divergence_reported_alike(
         assert runs[0].status == "diverged"
         assert runs[0].message == runs[1].message
         _assert_close(*runs)
+
+
+# ------------------------------------------------------------ reference on the grid
+class _PerSample:
+    """A reference with only ``sample`` (no ``sample_many``): the simulator samples it per step."""
+
+    def __init__(self, inner: SineReference) -> None:
+        self.inner, self.nv = inner, inner.nv
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.inner.sample(t)
+
+    def describe(self) -> dict[str, Any]:
+        return self.inner.describe()
+
+
+@pytest.mark.parametrize("kind", ["paper", "sine"])
+def test_sample_many_equals_sample(kind: str) -> None:
+    reference = make_reference("paper", 2) if kind == "paper" else _sine(RobotModel.default())
+    t = np.arange(3001) * 1e-3
+    many = reference.sample_many(t)  # type: ignore[attr-defined]
+    for i, name in enumerate(("q_d", "v_d", "a_d")):
+        one = np.array([reference.sample(tk)[i].copy() for tk in t])
+        np.testing.assert_allclose(many[i], one, rtol=0, atol=1e-15, err_msg=name)
+
+
+def test_grid_reference_gives_the_same_run(ur5: RobotModel) -> None:
+    """sample_many (block by block) and sample (per step) drive the same run."""
+    runs = [
+        simulate(
+            make_controller("bf-sta", ur5, DT),
+            reference,
+            duration=2.5,  # more than two blocks of 1024 samples
+            plant=ur5.perturbed(1.1),
+            progress=False,
+        )
+        for reference in (_sine(ur5), _PerSample(_sine(ur5)))
+    ]
+    _assert_close(*runs)
+    np.testing.assert_array_equal(runs[0].q_ref, runs[1].q_ref)

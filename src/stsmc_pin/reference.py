@@ -122,6 +122,24 @@ class SineReference:
         np.multiply(self._amp_a, self._sin, out=self._a)
         return self._q, self._v, self._a
 
+    def sample_many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The reference on a time grid at once, the same numbers as :meth:`sample`.
+
+        The simulator uses it to evaluate a block of samples in one go.
+
+        Args:
+            t: Times [s], shape (N,).
+
+        Returns:
+            New arrays ``(q_d, v_d, a_d)``, each of shape (N, nv).
+        """
+        arg = np.multiply(self._omega, np.asarray(t, dtype=float)[:, None])
+        arg += self.phase
+        sin, cos = np.sin(arg), np.cos(arg)
+        q_d = np.multiply(self.amplitude, sin)
+        q_d += self.offset
+        return q_d, np.multiply(self._amp_v, cos), np.multiply(self._amp_a, sin)
+
     def describe(self) -> dict[str, Any]:
         """Plain-data record of the reference."""
         return {
