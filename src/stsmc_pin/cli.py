@@ -12,6 +12,7 @@ Subcommands:
     compare: several controllers on one configuration, a metrics table.
     robots: the example robots that load as fixed-base arms.
     replay: a run.npz in meshcat, as a self-contained page or live.
+    robustness: the paper's case under faults, where each variant stops converging.
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ PROG = "stsmc-pin"
 #: Default demo output folder.
 DEMO_OUT = "stsmc-demo"
 DISCRETIZATION_CHOICES = ("implicit", "implicit-dc", "explicit")
+#: Exit status after Ctrl-C (128 + SIGINT, as a shell reports it).
+EXIT_INTERRUPTED = 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -57,6 +60,13 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _out_dir(text: str) -> Path:
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"'{text}' is a file, expected a folder")
+    return path
+
+
 # ------------------------------------------------------------------- demo
 
 
@@ -72,7 +82,9 @@ def _add_demo(subparsers: Any, common: argparse.ArgumentParser) -> None:
             "other discretizations, rates and baselines), and print the comparison."
         ),
     )
-    p.add_argument("--out", type=Path, default=Path(DEMO_OUT), help=f"output folder ({DEMO_OUT})")
+    p.add_argument(
+        "--out", type=_out_dir, default=Path(DEMO_OUT), help=f"output folder ({DEMO_OUT})"
+    )
     p.add_argument("--rate", type=_positive_float, default=1000.0, help="control rate [Hz] (1000)")
     p.add_argument(
         "--discretization",
@@ -225,12 +237,13 @@ def _add_run(subparsers: Any, common: argparse.ArgumentParser) -> None:
             "Simulate the experiment a TOML configuration describes and write run.npz, "
             "metrics.json, the resolved config.toml (which repeats the run), the six "
             "figures and replay.html. Exit status 0 if the run completed, 1 if it "
-            "diverged (its outputs are written all the same), 2 on a bad configuration."
+            "diverged (its outputs are written all the same), 2 on a bad configuration, "
+            "130 if interrupted with Ctrl-C (the partial run is saved, status interrupted)."
         ),
     )
     p.add_argument("config", type=Path, help="experiment configuration (TOML)")
     p.add_argument(
-        "--out", type=Path, default=None, help=f"output folder ({RUNS_OUT}/<config name>)"
+        "--out", type=_out_dir, default=None, help=f"output folder ({RUNS_OUT}/<config name>)"
     )
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     p.add_argument("--no-replay", action="store_true", help="do not write replay.html")
@@ -253,7 +266,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     if not result.completed:
         print(f"{PROG} run: {result.message}", file=sys.stderr)
-        return 1
+        # Ctrl-C: the partial run was saved; exit like an interrupted program.
+        return EXIT_INTERRUPTED if result.status == "interrupted" else 1
     return 0
 
 
@@ -305,7 +319,7 @@ def _add_compare(subparsers: Any, common: argparse.ArgumentParser) -> None:
         ),
     )
     p.add_argument(
-        "--out", type=Path, default=None, help=f"output folder ({RUNS_OUT}/<config name>)"
+        "--out", type=_out_dir, default=None, help=f"output folder ({RUNS_OUT}/<config name>)"
     )
     p.set_defaults(func=cmd_compare)
 
@@ -475,6 +489,53 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------- robustness
+
+#: Default output folder of ``robustness``.
+ROBUSTNESS_OUT = "stsmc-robustness"
+
+
+def _add_robustness(subparsers: Any, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "robustness",
+        parents=[common],
+        help="the paper's case under inertia error, delay, noise and torque limits",
+        description=(
+            "Run the paper's 2-link case at 1 kHz with each STA discretization under one "
+            "fault at a time (plant inertia 0.5x to 2x, one sample of computation delay with "
+            "and without compensation, measurement noise, torque limits), print where each "
+            "stops converging and a table per fault, and write robustness.md and "
+            "robustness.json."
+        ),
+    )
+    p.add_argument(
+        "--out",
+        type=_out_dir,
+        default=Path(ROBUSTNESS_OUT),
+        help=f"output folder ({ROBUSTNESS_OUT})",
+    )
+    p.add_argument("--quick", action="store_true", help="fewer levels and 2 s runs")
+    p.set_defaults(func=cmd_robustness)
+
+
+def cmd_robustness(args: argparse.Namespace) -> int:
+    """``stsmc-pin robustness``: the fault study and its report."""
+    from stsmc_pin.robustness import robustness_study, write_report
+
+    def progress(case: Any) -> None:
+        print(f"{case.fault} {case.level} {case.discretization}: {case.verdict}", file=sys.stderr)
+
+    report = robustness_study(quick=args.quick, on_case=progress if sys.stderr.isatty() else None)
+    files = write_report(report, args.out)
+    print(report.to_markdown(), end="")
+    print(
+        f"{PROG} robustness: {len(report.cases)} runs in {report.wall_time:.1f} s; "
+        f"wrote {', '.join(str(f) for f in files)}",
+        file=sys.stderr,
+    )
+    return 0
+
+
 # ------------------------------------------------------------------- main
 
 
@@ -494,6 +555,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_compare(subparsers, common)
     _add_robots(subparsers, common)
     _add_replay(subparsers, common)
+    _add_robustness(subparsers, common)
     return parser
 
 
@@ -508,9 +570,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             traceback.print_exc()
         print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # an output or input path the system refuses
+        if args.debug:
+            traceback.print_exc()
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"{PROG} {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"{PROG} {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover

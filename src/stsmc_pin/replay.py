@@ -226,7 +226,7 @@ def build_scene(
         frame = anim.at_frame(vis[ROOT], k)
         for name, placement in zip(names, visual_data.oMg, strict=True):
             frame[name].set_transform(placement.homogeneous)
-        points.append(np.array([m.translation for m in visual_data.oMg]))
+        points.append(np.array([m.translation for m in visual_data.oMg]).reshape(-1, 3))
         tip_actual[k] = (data.oMi[joint] * tip).translation
         pin.forwardKinematics(model, data, q_ref[k])
         tip_ref[k] = (data.oMi[joint] * tip).translation

@@ -9,6 +9,7 @@ rename, so an interrupted write never leaves a half-written ``run.npz``.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import tempfile
@@ -41,6 +42,8 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[
     ``path`` is left as it was.
     """
     path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a folder, expected a file to write", str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -166,6 +169,10 @@ class Result:
         path = Path(path)
         if not path.is_file():
             raise ResultFileError(f"result file {path}: no such file")
+        if not zipfile.is_zipfile(path):  # else np.load tries it as a pickle and says so
+            raise ResultFileError(
+                f"result file {path}: not a complete .npz archive (truncated, or another format)"
+            )
         try:
             with np.load(path, allow_pickle=False) as data:
                 missing = [
