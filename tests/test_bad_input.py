@@ -1,0 +1,395 @@
+"""Bad input end to end: one line on stderr, exit status 2, no traceback, nothing lost.
+
+The table below drives ``stsmc-pin`` with one bad input per row (a URDF, a
+robot name, a configuration key, the command line, a run file) and checks the
+one-line message names the thing and what is accepted. The API-level errors
+behind these rows are tested next to their modules (test_robot.py: each bad
+URDF, test_config.py: each bad key, test_replay.py: bad run files); this file
+adds the end-to-end view, an XXE payload that must not leak, atomic outputs
+and Ctrl-C during a run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stsmc_pin import result as result_module
+from stsmc_pin.cli import EXIT_INTERRUPTED, main
+from stsmc_pin.config import Experiment
+from stsmc_pin.result import Result, atomic_write
+
+_INERTIAL = (
+    '<inertial><origin xyz="0 0 0.5"/><mass value="1"/>'
+    '<inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial>'
+)
+_LIMIT = '<limit lower="-1" upper="1" effort="10" velocity="2"/>'
+
+
+def _urdf(
+    link_extra: str = "", parent: str = "base", kind: str = "revolute", header: str = ""
+) -> str:
+    """A one-joint arm; the arguments break one thing at a time."""
+    limit = _LIMIT if kind in ("revolute", "prismatic") else ""
+    return (
+        f'<?xml version="1.0"?>\n{header}<robot name="arm"><link name="base"/>'
+        f'<link name="l1">{_INERTIAL}{link_extra}</link>'
+        f'<joint name="j1" type="{kind}"><parent link="{parent}"/><child link="l1"/>'
+        f'<origin xyz="0 0 1"/><axis xyz="0 1 0"/>{limit}</joint></robot>'
+    )
+
+
+_MESH = '<visual><geometry><mesh filename="meshes/none.stl"/></geometry></visual>'
+
+#: URDF cases: name -> (URDF text or None for no file, fragment of the message).
+URDF_CASES: dict[str, tuple[str | None, str]] = {
+    "missing_urdf": (None, "no such file"),
+    "non_xml_urdf": ("solid box\n  facet normal 0 0 1\n", "not well-formed XML"),
+    "malformed_urdf": (_urdf()[:-25], "not well-formed XML"),
+    "missing_mesh": (_urdf(_MESH), "mesh 'meshes/none.stl' not found"),
+    "nonexistent_parent": (_urdf(parent="ghost"), "parent link 'ghost', which does not exist"),
+    "floating_base": (
+        _urdf(kind="floating"),
+        "type 'floating'; supported: fixed, prismatic, revolute",
+    ),
+    "unsupported_joint": (_urdf(kind="continuous"), "type 'continuous'; supported: "),
+}
+
+#: Configuration cases: name -> (TOML text, fragment). ``URDF`` is replaced by a good URDF's path.
+CONFIG_CASES: dict[str, tuple[str, str]] = {
+    "unknown_robot": ('[robot]\nexample = "ur55"\n', "unknown example robot 'ur55'; known: "),
+    "unknown_key": (
+        "[simulation]\nspeed = 2.0\n",
+        "simulation.speed: unknown key; valid keys here: ",
+    ),
+    "unknown_table": ("[solver]\nkind = 'rk4'\n", "solver: unknown table; valid tables: robot"),
+    "wrong_type": (
+        '[simulation]\nrate = "fast"\n',
+        "simulation.rate: expected a number, got the string",
+    ),
+    "wrong_type_bool": ("[controller]\ndelay_compensation = 1\n", "expected true or false"),
+    "wrong_length": (
+        "[simulation]\ninitial_q = [0.0, 0.0, 0.0]\n",
+        "expected a number or 2 numbers, got 3",
+    ),
+    "nan_in_vector": (
+        "[controller]\nbeta = [17.0, nan]\n",
+        "controller.beta[1]: expected a finite number",
+    ),
+    "inf": ("[simulation]\nduration = inf\n", "simulation.duration: expected a finite number"),
+    "negative_rate": ("[simulation]\nrate = -5.0\n", "simulation.rate: expected a number > 0"),
+    "zero_duration": ("[simulation]\nduration = 0\n", "simulation.duration: expected a number > 0"),
+    "outside_joint_limits": (
+        '[robot]\nurdf = "URDF"\n[trajectory]\nkind = "quintic"\nq1 = 2.0\n',
+        "trajectory: joint 'j1' would be at ",
+    ),
+}
+
+
+def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """Exit status, stdout and stderr of ``stsmc-pin argv`` run in-process."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse exits on bad arguments
+        code = int(exc.code or 0)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def _assert_one_line_error(code: int, err: str, fragment: str) -> str:
+    lines = err.splitlines()
+    assert code == 2, err
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    assert lines[0].startswith("stsmc-pin") and "error: " in lines[0]
+    assert fragment in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.fixture
+def good_urdf(tmp_path: Path) -> Path:
+    path = tmp_path / "good.urdf"
+    path.write_text(_urdf(), encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("case", sorted(URDF_CASES))
+def test_bad_urdf_from_the_command_line(
+    case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text, fragment = URDF_CASES[case]
+    urdf = tmp_path / f"{case}.urdf"
+    if text is not None:
+        urdf.write_text(text, encoding="utf-8")
+    config = tmp_path / "c.toml"
+    config.write_text(f'[robot]\nurdf = "{urdf.name}"\n')
+    out = tmp_path / "out"
+    code, stdout, err = _cli(["run", str(config), "--out", str(out)], capsys)
+    line = _assert_one_line_error(code, err, fragment)
+    assert "robot.urdf: " in line and str(urdf) in line  # names the key and the file
+    assert stdout == "" and not out.exists()
+
+
+@pytest.mark.parametrize("case", sorted(CONFIG_CASES))
+def test_bad_config_from_the_command_line(
+    case: str, tmp_path: Path, good_urdf: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text, fragment = CONFIG_CASES[case]
+    config = tmp_path / "c.toml"
+    config.write_text(text.replace("URDF", str(good_urdf)))
+    out = tmp_path / "out"
+    code, _, err = _cli(["run", str(config), "--out", str(out)], capsys)
+    line = _assert_one_line_error(code, err, fragment)
+    assert not out.exists()
+    if case == "unknown_robot":
+        assert "ur5" in line.split("known: ")[1].split(", ")
+    if case == "outside_joint_limits":
+        # Refused, not warned about: the message says where and which limits.
+        assert "outside its limits [-1, 1]" in line and "at t = " in line
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["robustnes"], "invalid choice: 'robustnes'"),
+        (["run", "--bogus", "c.toml"], "unrecognized arguments: --bogus"),
+        (["robustness", "--quick", "--frob"], "unrecognized arguments: --frob"),
+        (["replay", "run.npz", "--html", "a.html", "--live"], "not allowed with argument"),
+    ],
+)
+def test_bad_command_line(
+    argv: list[str], fragment: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, _, err = _cli(argv, capsys)
+    _assert_one_line_error(code, err, fragment)
+
+
+def test_output_folder_that_is_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    config = tmp_path / "c.toml"
+    config.write_text("")
+    (tmp_path / "taken").write_text("mine")
+    code, _, err = _cli(["run", str(config), "--out", str(tmp_path / "taken")], capsys)
+    _assert_one_line_error(
+        code, err, "'" + str(tmp_path / "taken") + "' is a file, expected a folder"
+    )
+    assert (tmp_path / "taken").read_text() == "mine"
+
+
+@pytest.fixture(scope="module")
+def saved_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A short paper-case run saved as run.npz."""
+    path = tmp_path_factory.mktemp("run") / "run.npz"
+    Experiment.from_dict({"simulation": {"duration": 0.05}}).run(progress=False).save(path)
+    return path
+
+
+@pytest.mark.parametrize("damage", ["missing", "truncated", "random_bytes", "not_a_result"])
+def test_bad_run_file_given_to_replay(
+    damage: str, saved_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "run.npz"
+    if damage == "truncated":
+        bad.write_bytes(saved_run.read_bytes()[: saved_run.stat().st_size // 2])
+    elif damage == "random_bytes":
+        bad.write_bytes(np.random.default_rng(0).bytes(4096))
+    elif damage == "not_a_result":
+        np.savez(bad, x=np.zeros(3))
+    page = tmp_path / "page.html"
+    code, _, err = _cli(["replay", str(bad), "--html", str(page)], capsys)
+    fragment = {
+        "missing": "no such file",
+        "truncated": "not a complete .npz archive (truncated, or another format)",
+        "random_bytes": "not a complete .npz archive",
+        "not_a_result": "not a stsmc_pin result",
+    }[damage]
+    line = _assert_one_line_error(code, err, fragment)
+    assert f"result file {bad}" in line and "pickle" not in line
+    assert not page.exists()
+
+
+def test_page_onto_a_folder_and_debug_traceback(
+    saved_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = tmp_path / "page.html"
+    folder.mkdir()
+    argv = ["replay", str(saved_run), "--html", str(folder)]
+    code, _, err = _cli(argv, capsys)
+    _assert_one_line_error(code, err, f"{folder}: is a folder, expected a file to write")
+    code, _, err = _cli(["--debug", *argv], capsys)
+    assert code == 2 and "Traceback" in err and "is a folder" in err.splitlines()[-1]
+    assert list(tmp_path.iterdir()) == [folder] and not any(folder.iterdir())
+
+
+def _stsmc(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "stsmc_pin.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.mark.parametrize("case", ["missing_urdf", "unknown_subcommand", "truncated_run"])
+def test_real_exit_status_and_no_traceback(case: str, tmp_path: Path, saved_run: Path) -> None:
+    if case == "missing_urdf":
+        (tmp_path / "c.toml").write_text('[robot]\nurdf = "nothere.urdf"\n')
+        args, fragment = ["run", "c.toml"], "nothere.urdf: no such file"
+    elif case == "unknown_subcommand":
+        args, fragment = ["simulate"], "invalid choice: 'simulate'"
+    else:
+        (tmp_path / "run.npz").write_bytes(saved_run.read_bytes()[:1000])
+        args, fragment = ["replay", "run.npz", "--html", "p.html"], "truncated"
+    proc = _stsmc(*args, cwd=tmp_path)
+    _assert_one_line_error(proc.returncode, proc.stderr, fragment)
+    assert proc.stdout == ""
+
+
+# --------------------------------------------------------------------- XXE
+
+_SECRET = "xxe-canary-7f3a9c"
+
+
+def _all_text(paths: list[Path]) -> bytes:
+    return b"".join(p.read_bytes() for p in paths if p.is_file())
+
+
+def test_xxe_urdf_does_not_leak_the_file_it_names(tmp_path: Path) -> None:
+    secret = tmp_path / "secret.txt"
+    secret.write_text(_SECRET, encoding="utf-8")
+    # The entity is used where its text would land in the model (a link name)
+    # and thus in the logs, run.npz and the replay page if it were expanded.
+    header = f'<!DOCTYPE robot [<!ENTITY secret SYSTEM "{secret.as_uri()}">]>\n'
+    urdf = tmp_path / "xxe.urdf"
+    urdf.write_text(
+        _urdf(header=header)
+        .replace('name="l1"', 'name="&secret;"')
+        .replace('link="l1"', 'link="&secret;"')
+    )
+    (tmp_path / "c.toml").write_text('[robot]\nurdf = "xxe.urdf"\n[simulation]\nduration = 0.05\n')
+    out = tmp_path / "out"
+    for debug in ([], ["--debug"]):
+        proc = _stsmc(*debug, "run", "c.toml", "--out", str(out), cwd=tmp_path)
+        assert proc.returncode == 2
+        assert _SECRET not in proc.stdout and _SECRET not in proc.stderr
+        assert "DOCTYPE/ENTITY" in proc.stderr
+    written = list(out.rglob("*")) if out.exists() else []
+    assert _SECRET.encode() not in _all_text(written)
+    # Nor in anything else the runs left in the folder.
+    others = [p for p in tmp_path.rglob("*") if p != secret]
+    assert _SECRET.encode() not in _all_text(others)
+
+
+# ----------------------------------------------------------- atomic outputs
+
+
+def test_every_output_goes_through_atomic_write(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    written: list[Path] = []
+    original = result_module.atomic_write
+
+    def recording(path, mode="wb"):  # type: ignore[no-untyped-def]
+        written.append(Path(path).resolve())
+        return original(path, mode)
+
+    monkeypatch.setattr(result_module, "atomic_write", recording)
+    config = tmp_path / "c.toml"
+    config.write_text("[simulation]\nduration = 0.2\n")
+    assert main(["run", str(config), "--out", str(tmp_path / "run")]) == 0
+    assert main(["compare", str(config), "--out", str(tmp_path / "cmp")]) == 0
+    saved = tmp_path / "run" / "run.npz"
+    assert main(["replay", str(saved), "--html", str(tmp_path / "page.html")]) == 0
+    capsys.readouterr()
+    files = {p.resolve() for p in tmp_path.rglob("*") if p.is_file() and p != config}
+    names = {p.name for p in files}
+    for expected in ("run.npz", "metrics.json", "config.toml", "replay.html", "torques.png"):
+        assert expected in names
+    assert {"comparison.md", "comparison.json", "page.html"} <= names
+    assert files == set(written), sorted(files ^ set(written))
+    assert not [p for p in tmp_path.rglob("*.tmp")]
+
+
+def _leftovers(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+
+
+@pytest.mark.parametrize("error", [RuntimeError, KeyboardInterrupt])
+def test_failed_write_keeps_the_previous_file_and_no_temporary(tmp_path: Path, error: type) -> None:
+    path = tmp_path / "metrics.json"
+    path.write_text("previous")
+    with pytest.raises(error), atomic_write(path) as handle:
+        handle.write(b"half of the new con")
+        raise error("stopped mid-write")
+    assert path.read_text() == "previous"
+    assert _leftovers(tmp_path) == []
+
+
+def test_interrupted_save_keeps_the_previous_run(
+    saved_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "run.npz"
+    path.write_bytes(saved_run.read_bytes())
+    result = Result.load(path)
+    real_savez = np.savez
+
+    def savez_then_ctrl_c(handle, **arrays):  # type: ignore[no-untyped-def]
+        real_savez(handle, **arrays)
+        handle.truncate(handle.tell() // 2)  # half the archive is on disk...
+        raise KeyboardInterrupt  # ...when Ctrl-C arrives
+
+    monkeypatch.setattr(np, "savez", savez_then_ctrl_c)
+    result.t = result.t + 1.0  # a different result, so an overwrite would show
+    with pytest.raises(KeyboardInterrupt):
+        result.save(path)
+    monkeypatch.undo()
+    np.testing.assert_array_equal(Result.load(path).t, Result.load(saved_run).t)
+    assert _leftovers(tmp_path) == []
+
+
+def test_ctrl_c_during_a_run_saves_the_partial_result(tmp_path: Path) -> None:
+    # 60 s of simulated time take about 15 s of wall time; interrupt after the
+    # configuration has loaded and the simulation has started.
+    (tmp_path / "long.toml").write_text("[simulation]\nduration = 60.0\n")
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "stsmc_pin.cli",
+            "run",
+            "long.toml",
+            "--out",
+            str(out),
+            "--no-replay",
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    time.sleep(4.0)
+    assert proc.poll() is None, "the run ended before it could be interrupted"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == EXIT_INTERRUPTED, err
+    assert "Traceback" not in err and "interrupted at t = " in err
+    result = Result.load(out / "run.npz")
+    assert result.status == "interrupted"
+    assert 0.0 < result.t[-1] < 60.0 and result.message.startswith("interrupted at t = ")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted" and metrics["t_end"] == pytest.approx(result.t[-1])
+    assert (out / "config.toml").is_file() and (out / "torques.png").is_file()
+    assert _leftovers(out) == []
+    # The partial log is a valid run: finite, and tracking (the paper's case converges).
+    assert np.all(np.isfinite(result.q)) and np.max(np.abs(result.e[result.t > 1.0])) < 1e-2
