@@ -155,6 +155,8 @@ DEFAULT_RATE = 1000.0
 DEFAULT_PLANT_STEP = 1e-4
 #: Slack allowed on joint limits when checking a trajectory [rad or m].
 LIMIT_TOLERANCE = 1e-9
+#: Most control samples a run may log (duration x rate); 1e7 is about 2.8 h at 1 kHz.
+MAX_SAMPLES = 10_000_000
 
 
 # ---------------------------------------------------------------- reading
@@ -519,6 +521,11 @@ def _resolve_simulation(table: _Table, robot: RobotModel) -> _Simulation:
         raise ConfigError(
             f"simulation.duration: must be at least one control period (1 / rate = {1.0 / rate:g} s), "
             f"got {duration:g}"
+        )
+    if duration * rate > MAX_SAMPLES:
+        raise ConfigError(
+            f"simulation.duration: duration x rate must be at most {MAX_SAMPLES:.0e} control samples "
+            f"(the run is logged in memory), got {duration:g} s x {rate:g} Hz"
         )
     substeps = table.integer(
         "substeps", max(1, math.ceil(1.0 / (rate * DEFAULT_PLANT_STEP) - 1e-9)), low=1
