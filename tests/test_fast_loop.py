@@ -324,3 +324,12 @@ def test_grid_reference_gives_the_same_run(ur5: RobotModel) -> None:
     ]
     _assert_close(*runs)
     np.testing.assert_array_equal(runs[0].q_ref, runs[1].q_ref)
+
+
+def test_stale_compiled_step_is_not_used(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A build made for another Pinocchio release falls back to Python, with a warning."""
+    stale = ModuleType("stsmc_pin._rk4")
+    stale.PINOCCHIO_VERSION = "0.0.0"  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "stsmc_pin._rk4", stale)
+    with pytest.warns(RuntimeWarning, match="built for pinocchio 0.0.0"):
+        assert simulate_module._load_rk4() is None

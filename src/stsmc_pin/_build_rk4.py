@@ -60,6 +60,7 @@ def build_command(prefix: Path, output: Path) -> list[str]:
         "-std=c++17",
         "-w",
         *(f"-D{d}" for d in _DEFINES),
+        f'-DSTSMC_PINOCCHIO_VERSION="{pinocchio.__version__}"',
         f"-I{sysconfig.get_paths()['include']}",
         f"-I{prefix / 'include'}",
         f"-I{prefix / 'include' / 'eigen3'}",

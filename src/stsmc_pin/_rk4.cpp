@@ -169,4 +169,18 @@ PyModuleDef module = {PyModuleDef_HEAD_INIT, "_rk4",
 
 }  // namespace
 
-PyMODINIT_FUNC PyInit__rk4(void) { return PyModule_Create(&module); }
+#ifndef STSMC_PINOCCHIO_VERSION
+#error "build with -DSTSMC_PINOCCHIO_VERSION=\"x.y.z\" (python -m stsmc_pin._build_rk4 does)"
+#endif
+
+// The module records the pinocchio it was built against: simulate.py uses it
+// only with that same version (a stale build after an upgrade falls back).
+PyMODINIT_FUNC PyInit__rk4(void) {
+  PyObject *mod = PyModule_Create(&module);
+  if (mod != nullptr &&
+      PyModule_AddStringConstant(mod, "PINOCCHIO_VERSION", STSMC_PINOCCHIO_VERSION) < 0) {
+    Py_DECREF(mod);
+    return nullptr;
+  }
+  return mod;
+}
