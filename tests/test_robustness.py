@@ -127,3 +127,23 @@ def test_study_refuses_bad_arguments() -> None:
         robustness_study(discretizations=())
     with pytest.raises(ParameterError, match="^duration: "):
         robustness_study(duration=1.0)
+
+
+def test_ctrl_c_stops_the_whole_study(monkeypatch: pytest.MonkeyPatch) -> None:
+    # simulate() turns Ctrl-C into an "interrupted" result; the study must not
+    # carry on with the next case as if it were a verdict.
+    import stsmc_pin.robustness as robustness
+
+    calls = []
+
+    def interrupted_run(*args: Any, **kwargs: Any) -> Any:
+        result = run_case(*args, **{**kwargs, "duration": 0.01})
+        result.status = "interrupted"
+        calls.append(args)
+        return result
+
+    monkeypatch.setattr(robustness, "run_case", interrupted_run)
+    seen = []
+    with pytest.raises(KeyboardInterrupt):
+        robustness_study(discretizations=("implicit",), on_case=seen.append)
+    assert len(calls) == 1 and seen == []

@@ -207,9 +207,9 @@ def _table(cases: Sequence[Case]) -> list[str]:
     header = (
         "| level | discretization | verdict | settle 0.01 rad [s] | settle 0.001 rad [s] "
         "| RMS e after 1 s [rad] | ripple after 1 s [N m] | peak abs(tau) [N m] | peak k1 "
-        "| clamp hits |"
+        "| clamp hits | torque limit hits |"
     )
-    rows = [header, "|" + "|".join(["---"] * 10) + "|"]
+    rows = [header, "|" + "|".join(["---"] * 11) + "|"]
     for c in cases:
         m = c.metrics
         verdict = c.verdict
@@ -219,12 +219,13 @@ def _table(cases: Sequence[Case]) -> list[str]:
             rms = ripple = "n/a"
         never = "n/a" if c.verdict == "diverged" else "never"
         clamp = sum(m["barrier_clamp_hits"] or [])
+        limit_hits = sum(m["torque_limit_hits"] or [])
         rows.append(
             f"| {c.level} | {c.discretization} | {verdict} "
             f"| {_fmt(_worst(m['settle_time']['0.01']), '.3f', never)} "
             f"| {_fmt(_worst(m['settle_time']['0.001']), '.3f', never)} | {rms} | {ripple} "
             f"| {_fmt(_worst(m['peak_torque']), '.4g')} | {_fmt(_worst(m['peak_k1']), '.4g')} "
-            f"| {clamp} |"
+            f"| {clamp} | {limit_hits} |"
         )
     return rows
 
@@ -239,23 +240,24 @@ def _limit_sentence(fault: str, cases: Sequence[Case], report: RobustnessReport)
     if fault == "inertia":
         lower = sorted((c for c in cases if c.value < 1.0), key=lambda c: -c.value)
         upper = sorted((c for c in cases if c.value > 1.0), key=lambda c: c.value)
-        return "; ".join([_side(lower, "lighter plant", "x"), _side(upper, "heavier plant", "x")])
+        return "; ".join([_side(lower, "lighter plant"), _side(upper, "heavier plant")])
     if fault == "noise":
-        return _side(sorted(cases, key=lambda c: c.value), "noise", " rad")
-    return _side(sorted(cases, key=lambda c: -c.value), "torque limit", " of the peak")
+        return _side(sorted(cases, key=lambda c: c.value))
+    return _side(sorted(cases, key=lambda c: -c.value))
 
 
-def _side(ordered: Sequence[Case], what: str, unit: str) -> str:
-    """``converges up to A, stops at B`` along increasingly hard levels."""
+def _side(ordered: Sequence[Case], what: str = "") -> str:
+    """``converges up to A, <verdict> at B`` along increasingly hard levels."""
+    head = f"{what}: " if what else ""
     if not ordered:
-        return f"{what}: not run"
+        return f"{head}not run"
     good = None
     for c in ordered:
         if c.verdict != "converged":
             last = f"converges up to {good.level}" if good else "does not converge at any level"
-            return f"{what}: {last}, {c.verdict} at {c.level}"
+            return f"{head}{last}, {c.verdict} at {c.level}"
         good = c
-    return f"{what}: converges at every level run (up to {ordered[-1].level})"
+    return f"{head}converges at every level run (up to {ordered[-1].level})"
 
 
 def verdict(result: Result, metrics: dict[str, Any] | None = None) -> str:
@@ -376,6 +378,8 @@ def robustness_study(
     def add(
         fault: str, level: str, disc: str, value: float, result: Result, **settings: Any
     ) -> None:
+        if result.status == "interrupted":  # simulate caught Ctrl-C: stop the study too
+            raise KeyboardInterrupt
         metrics = compute_metrics(result)
         case = Case(fault, level, disc, value, verdict(result, metrics), metrics, settings)
         cases.append(case)
