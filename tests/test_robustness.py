@@ -147,3 +147,16 @@ def test_ctrl_c_stops_the_whole_study(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(KeyboardInterrupt):
         robustness_study(discretizations=("implicit",), on_case=seen.append)
     assert len(calls) == 1 and seen == []
+
+
+def test_docs_page_reports_every_level_of_the_full_study() -> None:
+    # docs/robustness.md pastes a real full run: when the levels change, rerun it.
+    from stsmc_pin.robustness import DELAY_CASES, INERTIA_FACTORS, NOISE_LEVELS, RATE, _sci
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "robustness.md").read_text()
+    rows = [line.split(" | ")[0].lstrip("| ") for line in page.splitlines() if line.count("|") > 10]
+    levels = [f"{f:g}x" for f in INERTIA_FACTORS]
+    levels += [label for label, _, _ in DELAY_CASES]
+    levels += [f"{_sci(s)} rad, {_sci(s * RATE)} rad/s" for s in NOISE_LEVELS]
+    for level in levels:
+        assert rows.count(level) == 3, level  # one row per discretization
