@@ -289,6 +289,22 @@ def test_xxe_urdf_does_not_leak_the_file_it_names(tmp_path: Path) -> None:
     assert _SECRET.encode() not in _all_text(others)
 
 
+def test_replay_of_a_run_whose_urdf_became_an_xxe_payload(tmp_path: Path) -> None:
+    # run.npz records the URDF path; the replay reloads it, and must refuse it.
+    secret = tmp_path / "secret.txt"
+    secret.write_text(_SECRET, encoding="utf-8")
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(_urdf(), encoding="utf-8")
+    (tmp_path / "c.toml").write_text('[robot]\nurdf = "arm.urdf"\n[simulation]\nduration = 0.05\n')
+    assert _stsmc("run", "c.toml", "--out", "out", "--no-figures", cwd=tmp_path).returncode == 0
+    header = f'<!DOCTYPE robot [<!ENTITY secret SYSTEM "{secret.as_uri()}">]>\n'
+    urdf.write_text(_urdf(header=header).replace('robot name="arm"', 'robot name="&secret;"'))
+    proc = _stsmc("replay", "out/run.npz", "--html", "page.html", cwd=tmp_path)
+    line = _assert_one_line_error(proc.returncode, proc.stderr, "DOCTYPE/ENTITY")
+    assert _SECRET not in line + proc.stdout
+    assert not (tmp_path / "page.html").exists()
+
+
 # ----------------------------------------------------------- atomic outputs
 
 
