@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import json
 import os
+import pty
+import select
 import signal
 import subprocess
 import sys
@@ -372,33 +374,48 @@ def test_interrupted_save_keeps_the_previous_run(
     assert _leftovers(tmp_path) == []
 
 
+def _read_until(fd: int, marker: bytes | None, timeout: float) -> bytes:
+    """Read ``fd`` until ``marker`` shows up (None: until EOF) or ``timeout`` seconds pass."""
+    seen = b""
+    deadline = time.monotonic() + timeout
+    while (marker is None or marker not in seen) and time.monotonic() < deadline:
+        if select.select([fd], [], [], 0.1)[0]:
+            try:
+                chunk = os.read(fd, 4096)
+            except OSError:  # EIO: the child closed the terminal
+                break
+            if not chunk:
+                break
+            seen += chunk
+    return seen
+
+
 def test_ctrl_c_during_a_run_saves_the_partial_result(tmp_path: Path) -> None:
-    # 60 s of simulated time take about 15 s of wall time; interrupt after the
-    # configuration has loaded and the simulation has started.
+    # 60 s of simulated time take about 15 s of wall time. stderr is a
+    # terminal, so the run shows its progress bar once it has simulated for
+    # 2 s: the signal is sent only then, when the simulation is surely running.
     (tmp_path / "long.toml").write_text("[simulation]\nduration = 60.0\n")
     out = tmp_path / "out"
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    master, slave = pty.openpty()
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "stsmc_pin.cli",
-            "run",
-            "long.toml",
-            "--out",
-            str(out),
-            "--no-replay",
-        ],
+        [sys.executable, "-m", "stsmc_pin.cli", "run", "long.toml", "--out", str(out)],
         cwd=tmp_path,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=slave,
     )
-    time.sleep(4.0)
-    assert proc.poll() is None, "the run ended before it could be interrupted"
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+    os.close(slave)
+    try:
+        started = _read_until(master, b"simulating [", timeout=60.0)
+        assert b"simulating [" in started, started
+        proc.send_signal(signal.SIGINT)
+        rest = _read_until(master, None, timeout=120.0)  # to EOF: the command has ended
+        proc.wait(timeout=30)
+    finally:
+        os.close(master)
+        if proc.poll() is None:
+            proc.kill()
+    err = (started + rest).decode(errors="replace")
     assert proc.returncode == EXIT_INTERRUPTED, err
     assert "Traceback" not in err and "interrupted at t = " in err
     result = Result.load(out / "run.npz")
@@ -406,7 +423,8 @@ def test_ctrl_c_during_a_run_saves_the_partial_result(tmp_path: Path) -> None:
     assert 0.0 < result.t[-1] < 60.0 and result.message.startswith("interrupted at t = ")
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "interrupted" and metrics["t_end"] == pytest.approx(result.t[-1])
-    assert (out / "config.toml").is_file() and (out / "torques.png").is_file()
+    for name in ("config.toml", "torques.png", "replay.html"):
+        assert (out / name).is_file(), name
     assert _leftovers(out) == []
     # The partial log is a valid run: finite, and tracking (the paper's case converges).
     assert np.all(np.isfinite(result.q)) and np.max(np.abs(result.e[result.t > 1.0])) < 1e-2
