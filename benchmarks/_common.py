@@ -68,16 +68,20 @@ def sine_reference(
 
 
 def per_call_us(fn: Callable[[], object], number: int, repeat: int) -> float:
-    """Median over ``repeat`` batches of the time of one call of ``fn`` [us]."""
+    """Median over ``repeat`` batches of the CPU time of one call of ``fn`` [us].
+
+    Process CPU time, not wall time: on a shared machine it leaves out the
+    time other processes held the CPU.
+    """
     samples = []
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
         for _ in range(repeat):
-            start = time.perf_counter()
+            start = time.process_time()
             for _ in range(number):
                 fn()
-            samples.append((time.perf_counter() - start) / number * 1e6)
+            samples.append((time.process_time() - start) / number * 1e6)
     finally:
         if gc_was_enabled:
             gc.enable()

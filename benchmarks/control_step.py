@@ -61,7 +61,10 @@ def main() -> None:
             )
             label = kind if discretization is None else f"{kind} {discretization}"
             rows.append([name, label, step_us, floor, step_us / floor])
-    print(f"medians of {args.repeat} batches of {args.number} steps; target: step <= 3x floor")
+    print(
+        f"CPU time, medians of {args.repeat} batches of {args.number} steps; "
+        "target: step <= 3x floor"
+    )
     print_table(["robot", "controller", "step [us]", "crba+nle [us]", "x floor"], rows)
 
 

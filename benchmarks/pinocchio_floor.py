@@ -2,8 +2,9 @@
 
 Usage: ``python benchmarks/pinocchio_floor.py [--repeat N]``
 
-Prints the median time of one call of ``crba``, ``nonLinearEffects`` and
-``aba`` [us], called from Python on a fixed state, and the floor of one
+Prints the median CPU time of one call of ``crba``, ``nonLinearEffects`` and
+``aba`` (default local convention, and the world convention the package's
+plant uses) [us], called from Python on a fixed state, and the floor of one
 closed-loop sample of a computed-torque-style controller with an RK4 plant
 (crba + nle + 4 aba).
 """
@@ -38,8 +39,16 @@ def main() -> None:
             args.number,
             args.repeat,
         )
-        rows.append([name, robot.nv, crba, nle, aba, crba + nle, crba + nle + 4 * aba])
-    print(f"Pinocchio {pin.__version__}, medians of {args.repeat} batches of {args.number} calls")
+        aba_world = per_call_us(
+            lambda: pin.aba(model, data, q, v, tau, pin.Convention.WORLD),  # noqa: B023
+            args.number,
+            args.repeat,
+        )
+        rows.append([name, robot.nv, crba, nle, aba, aba_world, crba + nle, crba + nle + 4 * aba])
+    print(
+        f"Pinocchio {pin.__version__}, CPU time, medians of {args.repeat} batches "
+        f"of {args.number} calls"
+    )
     print_table(
         [
             "robot",
@@ -47,6 +56,7 @@ def main() -> None:
             "crba [us]",
             "nle [us]",
             "aba [us]",
+            "aba world [us]",
             "crba+nle [us]",
             "crba+nle+4 aba [us]",
         ],
