@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import pty
+import re
 import select
 import signal
 import subprocess
@@ -27,6 +28,7 @@ import pytest
 from stsmc_pin import result as result_module
 from stsmc_pin.cli import EXIT_INTERRUPTED, main
 from stsmc_pin.config import Experiment
+from stsmc_pin.errors import ConfigError, ResultFileError
 from stsmc_pin.result import Result, atomic_write
 
 _INERTIAL = (
@@ -194,28 +196,57 @@ def saved_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-@pytest.mark.parametrize("damage", ["missing", "truncated", "random_bytes", "not_a_result"])
-def test_bad_run_file_given_to_replay(
-    damage: str, saved_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    bad = tmp_path / "run.npz"
+#: Damaged run files: name -> fragment of the message.
+RUN_FILE_DAMAGES = {
+    "missing": "no such file",
+    "truncated": "not a complete .npz archive (truncated, or another format)",
+    "random_bytes": "not a complete .npz archive",
+    "not_a_result": "not a stsmc_pin result",
+    "inconsistent": "inconsistent",
+}
+
+
+def _damaged_run(damage: str, saved_run: Path, bad: Path) -> Path:
+    """``bad``, written as a damaged copy of ``saved_run``."""
     if damage == "truncated":
         bad.write_bytes(saved_run.read_bytes()[: saved_run.stat().st_size // 2])
     elif damage == "random_bytes":
         bad.write_bytes(np.random.default_rng(0).bytes(4096))
     elif damage == "not_a_result":
         np.savez(bad, x=np.zeros(3))
+    elif damage == "inconsistent":  # every array there, one of the wrong shape
+        with np.load(saved_run) as data:
+            arrays = {k: data[k] for k in data.files}
+        arrays["tau"] = arrays["tau"][:-1]
+        np.savez(bad, **arrays)
+    return bad
+
+
+@pytest.mark.parametrize("damage", sorted(RUN_FILE_DAMAGES))
+def test_bad_run_file_given_to_replay(
+    damage: str, saved_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = _damaged_run(damage, saved_run, tmp_path / "run.npz")
     page = tmp_path / "page.html"
     code, _, err = _cli(["replay", str(bad), "--html", str(page)], capsys)
-    fragment = {
-        "missing": "no such file",
-        "truncated": "not a complete .npz archive (truncated, or another format)",
-        "random_bytes": "not a complete .npz archive",
-        "not_a_result": "not a stsmc_pin result",
-    }[damage]
-    line = _assert_one_line_error(code, err, fragment)
+    line = _assert_one_line_error(code, err, RUN_FILE_DAMAGES[damage])
     assert f"result file {bad}" in line and "pickle" not in line
     assert not page.exists()
+
+
+@pytest.mark.parametrize("damage", sorted(RUN_FILE_DAMAGES))
+def test_bad_run_file_api_error(damage: str, saved_run: Path, tmp_path: Path) -> None:
+    bad = _damaged_run(damage, saved_run, tmp_path / "run.npz")
+    with pytest.raises(ResultFileError, match=re.escape(RUN_FILE_DAMAGES[damage])):
+        Result.load(bad)
+
+
+@pytest.mark.parametrize("case", sorted(CONFIG_CASES))
+def test_bad_config_api_error_is_a_config_error(case: str, tmp_path: Path, good_urdf: Path) -> None:
+    config = tmp_path / "c.toml"
+    config.write_text(CONFIG_CASES[case][0].replace("URDF", str(good_urdf)))
+    with pytest.raises(ConfigError):
+        Experiment.from_toml(config)
 
 
 def test_page_onto_a_folder_and_debug_traceback(
