@@ -91,6 +91,10 @@ CONFIG_CASES: dict[str, tuple[str, str]] = {
     "inf": ("[simulation]\nduration = inf\n", "simulation.duration: expected a finite number"),
     "negative_rate": ("[simulation]\nrate = -5.0\n", "simulation.rate: expected a number > 0"),
     "zero_duration": ("[simulation]\nduration = 0\n", "simulation.duration: expected a number > 0"),
+    "missing_package_dir": (
+        '[robot]\nurdf = "URDF"\npackage_dirs = ["nothere"]\n',
+        "robot.package_dirs[0]: no such folder ",
+    ),
     "too_many_samples": ("[simulation]\nrate = 1e16\n", "at most 1e+07 control samples"),
     "outside_joint_limits": (
         '[robot]\nurdf = "URDF"\n[trajectory]\nkind = "quintic"\nq1 = 2.0\n',

@@ -450,6 +450,9 @@ def _resolve_robot(table: _Table, base_dir: Path) -> tuple[dict[str, Any], Robot
         raise ConfigError("robot.urdf, robot.example: give one of them, not both")
     locked = table.strings("locked_joints")
     dirs = [str(_resolve_path(base_dir, d)) for d in table.strings("package_dirs")]
+    for i, d in enumerate(dirs):
+        if not Path(d).is_dir():
+            raise ConfigError(f"robot.package_dirs[{i}]: no such folder {d}")
     resolved: dict[str, Any] = {}
     if has_urdf:
         urdf = _resolve_path(base_dir, table.string("urdf", ""))
