@@ -73,19 +73,31 @@ def per_call_us(fn: Callable[[], object], number: int, repeat: int) -> float:
     Process CPU time, not wall time: on a shared machine it leaves out the
     time other processes held the CPU.
     """
-    samples = []
+    return per_call_us_many({"fn": fn}, number, repeat)["fn"]
+
+
+def per_call_us_many(
+    fns: dict[str, Callable[[], object]], number: int, repeat: int
+) -> dict[str, float]:
+    """:func:`per_call_us` of several functions, their batches interleaved.
+
+    Interleaving makes a drift of the machine's load hit every function
+    alike, so the ratios between them hold even when the figures move.
+    """
+    samples: dict[str, list[float]] = {name: [] for name in fns}
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
         for _ in range(repeat):
-            start = time.process_time()
-            for _ in range(number):
-                fn()
-            samples.append((time.process_time() - start) / number * 1e6)
+            for name, fn in fns.items():
+                start = time.process_time()
+                for _ in range(number):
+                    fn()
+                samples[name].append((time.process_time() - start) / number * 1e6)
     finally:
         if gc_was_enabled:
             gc.enable()
-    return statistics.median(samples)
+    return {name: statistics.median(s) for name, s in samples.items()}
 
 
 def timed(fn: Callable[[], object]) -> tuple[float, float, object]:

@@ -12,10 +12,11 @@ reference so the sliding-mode branches taken are the usual ones.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
-from _common import ROBOT_NAMES, load_robot, per_call_us, print_table
+from _common import ROBOT_NAMES, load_robot, per_call_us_many, print_table
 
 from stsmc_pin.control import make_controller
 from stsmc_pin.reference import SineReference
@@ -44,23 +45,22 @@ def main() -> None:
         rng = np.random.default_rng(1)
         q = q_d + rng.uniform(-0.01, 0.01, robot.nv)
         v = v_d + rng.uniform(-0.05, 0.05, robot.nv)
-        floor = per_call_us(lambda: pin.crba(model, data, q), args.number, args.repeat)  # noqa: B023
-        floor += per_call_us(
-            lambda: pin.nonLinearEffects(model, data, q, v),  # noqa: B023
-            args.number,
-            args.repeat,
-        )
+        fns: dict[str, Callable[[], object]] = {
+            "crba": lambda m=model, d=data, q=q: pin.crba(m, d, q),
+            "nle": lambda m=model, d=data, q=q, v=v: pin.nonLinearEffects(m, d, q, v),
+        }
+        labels = []
         for kind, discretization in CONTROLLERS:
             controller = make_controller(kind, robot, dt, discretization=discretization)
             controller.reset()
-            # Past t1 = 0.5 s, so the barrier branch of the BF-STA gains runs.
-            step_us = per_call_us(
-                lambda c=controller: c.step(0.7, q, v, q_d, v_d, a_d),  # noqa: B023
-                args.number,
-                args.repeat,
-            )
             label = kind if discretization is None else f"{kind} {discretization}"
-            rows.append([name, label, step_us, floor, step_us / floor])
+            labels.append(label)
+            # At t = 0.7 s, past t1 = 0.5 s: the barrier branch of the BF-STA gains runs.
+            fns[label] = lambda c=controller, q=q, v=v: c.step(0.7, q, v, q_d, v_d, a_d)  # noqa: B023
+        us = per_call_us_many(fns, args.number, args.repeat)
+        floor = us["crba"] + us["nle"]
+        for label in labels:
+            rows.append([name, label, us[label], floor, us[label] / floor])
     print(
         f"CPU time, medians of {args.repeat} batches of {args.number} steps; "
         "target: step <= 3x floor"

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 
 import pinocchio as pin
-from _common import ROBOT_NAMES, benchmark_state, load_robot, per_call_us, print_table
+from _common import ROBOT_NAMES, benchmark_state, load_robot, per_call_us_many, print_table
 
 
 def main() -> None:
@@ -28,22 +28,19 @@ def main() -> None:
         robot = load_robot(name)
         model, data = robot.model, robot.data
         q, v, tau = benchmark_state(robot)
-        crba = per_call_us(lambda: pin.crba(model, data, q), args.number, args.repeat)  # noqa: B023
-        nle = per_call_us(
-            lambda: pin.nonLinearEffects(model, data, q, v),  # noqa: B023
+        us = per_call_us_many(
+            {
+                "crba": lambda m=model, d=data, q=q: pin.crba(m, d, q),
+                "nle": lambda m=model, d=data, q=q, v=v: pin.nonLinearEffects(m, d, q, v),
+                "aba": lambda m=model, d=data, q=q, v=v, u=tau: pin.aba(m, d, q, v, u),
+                "aba world": lambda m=model, d=data, q=q, v=v, u=tau: pin.aba(
+                    m, d, q, v, u, pin.Convention.WORLD
+                ),
+            },
             args.number,
             args.repeat,
         )
-        aba = per_call_us(
-            lambda: pin.aba(model, data, q, v, tau),  # noqa: B023
-            args.number,
-            args.repeat,
-        )
-        aba_world = per_call_us(
-            lambda: pin.aba(model, data, q, v, tau, pin.Convention.WORLD),  # noqa: B023
-            args.number,
-            args.repeat,
-        )
+        crba, nle, aba, aba_world = us["crba"], us["nle"], us["aba"], us["aba world"]
         rows.append([name, robot.nv, crba, nle, aba, aba_world, crba + nle, crba + nle + 4 * aba])
     print(
         f"Pinocchio {pin.__version__}, CPU time, medians of {args.repeat} batches "
