@@ -342,7 +342,8 @@ class RobotModel:
         loaders = robots_loader.ROBOTS
         if name not in loaders:
             raise RobotModelError(
-                f"unknown example robot '{name}'; known: {', '.join(sorted(loaders))}"
+                f"unknown example robot '{name}'; known: {', '.join(list_example_robots())}"
+                " (the fixed-base ones; `stsmc-pin robots` lists those that load)"
             )
         loader_cls = loaders[name]
         if getattr(loader_cls, "free_flyer", False):
