@@ -26,6 +26,7 @@ with the same law (the package's CT-PD rows must be at round-off level).
 from __future__ import annotations
 
 import argparse
+import importlib
 import statistics
 from collections.abc import Callable
 
@@ -33,10 +34,12 @@ import numpy as np
 from _common import ROBOT_NAMES, load_robot, print_table, sine_reference, timed
 from reference_loop import ReferenceComputedTorque, reference_closed_loop
 
-import stsmc_pin.simulate as simulate_module
 from stsmc_pin.control import make_controller
 from stsmc_pin.reference import SineReference
 from stsmc_pin.simulate import simulate
+
+# The module, not the function stsmc_pin.simulate that the package exports.
+simulate_module = importlib.import_module("stsmc_pin.simulate")
 
 try:
     import mujoco

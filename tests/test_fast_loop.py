@@ -26,13 +26,15 @@ from typing import Any
 import numpy as np
 import pytest
 
-import stsmc_pin.simulate as simulate_module
 from stsmc_pin import RobotModel
 from stsmc_pin.control import make_controller
 from stsmc_pin.disturbance import make_disturbance
 from stsmc_pin.reference import SineReference, make_reference
 from stsmc_pin.result import Result
 from stsmc_pin.simulate import simulate
+
+# The module, not the function stsmc_pin.simulate that the package exports.
+simulate_module = importlib.import_module("stsmc_pin.simulate")
 
 TOL = 1e-12
 DT = 1e-3
@@ -328,8 +330,6 @@ def test_grid_reference_gives_the_same_run(ur5: RobotModel) -> None:
 
 def test_stale_compiled_step_is_not_used(monkeypatch: pytest.MonkeyPatch) -> None:
     """A build made for another Pinocchio release falls back to Python, with a warning."""
-    if not hasattr(simulate_module, "_load_rk4"):  # TEMPORARY until simulate is wired
-        pytest.skip("simulate does not load the compiled step yet")
     stale = ModuleType("stsmc_pin._rk4")
     stale.PINOCCHIO_VERSION = "0.0.0"  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, "stsmc_pin._rk4", stale)

@@ -3,13 +3,21 @@
 At each control sample ``t_k = k dt`` the simulator reads the plant state,
 samples the reference, asks the controller for a torque and holds it (zero-order
 hold) while it integrates the plant over ``[t_k, t_k + dt]`` with ``substeps``
-classical RK4 steps. Forward dynamics is ``pin.aba`` on the plant, called once
-per RK4 stage, with ``tau + tau_d(t)`` where the disturbance is evaluated at
+classical RK4 steps. Forward dynamics is ``pin.aba`` on the plant (world
+convention), called once per RK4 stage, with ``tau + tau_d(t)`` where the disturbance is evaluated at
 each stage's time. The plant may differ from the controller's model (e.g.
 ``robot.perturbed(1.2)``).
 
-Everything is logged on the control sample grid into preallocated arrays and
-returned as a :class:`~stsmc_pin.result.Result`. A run that diverges (a
+The plant step is compiled when the optional extension ``stsmc_pin._rk4`` is
+built (``python -m stsmc_pin._build_rk4``, see docs/performance.md) and numpy
+otherwise: the same RK4 arithmetic around the same Pinocchio ABA, agreeing to
+round-off; ``result.meta["plant_step"]`` says which ran. The controller, the
+reference and the disturbance are always the Python ones.
+
+Everything is logged on the control sample grid into arrays preallocated for
+the whole run, ``8 (8 nv + 1)`` bytes per sample, and returned as a
+:class:`~stsmc_pin.result.Result` whose arrays are views of that log (no
+copy), so a run's memory is linear in its duration. A run that diverges (a
 non-finite state, ``|v| > v_max``, or a non-finite torque from the
 controller) or is interrupted with Ctrl-C stops there and returns what it
 computed, with ``status`` ``"diverged"`` or ``"interrupted"`` and a message
@@ -18,10 +26,12 @@ giving the time and the state.
 
 from __future__ import annotations
 
+import importlib
 import math
 import sys
 import time
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Sequence
 from typing import Any, TextIO
 
 import numpy as np
@@ -40,6 +50,8 @@ DEFAULT_V_MAX = 1e3
 PROGRESS_AFTER = 2.0
 # How often (in control samples) the loop looks at the wall clock.
 _CLOCK_EVERY = 512
+# Samples of the reference evaluated at once when it offers sample_many.
+_BLOCK = 1024
 
 
 def _torque_limit(
@@ -113,6 +125,130 @@ class _Progress:
             self.stream.flush()
 
 
+def _load_rk4() -> Any:
+    """The optional compiled plant step, or None if not built (``python -m stsmc_pin._build_rk4``).
+
+    A build made for another Pinocchio release (e.g. before an upgrade) is not
+    used: the pure-Python step runs, with a warning.
+    """
+    try:
+        module = importlib.import_module("stsmc_pin._rk4")
+    except ImportError:
+        return None
+    built_for = getattr(module, "PINOCCHIO_VERSION", None)
+    if built_for != pin.__version__:
+        warnings.warn(
+            f"stsmc_pin._rk4 was built for pinocchio {built_for}, this is {pin.__version__}: "
+            "using the pure-Python plant step (rebuild: python -m stsmc_pin._build_rk4)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return None
+    return module
+
+
+#: The compiled RK4 plant step when built, else None (the pure-Python step runs).
+_RK4: Any = _load_rk4()
+
+PlantStep = Callable[[float, np.ndarray], int]
+
+
+def _plant_step(
+    plant: RobotModel,
+    x0: np.ndarray,
+    dist: Disturbance | None,
+    h: float,
+    substeps: int,
+    v_max2: float,
+) -> tuple[PlantStep, np.ndarray, bool]:
+    """The plant over one control period: ``advance(t, tau) -> code``.
+
+    ``advance`` integrates the plant state ``x = [q, v]`` (initially ``x0``)
+    in place over ``[t, t + substeps h]``
+    with ``substeps`` classic RK4 steps of ``h`` and ``tau`` held (plus
+    ``dist`` at each stage time), and returns 0, 1 if ``tau`` is not finite
+    (``x`` untouched), or 2 if the cheap divergence test fires on the new
+    state (``v.v > v_max2`` or ``x.x`` not finite; the caller decides with
+    the exact test). It is the compiled step ``_rk4.step`` when built, the
+    same arithmetic in numpy otherwise: both call Pinocchio's ABA and give the
+    same numbers to round-off.
+
+    Returns:
+        ``advance``, the state ``x`` it moves, and whether it is compiled.
+    """
+    nv = plant.nv
+    half_h = 0.5 * h
+    if _RK4 is not None:
+        step, handle = _RK4.step, _RK4.create(plant.model.saveToString().encode())
+        x = x0.copy()
+        if dist is None:
+
+            def advance_compiled(t: float, tau: np.ndarray) -> int:
+                return step(handle, x, tau, None, h, substeps, v_max2)
+
+            return advance_compiled, x, True
+        d_stages = np.empty((substeps, 3, nv))
+
+        def advance_compiled_disturbed(t: float, tau: np.ndarray) -> int:
+            for j in range(substeps):
+                ts = t + j * h
+                d_stages[j, 0] = dist(ts)
+                d_stages[j, 1] = dist(ts + half_h)
+                d_stages[j, 2] = dist(ts + h)
+            return step(handle, x, tau, d_stages, h, substeps, v_max2)
+
+        return advance_compiled_disturbed, x, True
+
+    # RK4 stages in one buffer, row i = [q_i, v_i, a_i]: the stage state is
+    # row[:2nv] and its derivative [v_i, a_i] is row[nv:], both contiguous, so
+    # each stage costs one ABA copy and two vector operations. Row 0 holds the
+    # plant state x itself.
+    stages = np.zeros((4, 3 * nv))
+    x = stages[0, : 2 * nv]
+    x[:] = x0
+    (q1, v1, a1), (q2, v2, a2), (q3, v3, a3), (q4, v4, a4) = (
+        (stages[i, :nv], stages[i, nv : 2 * nv], stages[i, 2 * nv :]) for i in range(4)
+    )
+    x2, x3, x4 = (stages[i, : 2 * nv] for i in range(1, 4))
+    d1, d2, d3 = (stages[i, nv:] for i in range(3))  # stage derivatives [v_i, a_i]
+    all_d = stages[:, nv:]
+    weights = np.array([1.0, 2.0, 2.0, 1.0]) * (h / 6.0)
+    incr = np.empty(2 * nv)
+    tau_in = np.empty(nv)
+    v = x[nv:]
+    model, data, aba = plant.model, plant.data, pin.aba
+    # The world convention: the same accelerations as the default (local) one
+    # to round-off, 5-10 % faster on 6-7 joint arms; the compiled step uses it too.
+    world = pin.Convention.WORLD
+    multiply, add, dot, isfinite = np.multiply, np.add, np.dot, math.isfinite
+
+    def advance_python(t: float, tau: np.ndarray) -> int:
+        if not isfinite(tau @ tau):
+            return 1
+        for j in range(substeps):
+            ts = t + j * h
+            # Stage 1 at (ts, x): row 0 is x.
+            u = tau if dist is None else add(tau, dist(ts), out=tau_in)
+            a1[:] = aba(model, data, q1, v1, u, world)
+            multiply(d1, half_h, out=x2)  # stage 2 at ts + h/2
+            add(x2, x, out=x2)
+            u = tau if dist is None else add(tau, dist(ts + half_h), out=tau_in)
+            a2[:] = aba(model, data, q2, v2, u, world)
+            multiply(d2, half_h, out=x3)  # stage 3, same time and input
+            add(x3, x, out=x3)
+            a3[:] = aba(model, data, q3, v3, u, world)
+            multiply(d3, h, out=x4)  # stage 4 at ts + h
+            add(x4, x, out=x4)
+            u = tau if dist is None else add(tau, dist(ts + h), out=tau_in)
+            a4[:] = aba(model, data, q4, v4, u, world)
+            dot(weights, all_d, out=incr)
+            add(x, incr, out=x)
+        # Cheap test (v.v bounds max|v|^2; x.x is non-finite iff some entry is).
+        return 0 if v @ v <= v_max2 and isfinite(x @ x) else 2
+
+    return advance_python, x, False
+
+
 def simulate(
     controller: Controller,
     reference: Reference,
@@ -136,7 +272,9 @@ def simulate(
     Args:
         controller: Any :class:`~stsmc_pin.control.base.Controller`; its
             ``dt`` is the control period [s].
-        reference: The trajectory to track (same number of joints).
+        reference: The trajectory to track (same number of joints). One with
+            ``sample_many(t)`` (e.g. :class:`~stsmc_pin.reference.SineReference`) is
+            evaluated for blocks of samples at once, with the same numbers.
         duration: Simulated time [s], at least one control period.
         plant: The simulated robot; default an independent copy of
             ``controller.robot`` (a perfect model). Give
@@ -194,29 +332,22 @@ def simulate(
     n_samples = int(round(duration / dt)) + 1
     h = dt / int(substeps)
     t_grid = np.arange(n_samples) * dt
-    # One stacked log: per sample [q, v, q_ref, v_ref, tau, s, k1, k2].
-    log = np.empty((n_samples, 8, nv))
-    # RK4 stages in one buffer, row i = [q_i, v_i, a_i]: the stage state is
-    # row[:2nv] and its derivative [v_i, a_i] is row[nv:], both contiguous, so
-    # each stage costs one ABA copy and two vector operations. Row 0 holds the
-    # plant state x = [q, v] itself (q, v are views: one update moves both).
-    stages = np.zeros((4, 3 * nv))
-    x = stages[0, : 2 * nv]
-    x[:nv], x[nv:] = q_init, v_init
-    q, v = x[:nv], x[nv:]
-    x_rows = x.reshape(2, nv)
-    rows = [(stages[i, :nv], stages[i, nv : 2 * nv], stages[i, 2 * nv :]) for i in range(4)]
-    states = [stages[i, : 2 * nv] for i in range(4)]
-    derivs = [stages[i, nv:] for i in range(4)]
-    all_derivs = stages[:, nv:]
-    weights = np.array([1.0, 2.0, 2.0, 1.0]) * (h / 6.0)
-    incr = np.empty(2 * nv)
+    # One log, array-major: log[i] is the (N, nv) array of [q, v, q_ref,
+    # v_ref, tau, s, k1, k2][i], so the result takes views of it without a
+    # copy and a run's memory stays at one log (8 nv + 1 floats per sample).
+    log = np.empty((8, n_samples, nv))
+    log_q, log_v, log_qd, log_vd, log_tau, log_s, log_k1, log_k2 = log
+    advance, x, kernel = _plant_step(
+        plant, np.concatenate([q_init, v_init]), dist, h, int(substeps), v_max * v_max
+    )
+    q, v = x[:nv], x[nv:]  # views: the plant step moves them
     tau = np.zeros(nv)
-    tau_in = np.empty(nv)
     limit_hits = np.zeros(nv, dtype=np.int64)
-    vmax2 = v_max * v_max
-    model, data, aba = plant.model, plant.data, pin.aba
-    half_h = 0.5 * h
+    sample, control = reference.sample, controller.step
+    # A reference that evaluates a whole time grid at once (same numbers as
+    # sample(t)) fills the q_ref/v_ref logs block by block: no per-sample call.
+    sample_many = getattr(reference, "sample_many", None)
+    next_block, a_block, block0 = 0, log_qd, 0
 
     status, message = "completed", ""
     n_done = 0
@@ -226,58 +357,49 @@ def simulate(
     try:
         for k in range(n_samples):
             t = k * dt
-            q_d, v_d, a_d = reference.sample(t)
-            tau_c = controller.step(t, q, v, q_d, v_d, a_d)
-            if not math.isfinite(tau_c @ tau_c):
+            if sample_many is None:
+                q_d, v_d, a_d = sample(t)
+                log_qd[k] = q_d
+                log_vd[k] = v_d
+            else:
+                if k == next_block:
+                    block0, next_block = k, min(k + _BLOCK, n_samples)
+                    q_blk, v_blk, a_block = sample_many(t_grid[block0:next_block])
+                    log_qd[block0:next_block] = q_blk
+                    log_vd[block0:next_block] = v_blk
+                q_d, v_d, a_d = log_qd[k], log_vd[k], a_block[k - block0]
+            tau_c = control(t, q, v, q_d, v_d, a_d)
+            last = k == n_samples - 1
+            # The plant step tests the torque (code 1); test it here when the
+            # limit would mask it or no step follows.
+            if (limit is not None or last) and not math.isfinite(tau_c @ tau_c):
+                code = 1
+            else:
+                if limit is None:
+                    tau[:] = tau_c
+                else:
+                    np.clip(tau_c, -limit, limit, out=tau)
+                    limit_hits += tau != tau_c
+                signals = controller.signals
+                log_q[k] = q
+                log_v[k] = v
+                log_tau[k] = tau
+                log_s[k] = signals.s
+                log_k1[k] = signals.k1
+                log_k2[k] = signals.k2
+                n_done = k + 1
+                if last:
+                    break
+                code = advance(t, tau)
+            if code == 1:
+                n_done = k
                 status = "diverged"
                 message = (
                     f"diverged at t = {t:.6g} s: the controller returned a non-finite torque "
                     f"{_fmt(tau_c)} at q = {_fmt(q)}, v = {_fmt(v)}"
                 )
                 break
-            if limit is None:
-                tau[:] = tau_c
-            else:
-                np.clip(tau_c, -limit, limit, out=tau)
-                limit_hits += tau != tau_c
-            signals = controller.signals
-            row = log[k]
-            row[0:2] = x_rows
-            row[2] = q_d
-            row[3] = v_d
-            row[4] = tau
-            row[5] = signals.s
-            row[6] = signals.k1
-            row[7] = signals.k2
-            n_done = k + 1
-            if k == n_samples - 1:
-                break
-
-            for j in range(substeps):
-                ts = t + j * h
-                q1, v1, a1 = rows[0]  # stage 1 at (ts, x)
-                u = tau if dist is None else np.add(tau, dist(ts), out=tau_in)
-                a1[:] = aba(model, data, q1, v1, u)
-                np.multiply(derivs[0], half_h, out=states[1])  # stage 2 at ts + h/2
-                states[1] += x
-                q2, v2, a2 = rows[1]
-                u = tau if dist is None else np.add(tau, dist(ts + half_h), out=tau_in)
-                a2[:] = aba(model, data, q2, v2, u)
-                np.multiply(derivs[1], half_h, out=states[2])  # stage 3, same time and input
-                states[2] += x
-                q3, v3, a3 = rows[2]
-                a3[:] = aba(model, data, q3, v3, u)
-                np.multiply(derivs[2], h, out=states[3])  # stage 4 at ts + h
-                states[3] += x
-                q4, v4, a4 = rows[3]
-                u = tau if dist is None else np.add(tau, dist(ts + h), out=tau_in)
-                a4[:] = aba(model, data, q4, v4, u)
-                np.dot(weights, all_derivs, out=incr)
-                x += incr
-
-            # Cheap test first (v.v bounds max|v|^2; x.x is non-finite iff some
-            # entry is), exact test only when it fires.
-            if not (v @ v <= vmax2 and math.isfinite(x @ x)):
+            if code == 2:  # the cheap test fired: the exact one decides
                 t_next = (k + 1) * dt
                 if not np.all(np.isfinite(x)):
                     reason = "non-finite state"
@@ -297,15 +419,16 @@ def simulate(
     except KeyboardInterrupt:
         status = "interrupted"
         t_last = t_grid[n_done - 1] if n_done else 0.0
-        message = f"interrupted at t = {t_last:.6g} s, q = {_fmt(log[max(n_done - 1, 0), 0])}"
+        message = f"interrupted at t = {t_last:.6g} s, q = {_fmt(log_q[max(n_done - 1, 0)])}"
     finally:
         bar.close()
     wall = time.perf_counter() - wall0
 
     n = n_done
+    names = ("q", "v", "q_ref", "v_ref", "tau", "s", "k1", "k2")
+    # Views of the log; a run stopped early copies its rows so the rest is freed.
     arrays = {
-        name: np.ascontiguousarray(log[:n, i])
-        for i, name in enumerate(("q", "v", "q_ref", "v_ref", "tau", "s", "k1", "k2"))
+        name: log[i, :n] if n == n_samples else log[i, :n].copy() for i, name in enumerate(names)
     }
     signals = controller.signals
     meta: dict[str, Any] = {
@@ -318,6 +441,7 @@ def simulate(
         "substeps": int(substeps),
         "plant_dt": h,
         "integrator": "rk4",
+        "plant_step": "compiled" if kernel else "python",
         "duration": float(duration),
         "t_end": float(t_grid[n - 1]) if n else 0.0,
         "samples": n,
@@ -333,7 +457,7 @@ def simulate(
         "wall_time_s": wall,
     }
     return Result(
-        t=t_grid[:n].copy(),
+        t=t_grid if n == n_samples else t_grid[:n].copy(),
         joint_names=robot.joint_names,
         robot=robot.source,
         status=status,
