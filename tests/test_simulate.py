@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from stsmc_pin.cli import run_paper_case
+from stsmc_pin.config import run_paper_case
 from stsmc_pin.control import make_controller
 from stsmc_pin.control.base import ControllerSignals
 from stsmc_pin.errors import ParameterError

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from stsmc_pin import __version__
-from stsmc_pin.config import Experiment, run_experiment
+from stsmc_pin.config import Experiment, paper_case_config, run_experiment, run_paper_case
 from stsmc_pin.errors import RobotModelError, StsmcError
 from stsmc_pin.metrics import comparison_table, compute_metrics
 from stsmc_pin.result import Result, write_text_atomic
@@ -94,70 +94,6 @@ def _add_demo(subparsers: Any, common: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--duration", type=_positive_float, default=5.0, help="simulated time [s] (5)")
     p.set_defaults(func=cmd_demo)
-
-
-#: Divergence bound of the demo: the 2-link arm's URDF velocity limit [rad/s],
-#: about 16 times the reference's peak speed; beyond it a run means nothing
-#: for the arm and is reported as diverged.
-DEMO_V_MAX = 50.0
-
-
-def paper_case_config(
-    kind: str = "bf-sta",
-    rate: float = 1000.0,
-    discretization: str | None = None,
-    duration: float = 5.0,
-    mass_scale: float = 1.0,
-) -> dict[str, dict[str, Any]]:
-    """The configuration tables of the paper's 2-link case (spec section 6).
-
-    The default arm, ``q_d = [sin(pi t), cos(pi t)]``, the paper's disturbance,
-    ``q(0) = [0, 0]``, ``v(0) = 0``, the ``"paper"`` preset, the plant
-    integrated by RK4 with steps of at most 0.1 ms whatever the control rate
-    (the configuration's default, so rates are compared on the same plant)
-    and :data:`DEMO_V_MAX` as divergence bound.
-
-    Args:
-        kind: Controller kind (``"bf-sta"``, ``"fixed-sta"``, ``"ct-pd"``).
-        rate: Control rate [Hz].
-        discretization: STA discretization; None: the controller's default
-            (leave None for ``"ct-pd"``).
-        duration: Simulated time [s].
-        mass_scale: Plant masses relative to the controller's model.
-    """
-    controller: dict[str, Any] = {"kind": kind, "preset": "paper"}
-    if discretization is not None:
-        controller["discretization"] = discretization
-    return {
-        "plant": {"mass_scale": mass_scale},
-        "trajectory": {"kind": "paper"},
-        "controller": controller,
-        "disturbance": {"kind": "paper"},
-        "simulation": {
-            "duration": duration,
-            "rate": rate,
-            "initial_q": [0.0, 0.0],
-            "initial_v": [0.0, 0.0],
-            "v_max": DEMO_V_MAX,
-        },
-    }
-
-
-def run_paper_case(
-    kind: str = "bf-sta",
-    rate: float = 1000.0,
-    discretization: str | None = None,
-    duration: float = 5.0,
-    mass_scale: float = 1.0,
-    progress: bool | None = None,
-) -> Result:
-    """Simulate the paper's case with one controller; arguments as :func:`paper_case_config`.
-
-    Raises:
-        ConfigError: An invalid argument (named by its configuration key).
-    """
-    config = paper_case_config(kind, rate, discretization, duration, mass_scale)
-    return Experiment.from_dict(config).run(progress=progress)
 
 
 #: The comparison of ``stsmc-pin demo``: (label, kind, discretization, rate [Hz]).

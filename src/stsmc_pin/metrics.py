@@ -1,4 +1,4 @@
-"""Performance metrics of a run (spec section 8), as a JSON-ready record.
+"""Performance metrics of a run (docs/tutorials/metrics.md), as a JSON-ready record.
 
 All metrics are per joint (lists in joint order) unless said otherwise:
 
@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from stsmc_pin.errors import ParameterError
 from stsmc_pin.result import Result, write_text_atomic
 
 #: Settling thresholds on |e| [rad].
@@ -80,9 +81,12 @@ def moving_average_residual(x: np.ndarray, width: int) -> np.ndarray:
 
     Only samples with a full window are returned: shape (N - width + 1, nv),
     row ``i`` belonging to sample ``i + width // 2``.
+
+    Raises:
+        ParameterError: ``width`` is not an odd number >= 1.
     """
     if width < 1 or width % 2 == 0:
-        raise ValueError(f"width: expected an odd number >= 1, got {width}")
+        raise ParameterError(f"width: expected an odd number >= 1, got {width}")
     n = x.shape[0]
     if n < width:
         return np.zeros((0, *x.shape[1:]))

@@ -22,7 +22,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from stsmc_pin.errors import ResultFileError
+from stsmc_pin.errors import ParameterError, ResultFileError
 from stsmc_pin.robot import RobotSource
 
 #: Names of the (N, nv) arrays of a result, in file order.
@@ -92,6 +92,10 @@ class Result:
         status: ``"completed"``, ``"diverged"`` or ``"interrupted"``.
         message: Human-readable reason when not completed (time and state).
         meta: Free-form record (controller, rate, configuration, clamp hits...).
+
+    Raises:
+        ParameterError: An unknown ``status`` or an array whose shape is not
+            (N, nv).
     """
 
     t: np.ndarray
@@ -111,13 +115,13 @@ class Result:
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
-            raise ValueError(f"status: '{self.status}' not one of {', '.join(STATUSES)}")
+            raise ParameterError(f"status: '{self.status}' not one of {', '.join(STATUSES)}")
         n = self.t.shape[0]
         nv = len(self.joint_names)
         for name in JOINT_ARRAYS:
             arr = getattr(self, name)
             if arr.shape != (n, nv):
-                raise ValueError(f"{name}: expected shape ({n}, {nv}), got {arr.shape}")
+                raise ParameterError(f"{name}: expected shape ({n}, {nv}), got {arr.shape}")
 
     @property
     def nv(self) -> int:

@@ -1,6 +1,6 @@
 """How far the BF-STA-TSMC can be pushed: the paper's case under faults.
 
-:func:`robustness_study` runs the paper's 2-link case (spec section 6: the
+:func:`robustness_study` runs the paper's 2-link case (:func:`~stsmc_pin.config.paper_case_config`: the
 default arm, ``q_d = [sin(pi t), cos(pi t)]``, the paper's disturbance, RK4
 plant with 0.1 ms steps) at 1 kHz with each STA discretization, under one
 fault at a time:
@@ -37,8 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from stsmc_pin.cli import paper_case_config
-from stsmc_pin.config import Experiment
+from stsmc_pin.config import Experiment, paper_case_config
 from stsmc_pin.control import DISCRETIZATIONS, Controller, make_controller
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.faults import ComputationDelay, MeasurementNoise

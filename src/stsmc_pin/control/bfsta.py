@@ -1,6 +1,6 @@
 """The BF-STA-TSMC controller: sliding surface + STA gains + sampled STA step.
 
-One sample, per joint (spec sections 2-5)::
+One sample, per joint (the equations of docs/theory.md)::
 
     e = q - q_d, de = v - v_d, s = phi(e, de)          (surface.py)
     k1, k2 = gain law at (t, s)                        (gains.py)

@@ -8,7 +8,7 @@ Kinds:
 
 Presets (gains in acceleration units, so they apply to any arm):
 
-* ``"paper"``: the spec's default reading of the paper. Terminal surface,
+* ``"paper"``: the default reading of the paper (docs/theory.md). Terminal surface,
   ``beta = 17`` on the first joint and 20 on every other one (the paper's
   ``[17, 20]`` on its 2 joints), ``alpha = 0.9``; BF-STA gain set 1 on every
   joint: k1 ``rho = 7000, zeta = 1, b = 600``, k2 ``rho = 500, zeta = 5,
