@@ -365,7 +365,19 @@ class RobotModel:
 
     @classmethod
     def from_source(cls, source: RobotSource) -> RobotModel:
-        """Rebuild a model from a :class:`RobotSource` (e.g. read from a result)."""
+        """Rebuild a model from a :class:`RobotSource` (e.g. read from a result).
+
+        Args:
+            source: How the model was built: kind ``default``, ``urdf`` or
+                ``example``, with its name, locked joints, package folders and
+                gravity [m/s^2].
+
+        Raises:
+            RobotModelError: Unknown ``source.kind``, or any refusal of
+                :meth:`from_urdf` / :meth:`from_example` (the URDF file is
+                gone, changed or broken, the example name is unknown, a
+                locked joint no longer exists).
+        """
         if source.kind == "default":
             robot = cls.default()
             if robot.source != source:
@@ -557,7 +569,16 @@ class RobotModel:
 
     # ------------------------------------------------------------- geometry
     def visual_model(self) -> pin.GeometryModel:
-        """The visual geometry from the URDF, placed on this (reduced) model."""
+        """The visual geometry from the URDF, placed on this (reduced) model.
+
+        The URDF is read again from :attr:`urdf_path` with the same package
+        folders, so that the meshes are resolved as when the model was built.
+
+        Raises:
+            RobotModelError: The URDF can no longer be read (missing file,
+                malformed XML, entities, missing mesh), or Pinocchio cannot
+                build its visual geometry.
+        """
         info = _read_urdf(self.urdf_path, self.package_dirs)
         xml = info.xml
         try:
