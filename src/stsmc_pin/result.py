@@ -40,6 +40,21 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[
 
     On an exception (Ctrl-C included) the temporary file is removed and
     ``path`` is left as it was.
+
+    Args:
+        path: File to write; missing parent folders are created.
+        mode: Binary or text mode of the handle (``"wb"`` or ``"w"``).
+
+    Yields:
+        The open handle of the temporary file.
+
+    Raises:
+        IsADirectoryError: ``path`` is an existing folder (an ``OSError``,
+            not a ``StsmcError``: the command line reports it as bad input).
+        OSError: The parent folder cannot be created, or the temporary file
+            cannot be created, written or renamed (e.g. no permission, disk
+            full). Any exception raised by the caller's block is re-raised
+            after the temporary file is removed.
     """
     path = Path(path)
     if path.is_dir():
@@ -81,12 +96,15 @@ class Result:
         t: Sample times [s], shape (N,).
         q: Joint positions [rad or m], shape (N, nv).
         v: Joint velocities [rad/s or m/s], shape (N, nv).
-        q_ref: Reference positions, shape (N, nv).
-        v_ref: Reference velocities, shape (N, nv).
+        q_ref: Reference positions [rad or m], shape (N, nv).
+        v_ref: Reference velocities [rad/s or m/s], shape (N, nv).
         tau: Applied torques (after any limit) [N m or N], shape (N, nv).
-        s: Sliding variable [rad/s], shape (N, nv) (zero for controllers without one).
-        k1: First STA gain, shape (N, nv).
-        k2: Second STA gain, shape (N, nv).
+        s: Sliding variable [rad/s or m/s], shape (N, nv) (zero for controllers
+            without one).
+        k1: First STA gain [(rad/s)^(1/2)/s or (m/s)^(1/2)/s], shape (N, nv)
+            (zero for controllers without one).
+        k2: Second STA gain [rad/s^3 or m/s^3], shape (N, nv) (zero for
+            controllers without one).
         joint_names: Names of the joints, length nv.
         robot: How to rebuild the controller's robot model.
         status: ``"completed"``, ``"diverged"`` or ``"interrupted"``.
