@@ -18,10 +18,10 @@ class ControllerSignals:
     arrays at zero.
 
     Attributes:
-        s: Sliding variable per joint [rad/s].
-        k1: First STA gain per joint [(rad/s)^(1/2)/s].
-        k2: Second STA gain per joint [rad/s^3].
-        w: STA integral state per joint [rad/s^2].
+        s: Sliding variable per joint [rad/s or m/s].
+        k1: First STA gain per joint [(rad/s)^(1/2)/s or (m/s)^(1/2)/s].
+        k2: Second STA gain per joint [rad/s^3 or m/s^3].
+        w: STA integral state per joint [rad/s^2 or m/s^2].
         clamp_hit: Per joint, whether the barrier clamp was active this step.
         clamp_count: Per joint, number of steps with the clamp active since reset.
         switched: Per joint, whether the gain schedule has switched to the barrier.
@@ -84,9 +84,9 @@ class Controller(Protocol):
             t: Time of the sample [s].
             q: Measured positions [rad or m], shape (nv,).
             v: Measured velocities [rad/s or m/s], shape (nv,).
-            q_d: Reference positions, shape (nv,).
-            v_d: Reference velocities, shape (nv,).
-            a_d: Reference accelerations, shape (nv,).
+            q_d: Reference positions [rad or m], shape (nv,).
+            v_d: Reference velocities [rad/s or m/s], shape (nv,).
+            a_d: Reference accelerations [rad/s^2 or m/s^2], shape (nv,).
 
         Returns:
             Joint torques to hold until the next sample [N m or N], shape (nv,).
