@@ -38,6 +38,10 @@ class CtPdParams:
     Attributes:
         kp: Position gain, > 0 [1/s^2].
         kd: Velocity gain, > 0 [1/s].
+
+    Raises:
+        ParameterError: ``kp`` or ``kd`` a bool, not a real number or a 1-D
+            list of reals, an empty list, non-finite or <= 0.
     """
 
     kp: PerJoint

@@ -114,6 +114,12 @@ class StaParams(Generic[GainParamsT]):
         discretization: ``"explicit"``, ``"implicit"`` or ``"implicit-dc"``.
         delay_compensation: Start each step from ``s_k + h u_(k-1)``.
         w0: Initial STA integral state per joint [unit of s / s].
+
+    Raises:
+        ParameterError: ``gains`` not of :attr:`gains_type`,
+            ``discretization`` not one of ``"explicit"``, ``"implicit"``,
+            ``"implicit-dc"``, ``delay_compensation`` not a bool, or ``w0``
+            not a finite real number or a non-empty 1-D list of them.
     """
 
     gains_type: ClassVar[type[BarrierGainParams] | type[FixedGainParams]]

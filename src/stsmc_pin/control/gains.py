@@ -56,6 +56,15 @@ class GainSchedule:
         zeta: Ramp intercept, > 0 [gain unit] (the paper's L0).
         b: Barrier value at ``s = 0``, > 0 [gain unit].
         eps: Barrier half-width, > 0 [unit of s].
+
+    Each value is a number (every joint) or a list with one per joint; the
+    list's length is checked against the robot when the gains are built.
+
+    Raises:
+        ParameterError: A value that is a bool, not a real number or a 1-D
+            list of reals, an empty list, non-finite, or out of its range
+            (``rho < 0``, or ``zeta``, ``b`` or ``eps`` <= 0); the message
+            names the parameter.
     """
 
     rho: PerJoint
@@ -101,6 +110,11 @@ class BarrierGainParams:
         mode: ``"latch"``, ``"time"`` or ``"event"`` (see the module docstring).
         delta: Clamp margin, ``|s| <= (1 - delta) eps`` in the barrier,
             0 < delta < 1.
+
+    Raises:
+        ParameterError: ``k1`` or ``k2`` not a :class:`GainSchedule`, ``t1``
+            not a finite number >= 0, ``mode`` not one of
+            :data:`SWITCH_MODES`, or ``delta`` not a finite number in (0, 1).
     """
 
     k1: GainSchedule
@@ -158,8 +172,16 @@ class FixedGainParams:
     """Constant STA gains (the paper's eq. 19), per joint.
 
     Attributes:
-        k1: First STA gain, > 0 [gain unit of the surface].
-        k2: Second STA gain, > 0.
+        k1: First STA gain, > 0 [(rad/s)^(1/2)/s] with the terminal surface
+            (``s`` in [rad/s]); [rad^(1/2)/s] with the non-singular surface
+            (``s`` in [rad]); m instead of rad on prismatic joints.
+        k2: Second STA gain, > 0 [rad/s^3] with the terminal surface;
+            [rad/s^2] with the non-singular surface; m instead of rad on
+            prismatic joints.
+
+    Raises:
+        ParameterError: ``k1`` or ``k2`` a bool, not a real number or a 1-D
+            list of reals, an empty list, non-finite or <= 0.
     """
 
     k1: PerJoint
@@ -198,11 +220,16 @@ class BarrierGains:
         nv: Number of joints.
 
     Attributes:
-        k1: First STA gain per joint.
-        k2: Second STA gain per joint.
+        k1: First STA gain per joint [gain unit of the surface: see the
+            module docstring].
+        k2: Second STA gain per joint [gain unit of the surface].
         switched: Per joint, whether the schedule is on the barrier.
         clamp_hit: Per joint, whether ``|s|`` was clamped this sample.
         clamp_count: Per joint, samples with the clamp active since reset.
+
+    Raises:
+        ParameterError: A per-joint schedule value given as a list whose
+            length is not ``nv`` (named as e.g. ``k1.rho``).
     """
 
     def __init__(self, params: BarrierGainParams, nv: int) -> None:
@@ -245,7 +272,7 @@ class BarrierGains:
         self._all_switched = False
 
     def update(self, t: float, s: np.ndarray) -> None:
-        """Evaluate the gains at time ``t`` [s] and sliding variable ``s``."""
+        """Evaluate the gains at time ``t`` [s] and sliding variable ``s`` [unit of s]."""
         abs_s, switched, k = self._abs_s, self.switched, self._k
         np.abs(s, out=abs_s)
         if not self._all_switched:
@@ -282,6 +309,10 @@ class FixedGains:
     Args:
         params: The gains.
         nv: Number of joints.
+
+    Raises:
+        ParameterError: ``k1`` or ``k2`` given as a list whose length is not
+            ``nv``.
     """
 
     def __init__(self, params: FixedGainParams, nv: int) -> None:

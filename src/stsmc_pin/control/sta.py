@@ -68,14 +68,19 @@ class StaStep:
     ) -> None:
         """Forward-Euler STA step: writes ``u`` and ``w_next`` (may be ``w``).
 
+        Units follow those of ``s``; below, those of the terminal surface
+        (``s`` in [rad/s]). With the non-singular surface (``s`` in [rad]),
+        ``w`` and ``u`` are in [rad/s], ``k1`` in [rad^(1/2)/s] and ``k2`` in
+        [rad/s^2]. On prismatic joints, m instead of rad.
+
         Args:
-            s: Sliding variable at the sample.
-            w: Integral state at the sample.
+            s: Sliding variable at the sample [rad/s].
+            w: Integral state at the sample [rad/s^2].
             h: Sample period [s].
-            k1: First gain.
-            k2: Second gain.
-            u: Output, the sliding rate to apply over the sample.
-            w_next: Output, the integral state at the next sample.
+            k1: First gain [(rad/s)^(1/2)/s].
+            k2: Second gain [rad/s^3].
+            u: Output, the sliding rate to apply over the sample [rad/s^2].
+            w_next: Output, the integral state at the next sample [rad/s^2].
         """
         sq, sigma = self._sx, self._sigma
         np.abs(s, out=sq)
@@ -103,17 +108,23 @@ class StaStep:
     ) -> None:
         """Backward-Euler STA step (``d`` given: the ``"implicit-dc"`` variant).
 
+        Units as in :meth:`explicit` ([rad/s] for ``s``).
+
         Args:
-            s: Sliding variable at the sample (or its delay-compensated prediction).
-            w: Integral state at the sample.
+            s: Sliding variable at the sample (or its delay-compensated
+                prediction) [rad/s].
+            w: Integral state at the sample [rad/s^2].
             h: Sample period [s].
-            k1: First gain, >= 0.
-            k2: Second gain, >= 0.
-            u: Output, the sliding rate to apply over the sample.
-            w_next: Output, the integral state at the next sample (may be ``w``).
-            d: Disturbance rate measured over the last sample, or None.
-            s_next: Optional output, the predicted ``s+``.
-            sigma: Optional output, the selection of ``Sign(s+)`` used.
+            k1: First gain, >= 0 [(rad/s)^(1/2)/s].
+            k2: Second gain, >= 0 [rad/s^3].
+            u: Output, the sliding rate to apply over the sample [rad/s^2].
+            w_next: Output, the integral state at the next sample (may be
+                ``w``) [rad/s^2].
+            d: Disturbance rate measured over the last sample [rad/s^2], or
+                None.
+            s_next: Optional output, the predicted ``s+`` [rad/s].
+            sigma: Optional output, the selection of ``Sign(s+)`` used, in
+                [-1, 1] (dimensionless).
         """
         z, thr, az, dd, c, den, x, sx = (
             self._z,

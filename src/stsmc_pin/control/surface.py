@@ -47,6 +47,11 @@ class TerminalSurfaceParams:
         beta: Surface slope per joint, > 0 [(rad/s) / rad^alpha].
         alpha: Exponent per joint, 0 < alpha <= 1 (1 gives the linear surface).
         e_min: Floor of ``|e|`` in the term ``|e|^(alpha - 1) de``, > 0 [rad].
+
+    Raises:
+        ParameterError: A value that is a bool, not a real number or a 1-D
+            list of reals, an empty list, non-finite, or out of its range
+            (``beta`` <= 0, ``alpha`` outside (0, 1], ``e_min`` <= 0).
     """
 
     beta: PerJoint
@@ -84,6 +89,11 @@ class NonsingularSurfaceParams:
         gamma: Exponent per joint, 1 < gamma < 2.
         de_min: Floor of ``|de|`` in the input gain ``|de|^(1 - gamma)``, > 0
             [rad/s].
+
+    Raises:
+        ParameterError: A value that is a bool, not a real number or a 1-D
+            list of reals, an empty list, non-finite, or out of its range
+            (``beta`` <= 0, ``gamma`` outside (1, 2), ``de_min`` <= 0).
     """
 
     beta: PerJoint
@@ -136,7 +146,9 @@ class Surface(Protocol):
     """A sliding surface evaluated in place, for one robot's joints.
 
     Attributes:
-        s: Sliding variable of the last :meth:`update`, shape (nv,).
+        s: Sliding variable of the last :meth:`update`, shape (nv,):
+            [rad/s] for the terminal surface, [rad] for the non-singular one
+            (m instead of rad on prismatic joints).
     """
 
     s: np.ndarray
@@ -168,6 +180,10 @@ class TerminalSurface:
     Attributes:
         s: Sliding variable [rad/s], shape (nv,).
         a_eq: Equivalent acceleration ``-beta alpha |e|^(alpha-1) de`` [rad/s^2].
+
+    Raises:
+        ParameterError: ``beta``, ``alpha`` or ``e_min`` given as a list whose
+            length is not ``nv``.
     """
 
     def __init__(self, params: TerminalSurfaceParams, nv: int) -> None:
@@ -234,6 +250,10 @@ class NonsingularSurface:
         s: Sliding variable [rad], shape (nv,).
         a_eq: Equivalent acceleration [rad/s^2].
         b_in: Input gain from ``u`` to the acceleration [1/s].
+
+    Raises:
+        ParameterError: ``beta``, ``gamma`` or ``de_min`` given as a list
+            whose length is not ``nv``.
     """
 
     def __init__(self, params: NonsingularSurfaceParams, nv: int) -> None:
