@@ -60,6 +60,9 @@ class NoDisturbance:
 
     Args:
         nv: Number of joints.
+
+    Raises:
+        ParameterError: ``nv`` is not a positive integer (a bool is refused).
     """
 
     is_zero = True
@@ -87,6 +90,11 @@ class PaperDisturbance:
     Args:
         nv: Number of joints.
         amplitude: Amplitude per joint or for all [N m] (1 in the paper).
+
+    Raises:
+        ParameterError: ``nv`` is not a positive integer (a bool is refused),
+            or ``amplitude`` is not a real scalar or ``nv`` reals, or is not
+            finite.
     """
 
     is_zero = False
@@ -129,7 +137,9 @@ class SineDisturbance:
             a cosine, like the paper's).
 
     Raises:
-        ParameterError: Wrong size, non-finite value or negative frequency.
+        ParameterError: ``nv`` is not a positive integer; an amplitude,
+            frequency or phase that is not a real scalar or ``nv`` reals, or
+            is not finite; or a negative frequency.
     """
 
     is_zero = False
