@@ -290,7 +290,13 @@ class RecordingWindow:
         self.title = title
 
     def send(self, command: Any) -> None:
-        """Record one meshcat command (an object with ``lower()``)."""
+        """Record one meshcat command (an object with ``lower()``).
+
+        Raises:
+            ReplayError: A command type other than ``delete``,
+                ``set_object``, ``set_transform``, ``set_property`` and
+                ``set_animation`` (the ones a static page can replay).
+        """
         data = command.lower()
         packed = umsgpack.packb(data)
         path = [p for p in data["path"].split("/") if p]
@@ -436,6 +442,22 @@ class ZmqWindow:
 
     meshcat's own window waits forever for a reply; this one raises
     :class:`ReplayError` after ``timeout`` seconds instead.
+
+    Args:
+        zmq_url: The server's ZeroMQ address, ``tcp://HOST:PORT`` or
+            ``ipc://PATH``.
+        timeout: Longest wait for each reply, > 0 [s].
+
+    Attributes:
+        zmq_url: The server's ZeroMQ address.
+        timeout: Longest wait for each reply [s].
+        web_url: The viewer page the server reports.
+
+    Raises:
+        ParameterError: ``zmq_url`` with another scheme, or ``timeout`` not a
+            positive finite number.
+        ReplayError: The server does not answer the request for its page
+            address within ``timeout`` (the socket is then closed).
     """
 
     def __init__(self, zmq_url: str, timeout: float = DEFAULT_TIMEOUT) -> None:
@@ -461,7 +483,12 @@ class ZmqWindow:
         return bytes(self.socket.recv())
 
     def send(self, command: Any) -> None:
-        """Send one meshcat command and wait for its acknowledgement."""
+        """Send one meshcat command and wait for its acknowledgement.
+
+        Raises:
+            ReplayError: No reply within :attr:`timeout` (the socket is then
+                closed), or a reply other than ``ok``.
+        """
         data = command.lower()
         reply = self._request(
             [data["type"].encode("utf-8"), data["path"].encode("utf-8"), umsgpack.packb(data)]
@@ -470,7 +497,12 @@ class ZmqWindow:
             raise ReplayError(f"meshcat server at {self.zmq_url} refused a command: {reply!r}")
 
     def get_scene(self) -> str:
-        """The server's static page of its current scene."""
+        """The server's static page of its current scene.
+
+        Raises:
+            ReplayError: No reply within :attr:`timeout` (the socket is then
+                closed).
+        """
         return self._request([b"get_scene"]).decode("utf-8")
 
     def close(self) -> None:
