@@ -410,7 +410,29 @@ def _add_replay(subparsers: Any, common: argparse.ArgumentParser) -> None:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    """``stsmc-pin replay``: a page (``--html``) or a live viewer (``--live``)."""
+    """``stsmc-pin replay``: a page (``--html``) or a live viewer (``--live``).
+
+    With ``--live`` and no ``--zmq-url`` the call serves the viewer until
+    Ctrl-C or SIGTERM, which end it normally (exit status 0).
+
+    Args:
+        args: The parsed command line.
+
+    Returns:
+        The exit status, 0.
+
+    Raises:
+        ParameterError: ``--zmq-url`` without ``--live``, or a bad ``--fps``,
+            ``--time-scale``, ``--timeout`` or ``--zmq-url``.
+        ResultFileError: The run file is missing, not a complete ``.npz``
+            archive, or has missing or inconsistent arrays.
+        RobotModelError: The run's robot cannot be rebuilt (e.g. its URDF is
+            gone or now refused).
+        ReplayError: The run's joints do not match the rebuilt robot, no
+            sample is finite, or the meshcat server does not answer in time.
+        OSError: The page cannot be written (e.g. ``--html`` names a folder).
+            :func:`main` turns all of these into one line and exit status 2.
+    """
     from stsmc_pin.errors import ParameterError
     from stsmc_pin.replay import export_html, play_live
 

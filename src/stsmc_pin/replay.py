@@ -454,8 +454,8 @@ class ZmqWindow:
         web_url: The viewer page the server reports.
 
     Raises:
-        ParameterError: ``zmq_url`` with another scheme, or ``timeout`` not a
-            positive finite number.
+        ParameterError: ``zmq_url`` with another scheme, or a ``timeout``
+            that is not positive and finite.
         ReplayError: The server does not answer the request for its page
             address within ``timeout`` (the socket is then closed).
     """
