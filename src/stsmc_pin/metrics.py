@@ -54,12 +54,14 @@ def settle_times(t: np.ndarray, e: np.ndarray, threshold: float) -> list[float |
 
     Args:
         t: Sample times [s], shape (N,).
-        e: Errors, shape (N, nv).
-        threshold: Bound on ``|e|``.
+        e: Errors in any unit, shape (N, nv): position errors ``q - q_ref``
+            [rad or m] for the settling times of the metrics.
+        threshold: Bound on ``|e|`` [unit of ``e``].
 
     Returns:
-        ``t`` of the first sample of the final run of samples within the
-        bound (``t[0]`` if all are), or None if the last sample is outside.
+        Per joint, ``t`` of the first sample of the final run of samples
+        within the bound [s] (``t[0]`` if all are), or None if the last
+        sample is outside.
     """
     out: list[float | None] = []
     if t.shape[0] == 0:
