@@ -131,7 +131,12 @@ class ComputedTorquePD:
 
 
 class FixedStaParams(StaParams[FixedGainParams]):
-    """Parameters of the fixed-gain STA baseline (constant gains)."""
+    """Parameters of the fixed-gain STA baseline (constant gains).
+
+    Raises:
+        ParameterError: As :class:`~stsmc_pin.control.bfsta.StaParams`;
+            ``gains`` must be :class:`~stsmc_pin.control.gains.FixedGainParams`.
+    """
 
     gains_type = FixedGainParams
     kind = "fixed-sta"

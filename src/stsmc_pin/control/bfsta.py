@@ -184,7 +184,12 @@ _StaParamsT = TypeVar("_StaParamsT", bound=StaParams)
 
 
 class BfStaParams(StaParams[BarrierGainParams]):
-    """Parameters of the BF-STA-TSMC controller (ramp-then-barrier gains)."""
+    """Parameters of the BF-STA-TSMC controller (ramp-then-barrier gains).
+
+    Raises:
+        ParameterError: As :class:`StaParams`; ``gains`` must be
+            :class:`~stsmc_pin.control.gains.BarrierGainParams`.
+    """
 
     gains_type = BarrierGainParams
     kind = "bf-sta"
