@@ -105,14 +105,20 @@ def as_plain(value: PerJoint) -> float | list[float]:
     return list(value) if isinstance(value, tuple) else value
 
 
-def check_keys(data: Mapping[str, object], accepted: Sequence[str], where: str) -> None:
-    """Reject keys of ``data`` that are not in ``accepted``.
+def check_keys(
+    data: Mapping[str, object], accepted: Sequence[str], where: str, required: bool = False
+) -> None:
+    """Reject keys of ``data`` that are not in ``accepted`` (and, if ``required``, missing ones).
 
     Raises:
-        ParameterError: Naming the unknown keys and listing the accepted ones.
+        ParameterError: Naming the unknown keys and listing the accepted ones,
+            or naming the missing ones.
     """
     unknown = sorted(set(data) - set(accepted))
     if unknown:
         raise ParameterError(
             f"{where}: unknown parameter(s) {', '.join(unknown)}; accepted: {', '.join(accepted)}"
         )
+    missing = [k for k in accepted if k not in data] if required else []
+    if missing:
+        raise ParameterError(f"{where}: missing parameter(s) {', '.join(missing)}")

@@ -62,10 +62,7 @@ class CtPdParams:
         Raises:
             ParameterError: Missing or unknown key, or invalid value.
         """
-        check_keys(data, ("kp", "kd"), "ct-pd")
-        missing = [k for k in ("kp", "kd") if k not in data]
-        if missing:
-            raise ParameterError(f"ct-pd: missing parameter(s) {', '.join(missing)}")
+        check_keys(data, ("kp", "kd"), "ct-pd", required=True)
         return cls(**data)  # type: ignore[arg-type]
 
 

@@ -92,10 +92,7 @@ class GainSchedule:
             ParameterError: Missing or unknown key, or invalid value.
         """
         keys = ("rho", "zeta", "b", "eps")
-        check_keys(data, keys, where)
-        missing = [k for k in keys if k not in data]
-        if missing:
-            raise ParameterError(f"{where}: missing parameter(s) {', '.join(missing)}")
+        check_keys(data, keys, where, required=True)
         return cls(**data)  # type: ignore[arg-type]
 
 
@@ -202,10 +199,7 @@ class FixedGainParams:
         Raises:
             ParameterError: Missing or unknown key, or invalid value.
         """
-        check_keys(data, ("k1", "k2"), "fixed gains")
-        missing = [k for k in ("k1", "k2") if k not in data]
-        if missing:
-            raise ParameterError(f"fixed gains: missing parameter(s) {', '.join(missing)}")
+        check_keys(data, ("k1", "k2"), "fixed gains", required=True)
         return cls(**data)  # type: ignore[arg-type]
 
 
