@@ -129,9 +129,12 @@ def test_e_min_bounds_the_singular_term(two_link: RobotModel) -> None:
     """At e = 0 the equivalent acceleration is beta alpha e_min^(alpha-1) de, not inf."""
     ctrl = make_controller("bf-sta", two_link, DT, e_min=1e-4)
     q_d, v_d, a_d = np.zeros(2), np.zeros(2), np.zeros(2)
-    ctrl.step(0.0, q_d, np.array([1e-3, 0.0]), q_d, v_d, a_d)
-    a_eq = ctrl.surface.a_eq
-    np.testing.assert_allclose(a_eq, [-17.0 * 0.9 * 1e-4 ** (0.9 - 1) * 1e-3, 0.0])
+    v = np.array([1e-3, 0.0])
+    tau = ctrl.step(0.0, q_d, v, q_d, v_d, a_d).copy()
+    # tau = M (a_d + a_eq + u) + nle: recover a_eq from the torque.
+    a = np.linalg.solve(two_link.mass_matrix(q_d), tau - two_link.nle(q_d, v))
+    a_eq = a - a_d - ctrl.signals.u
+    np.testing.assert_allclose(a_eq, [-17.0 * 0.9 * 1e-4 ** (0.9 - 1) * 1e-3, 0.0], atol=1e-12)
 
 
 def test_reset_replays_the_same_torques(two_link: RobotModel) -> None:
@@ -161,7 +164,7 @@ def test_implicit_dc_and_delay_compensation_start_the_step_as_specified(
     ctrl = make_controller(
         "fixed-sta", two_link, DT, discretization="implicit-dc", delay_compensation=True
     )
-    k1, k2 = ctrl.gains.k1, ctrl.gains.k2
+    k1, k2 = ctrl.signals.k1.copy(), ctrl.signals.k2.copy()  # constant gains
     states = [np.array([0.1, 0.8]), np.array([0.12, 0.81]), np.array([0.13, 0.83])]
     zero = np.zeros(2)
     s_hist, u_hist, w = [], [zero], zero

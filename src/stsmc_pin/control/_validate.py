@@ -100,6 +100,36 @@ def joint_array(value: PerJoint, nv: int, name: str) -> np.ndarray:
     return np.full(nv, float(value))
 
 
+def joint_vector(value: object, nv: int, name: str, writable: bool = False) -> np.ndarray:
+    """A float array of shape (nv,) for the compiled kernels, checked.
+
+    Returns ``value`` itself when it already is a contiguous float64 array of
+    that shape (writable if asked), else a converted copy; an output
+    (``writable``) must be such an array already.
+
+    Raises:
+        ParameterError: Naming ``name``: not numeric, or not of shape (nv,).
+    """
+    if (
+        isinstance(value, np.ndarray)
+        and value.dtype == np.float64
+        and value.shape == (nv,)
+        and value.flags.c_contiguous
+        and (value.flags.writeable or not writable)
+    ):
+        return value
+    if writable:
+        raise ParameterError(f"{name}: expected a writable float64 array of shape ({nv},)")
+    array = np.asarray(value)
+    if array.dtype.kind not in "biuf":
+        raise ParameterError(f"{name}: expected {nv} numbers (one per joint), got {value!r}")
+    if array.shape != (nv,):
+        raise ParameterError(
+            f"{name}: expected shape ({nv},) (one value per joint), got shape {array.shape}"
+        )
+    return np.ascontiguousarray(array, dtype=float)
+
+
 def as_plain(value: PerJoint) -> float | list[float]:
     """A per-joint value as plain Python (float or list), for ``to_dict``."""
     return list(value) if isinstance(value, tuple) else value

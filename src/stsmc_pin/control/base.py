@@ -1,13 +1,93 @@
-"""The interface every controller shares, so the simulator knows only this."""
+"""The interface every controller shares, so the simulator knows only this.
+
+Also the last stage every controller of the package shares, compiled:
+``tau = M0(q) a + nle0(q, v)``, and the checks of a step's arguments.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol, cast
 
 import numpy as np
+from numba.core.errors import TypingError
 
+from stsmc_pin.control._jit import jit
+from stsmc_pin.control._validate import joint_vector
+from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import RobotModel
+
+STEP_ARGUMENTS = ("q", "v", "q_d", "v_d", "a_d", "M", "nle")
+"""Array arguments of the compiled steps, in order (``M`` and ``nle`` from the robot)."""
+
+
+@jit
+def check_sizes(
+    nv: int,
+    q: np.ndarray,
+    v: np.ndarray,
+    q_d: np.ndarray,
+    v_d: np.ndarray,
+    a_d: np.ndarray,
+    M: np.ndarray,
+    nle: np.ndarray,
+) -> int:
+    """0 if every argument has ``nv`` entries (``M``: nv x nv), else the 1-based
+    position in :data:`STEP_ARGUMENTS` of the first that has not."""
+    if q.shape[0] != nv:
+        return 1
+    if v.shape[0] != nv:
+        return 2
+    if q_d.shape[0] != nv:
+        return 3
+    if v_d.shape[0] != nv:
+        return 4
+    if a_d.shape[0] != nv:
+        return 5
+    if M.shape[0] != nv or M.shape[1] != nv:
+        return 6
+    if nle.shape[0] != nv:
+        return 7
+    return 0
+
+
+@jit
+def computed_torque(M: np.ndarray, a: np.ndarray, nle: np.ndarray, tau: np.ndarray) -> None:
+    """``tau = M a + nle`` [N m], reading only the upper triangle of the symmetric ``M``."""
+    n = a.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += (M[i, j] if i <= j else M[j, i]) * a[j]
+        tau[i] = acc + nle[i]
+
+
+def as_step_arrays(nv: int, *args: object) -> tuple[np.ndarray, ...]:
+    """The arguments of a step (:data:`STEP_ARGUMENTS`, or their first ones) as float arrays.
+
+    Raises:
+        ParameterError: Naming the first argument that is not numeric or not
+            of shape (nv,) (``M``: (nv, nv)).
+    """
+    out = []
+    for name, value in zip(STEP_ARGUMENTS, args, strict=False):
+        if name == "M":
+            array = np.asarray(value, dtype=float) if isinstance(value, np.ndarray) else None
+            if array is None or array.shape != (nv, nv):
+                raise ParameterError(f"M: expected a ({nv}, {nv}) float array, got {value!r}")
+            out.append(array)
+        else:
+            out.append(joint_vector(value, nv, name))
+    return tuple(out)
+
+
+def size_error(bad: int, nv: int, args: tuple[object, ...]) -> ParameterError:
+    """The error for the argument a compiled step reported (``bad``, 1-based)."""
+    name, value = STEP_ARGUMENTS[bad - 1], args[bad - 1]
+    shape = np.shape(cast(Any, value))
+    expected = f"({nv}, {nv})" if name == "M" else f"({nv},) (one value per joint)"
+    return ParameterError(f"{name}: expected shape {expected}, got shape {shape}")
 
 
 @dataclass
@@ -92,3 +172,85 @@ class Controller(Protocol):
             Joint torques to hold until the next sample [N m or N], shape (nv,).
         """
         ...
+
+
+Kernel = Callable[..., int]
+"""A compiled step: ``kernel(t, h, q, v, q_d, v_d, a_d, M, nle, par, state, flags, ints)``
+returns 0, or the 1-based position in :data:`STEP_ARGUMENTS` of an argument of
+the wrong size (leaving the state unchanged)."""
+
+
+class CompiledController:
+    """A controller whose step is ``M0``, ``nle0`` from the robot, then one compiled kernel.
+
+    Subclasses build the kernel's parameter and state arrays and call
+    ``__init__``; :meth:`step` is shared. Each step calls
+    ``robot.mass_matrix`` and ``robot.nle`` once and allocates no array.
+
+    Args:
+        robot: Nominal model (M0, C0, G0).
+        dt: Sample period [s] (validated by the subclass).
+        kernel: The compiled step (:data:`Kernel`).
+        par: Parameters, float (rows, nv), read-only.
+        state: Float state (rows, nv); ``state[tau_row]`` receives the torque.
+        flags: Boolean state (rows, nv).
+        ints: Integer state and codes.
+        tau_row: Row of ``state`` holding the torque.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        dt: float,
+        kernel: Kernel,
+        par: np.ndarray,
+        state: np.ndarray,
+        flags: np.ndarray,
+        ints: np.ndarray,
+        tau_row: int,
+    ) -> None:
+        self.robot = robot
+        self.dt = dt
+        par.flags.writeable = False
+        self._kernel = kernel
+        self._par, self._state, self._flags, self._ints = par, state, flags, ints
+        self._tau = state[tau_row]
+
+    def step(
+        self,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        q_d: np.ndarray,
+        v_d: np.ndarray,
+        a_d: np.ndarray,
+    ) -> np.ndarray:
+        """One control sample (see :class:`Controller`).
+
+        Returns:
+            Torque [N m or N], shape (nv,). The array is the controller's own
+            buffer, overwritten by the next step: copy it to keep it.
+
+        Raises:
+            ParameterError: An argument that is not numeric or not of size nv.
+        """
+        robot = self.robot
+        try:
+            M, nle = robot.mass_matrix(q), robot.nle(q, v)
+        except (TypeError, ValueError, RuntimeError):  # Pinocchio refused q or v
+            q, v = as_step_arrays(robot.nv, q, v)  # or raises naming the argument
+            M, nle = robot.mass_matrix(q), robot.nle(q, v)
+        try:
+            bad = self._kernel(
+                float(t), self.dt, q, v, q_d, v_d, a_d, M, nle, self._par, self._state,
+                self._flags, self._ints,
+            )  # fmt: skip
+        except TypingError:  # not float arrays: convert, or say which argument is wrong
+            q, v, q_d, v_d, a_d, M, nle = as_step_arrays(robot.nv, q, v, q_d, v_d, a_d, M, nle)
+            bad = self._kernel(
+                float(t), self.dt, q, v, q_d, v_d, a_d, M, nle, self._par, self._state,
+                self._flags, self._ints,
+            )  # fmt: skip
+        if bad:
+            raise size_error(bad, robot.nv, (q, v, q_d, v_d, a_d, M, nle))
+        return self._tau

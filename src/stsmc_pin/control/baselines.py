@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stsmc_pin.control._jit import jit
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
@@ -20,13 +21,18 @@ from stsmc_pin.control._validate import (
     joint_array,
     per_joint,
 )
-from stsmc_pin.control.base import ControllerSignals
+from stsmc_pin.control.base import (
+    CompiledController,
+    ControllerSignals,
+    check_sizes,
+    computed_torque,
+)
 from stsmc_pin.control.bfsta import (
     SlidingStaController,
     StaParams,
     check_dt,
 )
-from stsmc_pin.control.gains import FixedGainParams, FixedGains
+from stsmc_pin.control.gains import FixedGainParams
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import RobotModel
 
@@ -66,7 +72,7 @@ class CtPdParams:
         return cls(**data)  # type: ignore[arg-type]
 
 
-class ComputedTorquePD:
+class ComputedTorquePD(CompiledController):
     """Computed torque with PD feedback: ``tau = M0 (a_d - Kd de - Kp e) + nle0``.
 
     The error dynamics on the nominal model are ``dde + Kd de + Kp e = 0``.
@@ -87,44 +93,47 @@ class ComputedTorquePD:
         if not isinstance(params, CtPdParams):
             raise ParameterError(f"params: expected CtPdParams, got {params!r}")
         nv = robot.nv
-        self.robot = robot
-        self.dt = check_dt(dt)
         self.params = params
-        self._neg_kp = -joint_array(params.kp, nv, "kp")
-        self._neg_kd = -joint_array(params.kd, nv, "kd")
-        self._e = np.zeros(nv)
-        self._a = np.zeros(nv)
-        self._tau = np.zeros(nv)
+        par = np.stack([joint_array(params.kp, nv, "kp"), joint_array(params.kd, nv, "kd")])
+        state = np.zeros((2, nv))  # a, tau
+        flags, ints = np.zeros((0, nv), dtype=bool), np.zeros(0, dtype=np.int64)  # unused
+        super().__init__(robot, check_dt(dt), _ct_pd_step, par, state, flags, ints, 1)
         self.signals = ControllerSignals.zeros(nv)
 
     def reset(self) -> None:
         """Stateless: nothing to reset."""
 
-    def step(
-        self,
-        t: float,
-        q: np.ndarray,
-        v: np.ndarray,
-        q_d: np.ndarray,
-        v_d: np.ndarray,
-        a_d: np.ndarray,
-    ) -> np.ndarray:
-        """One control sample (see :class:`~stsmc_pin.control.base.Controller`).
 
-        Returns:
-            Torque [N m or N], shape (nv,); the controller's own buffer,
-            overwritten by the next step.
-        """
-        e, a, tau = self._e, self._a, self._tau
-        np.subtract(q, q_d, out=e)
-        np.multiply(self._neg_kp, e, out=a)
-        np.subtract(v, v_d, out=e)
-        e *= self._neg_kd
-        a += e
-        a += a_d
-        np.dot(self.robot.mass_matrix(q), a, out=tau)
-        tau += self.robot.nle(q, v)
-        return tau
+@jit
+def _ct_pd_step(
+    t: float,
+    h: float,
+    q: np.ndarray,
+    v: np.ndarray,
+    q_d: np.ndarray,
+    v_d: np.ndarray,
+    a_d: np.ndarray,
+    M: np.ndarray,
+    nle: np.ndarray,
+    par: np.ndarray,
+    state: np.ndarray,
+    flags: np.ndarray,
+    ints: np.ndarray,
+) -> int:
+    """``a = a_d - Kd de - Kp e``, ``tau = M a + nle`` into ``state[1]`` (``par``: kp, kd).
+
+    Returns:
+        0, or the 1-based position among ``q, v, q_d, v_d, a_d, M, nle`` of
+        an argument of the wrong size (nothing is changed then).
+    """
+    nv = par.shape[1]
+    bad = check_sizes(nv, q, v, q_d, v_d, a_d, M, nle)
+    if bad:
+        return bad
+    for j in range(nv):
+        state[0, j] = (-par[0, j] * (q[j] - q_d[j]) + -par[1, j] * (v[j] - v_d[j])) + a_d[j]
+    computed_torque(M, state[0], nle, state[1])
+    return 0
 
 
 class FixedStaParams(StaParams[FixedGainParams]):
@@ -154,4 +163,3 @@ class FixedGainSta(SlidingStaController):
 
     kind = "fixed-sta"
     params_type = FixedStaParams
-    gains_law = FixedGains

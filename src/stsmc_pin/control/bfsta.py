@@ -44,6 +44,7 @@ from typing import Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 
+from stsmc_pin.control._jit import jit
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
@@ -54,10 +55,28 @@ from stsmc_pin.control._validate import (
     per_joint,
     scalar,
 )
-from stsmc_pin.control.base import ControllerSignals
-from stsmc_pin.control.gains import BarrierGainParams, BarrierGains, FixedGainParams, FixedGains
-from stsmc_pin.control.sta import DISCRETIZATIONS, StaStep
-from stsmc_pin.control.surface import SurfaceParams, make_surface, surface_params_from_dict
+from stsmc_pin.control.base import (
+    CompiledController,
+    ControllerSignals,
+    check_sizes,
+    computed_torque,
+)
+from stsmc_pin.control.gains import (
+    GAIN_CODES,
+    GAIN_ROWS,
+    BarrierGainParams,
+    FixedGainParams,
+    gain_rows,
+    gains_joint,
+)
+from stsmc_pin.control.sta import DISCRETIZATIONS, explicit_sta, implicit_sta
+from stsmc_pin.control.surface import (
+    SurfaceParams,
+    command,
+    surface_params_from_dict,
+    surface_rows,
+    surface_terms,
+)
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import RobotModel
 
@@ -195,15 +214,93 @@ class BfStaParams(StaParams[BarrierGainParams]):
     kind = "bf-sta"
 
 
-class SlidingStaController:
+# Rows of the controller's parameters: surface, gain law, w0.
+_SURFACE, _GAINS, _W0 = slice(0, 3), slice(3, 3 + GAIN_ROWS), 3 + GAIN_ROWS
+# Rows of the controller's float state.
+_S, _K1, _K2, _W, _U, _U_PREV, _U_PREV2, _S_PREV, _D, _A, _TAU = range(11)
+_SCHEMES = {name: i for i, name in enumerate(DISCRETIZATIONS)}  # explicit 0, implicit 1, dc 2
+
+
+@jit
+def _sliding_sta_step(
+    t: float,
+    h: float,
+    q: np.ndarray,
+    v: np.ndarray,
+    q_d: np.ndarray,
+    v_d: np.ndarray,
+    a_d: np.ndarray,
+    M: np.ndarray,
+    nle: np.ndarray,
+    par: np.ndarray,
+    x: np.ndarray,
+    flags: np.ndarray,
+    ints: np.ndarray,
+) -> int:
+    """One sample of :class:`SlidingStaController`, all joints (see the module docstring).
+
+    ``par``: parameters (rows ``_SURFACE``, ``_GAINS``, ``_W0``).
+    ``x``: float state (rows ``_S`` ... ``_TAU``); ``flags``: switched, clamp_hit;
+    ``ints``: clamp counts, then surface code, gain code, scheme, delay
+    compensation, and whether a previous sample exists.
+
+    Returns:
+        0, or the 1-based position among ``q, v, q_d, v_d, a_d, M, nle`` of
+        an argument of the wrong size (nothing is changed then).
+    """
+    nv = par.shape[1]
+    bad = check_sizes(nv, q, v, q_d, v_d, a_d, M, nle)
+    if bad:
+        return bad
+    surface, law, scheme = int(ints[nv]), int(ints[nv + 1]), int(ints[nv + 2])
+    delay_comp = ints[nv + 3] != 0
+    dc = scheme == 2
+    have_prev = ints[nv + 4] != 0
+    gain_par = par[_GAINS]
+    for j in range(nv):
+        s, a_eq, b_in = surface_terms(
+            surface, par[0, j], par[1, j], par[2, j], q[j] - q_d[j], v[j] - v_d[j]
+        )
+        x[_S, j] = s
+        if delay_comp:
+            x[_U_PREV2, j] = x[_U_PREV, j]
+        if delay_comp or dc:
+            x[_U_PREV, j] = x[_U, j]  # u_(k-1)
+        d = 0.0
+        if dc:
+            if have_prev:
+                applied = x[_U_PREV2, j] if delay_comp else x[_U_PREV, j]
+                x[_D, j] = (s - x[_S_PREV, j]) / h - applied
+            d = x[_D, j]
+            x[_S_PREV, j] = s
+        s0 = s  # where the step starts: predicted one sample on with delay compensation
+        if delay_comp:
+            s0 = x[_U_PREV, j] * h + s
+            if dc:
+                s0 = s0 + d * h
+        k1, k2, switched, clamp_hit = gains_joint(law, t, gain_par, j, abs(s0), flags[0, j])
+        x[_K1, j], x[_K2, j], flags[0, j], flags[1, j] = k1, k2, switched, clamp_hit
+        ints[j] += clamp_hit
+        if scheme == 0:
+            u, w = explicit_sta(s0, x[_W, j], h, k1, k2)
+        else:
+            _, u, w, _ = implicit_sta(s0, x[_W, j], h, k1, k2, d)
+        x[_U, j], x[_W, j] = u, w
+        x[_A, j] = command(a_d[j], a_eq, b_in, u)
+    if dc:
+        ints[nv + 4] = 1
+    computed_torque(M, x[_A], nle, x[_TAU])
+    return 0
+
+
+class SlidingStaController(CompiledController):
     """Surface + gain law + sampled STA + computed torque on the nominal model.
 
     Implements :class:`~stsmc_pin.control.base.Controller`. Each
-    :meth:`step` calls ``robot.mass_matrix`` and ``robot.nle`` once and
-    allocates no array.
+    :meth:`step` calls ``robot.mass_matrix`` and ``robot.nle`` once, then
+    one compiled function for the rest, and allocates no array.
 
-    Subclasses set :attr:`params_type` (their parameter record) and
-    :attr:`gains_law` (the runtime gain law built from ``params.gains``).
+    Subclasses set :attr:`params_type`, their parameter record.
 
     Args:
         robot: Nominal model (M0, C0, G0).
@@ -221,110 +318,50 @@ class SlidingStaController:
 
     kind: ClassVar[str]
     params_type: ClassVar[type[StaParams[Any]]]
-    gains_law: ClassVar[type[BarrierGains] | type[FixedGains]]
 
     def __init__(self, robot: RobotModel, dt: float, params: StaParams[Any]) -> None:
         if not isinstance(params, self.params_type):
             raise ParameterError(f"params: expected {self.params_type.__name__}, got {params!r}")
-        self.params = params
-        discretization = params.discretization
-        gains = self.gains_law(params.gains, robot.nv)
         nv = robot.nv
-        self.robot = robot
-        self.dt = check_dt(dt)
-        self.discretization = discretization
+        self.params = params
+        self.discretization = params.discretization
         self.delay_compensation = params.delay_compensation
-        self.surface = make_surface(params.surface, nv)
-        self.gains = gains
-        self._w0 = joint_array(params.w0, nv, "w0")
-        self._sta = StaStep(nv)
-        self._implicit = discretization != "explicit"
-        self._dc = discretization == "implicit-dc"
-        self._e = np.zeros(nv)
-        self._de = np.zeros(nv)
-        self._s0 = np.zeros(nv)  # s the step starts from (predicted with delay compensation)
-        self._s_prev = np.zeros(nv)
-        self._d = np.zeros(nv)
-        self._w = self._w0.copy()
-        self._u = np.zeros(nv)
-        self._u_prev = np.zeros(nv)
-        self._u_prev2 = np.zeros(nv)
-        self._a = np.zeros(nv)
-        self._tau = np.zeros(nv)
-        self._have_prev = False
-        self.signals = ControllerSignals(
-            s=self.surface.s,
-            k1=gains.k1,
-            k2=gains.k2,
-            w=self._w,
-            clamp_hit=gains.clamp_hit,
-            clamp_count=gains.clamp_count,
-            switched=gains.switched,
-            u=self._u,
+        surface_code, surface = surface_rows(params.surface, nv)
+        self._law, gains = gain_rows(params.gains, nv)
+        par = np.vstack([surface, gains, joint_array(params.w0, nv, "w0")[None]])
+        state = np.zeros((_TAU + 1, nv))
+        flags = np.zeros((2, nv), dtype=bool)
+        ints = np.zeros(nv + 5, dtype=np.int64)
+        ints[nv:-1] = (
+            surface_code,
+            self._law,
+            _SCHEMES[self.discretization],
+            self.delay_compensation,
         )
+        super().__init__(robot, check_dt(dt), _sliding_sta_step, par, state, flags, ints, _TAU)
+        self.signals = ControllerSignals(
+            s=state[_S],
+            k1=state[_K1],
+            k2=state[_K2],
+            w=state[_W],
+            clamp_hit=flags[1],
+            clamp_count=ints[:nv],
+            switched=flags[0],
+            u=state[_U],
+        )
+        self.reset()
 
     def reset(self) -> None:
         """Back to the initial state: ``w = w0``, no history, gains unswitched."""
-        np.copyto(self._w, self._w0)
-        for buf in (self._u, self._u_prev, self._u_prev2, self._s_prev, self._d, self.surface.s):
-            buf.fill(0.0)
-        self._have_prev = False
-        self.gains.reset()
-
-    def step(
-        self,
-        t: float,
-        q: np.ndarray,
-        v: np.ndarray,
-        q_d: np.ndarray,
-        v_d: np.ndarray,
-        a_d: np.ndarray,
-    ) -> np.ndarray:
-        """One control sample (see :class:`~stsmc_pin.control.base.Controller`).
-
-        Returns:
-            Torque [N m or N], shape (nv,). The array is the controller's own
-            buffer, overwritten by the next step: copy it to keep it.
-        """
-        h = self.dt
-        np.subtract(q, q_d, out=self._e)
-        np.subtract(v, v_d, out=self._de)
-        surf = self.surface
-        surf.update(self._e, self._de)
-        s = surf.s
-        u = self._u
-        if self.delay_compensation:
-            np.copyto(self._u_prev2, self._u_prev)
-        if self.delay_compensation or self._dc:
-            np.copyto(self._u_prev, u)  # u_(k-1); u is overwritten below
-        d: np.ndarray | None = None
-        if self._dc:
-            d = self._d
-            if self._have_prev:
-                np.subtract(s, self._s_prev, out=d)
-                d /= h
-                d -= self._u_prev2 if self.delay_compensation else self._u_prev
-            np.copyto(self._s_prev, s)
-            self._have_prev = True
-        s0 = s
-        if self.delay_compensation:
-            s0 = self._s0
-            np.multiply(self._u_prev, h, out=s0)
-            s0 += s
-            if d is not None:
-                np.multiply(d, h, out=self._a)  # _a is free until surf.command
-                s0 += self._a
-        gains = self.gains
-        gains.update(t, s0)
-        if self._implicit:
-            self._sta.implicit(s0, self._w, h, gains.k1, gains.k2, u, self._w, d=d)
-        else:
-            self._sta.explicit(s0, self._w, h, gains.k1, gains.k2, u, self._w)
-        a = surf.command(a_d, u, self._a)
-        tau = self._tau
-        np.dot(self.robot.mass_matrix(q), a, out=tau)  # before nle, which shares data
-        tau += self.robot.nle(q, v)
-        return tau
+        nv = self.robot.nv
+        state, par = self._state, self._par
+        state.fill(0.0)
+        state[_W] = par[_W0]
+        if self._law == GAIN_CODES["fixed"]:
+            state[_K1], state[_K2] = par[_GAINS][1], par[_GAINS][5]  # the constant gains
+        self._flags.fill(False)
+        self._ints[:nv] = 0
+        self._ints[-1] = 0
 
 
 class BfStaController(SlidingStaController):
@@ -342,4 +379,3 @@ class BfStaController(SlidingStaController):
 
     kind = "bf-sta"
     params_type = BfStaParams
-    gains_law = BarrierGains

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stsmc_pin.control._jit import fmin, jit
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
@@ -38,6 +39,7 @@ from stsmc_pin.control._validate import (
     check_keys,
     choice,
     joint_array,
+    joint_vector,
     per_joint,
     scalar,
 )
@@ -203,17 +205,109 @@ class FixedGainParams:
         return cls(**data)  # type: ignore[arg-type]
 
 
-class BarrierGains:
-    """Runtime state of the ramp-then-barrier gain law for ``nv`` joints.
+GAIN_CODES = {"fixed": 0, "latch": 1, "time": 2, "event": 3}
+"""Integer code of each gain law (constant gains, or a switch mode) in the kernels."""
+
+GAIN_ROWS = 10
+"""Rows of :func:`gain_rows`: ``rho, zeta, b, eps`` of k1, the same of k2, ``t1``, ``delta``."""
+
+
+def gain_rows(params: BarrierGainParams | FixedGainParams, nv: int) -> tuple[int, np.ndarray]:
+    """The gain law's code and its parameters packed for the kernels.
+
+    Constant gains are stored as ramps of zero slope (``zeta = k``) that
+    never switch.
+
+    Returns:
+        ``(code, rows)``: :data:`GAIN_CODES` of the law and a
+        (:data:`GAIN_ROWS`, nv) array.
+
+    Raises:
+        ParameterError: A per-joint value given as a list whose length is not
+            ``nv`` (named as e.g. ``k1.rho``).
+    """
+    rows = np.zeros((GAIN_ROWS, nv))
+    if isinstance(params, FixedGainParams):
+        rows[1] = joint_array(params.k1, nv, "k1")
+        rows[5] = joint_array(params.k2, nv, "k2")
+        rows[[3, 7]] = 1.0  # unused barrier widths, kept finite
+        rows[8] = np.inf
+        rows[9] = 0.5
+        return GAIN_CODES["fixed"], rows
+    for i, (name, sched) in enumerate((("k1", params.k1), ("k2", params.k2))):
+        for r, field in enumerate(("rho", "zeta", "b", "eps")):
+            rows[4 * i + r] = joint_array(getattr(sched, field), nv, f"{name}.{field}")
+    rows[8] = params.t1
+    rows[9] = params.delta
+    return GAIN_CODES[params.mode], rows
+
+
+@jit
+def gains_joint(
+    code: int, t: float, rows: np.ndarray, j: int, abs_s: float, switched: bool
+) -> tuple[float, float, bool, bool]:
+    """One joint's STA gains at time ``t`` [s] and ``|s|`` [unit of s].
+
+    Args:
+        code: :data:`GAIN_CODES` of the law.
+        t: Time of the sample [s].
+        rows: The law's parameters, as :func:`gain_rows` packs them.
+        j: Joint index.
+        abs_s: ``|s|`` at the sample [unit of s].
+        switched: Whether the joint was already on the barrier.
+
+    Returns:
+        ``(k1, k2, switched, clamp_hit)`` after this sample.
+    """
+    if code == 0:
+        return rows[1, j], rows[5, j], False, False
+    eps1, eps2 = rows[3, j], rows[7, j]
+    eps_sw = fmin(eps1, eps2)  # both barriers finite at the switch
+    if not switched:
+        if code == 3:  # event
+            switched = abs_s <= 0.5 * eps_sw
+        elif t >= rows[8, j]:
+            switched = code == 2 or abs_s < eps_sw  # time, or latch
+    if not switched:
+        return rows[0, j] * t + rows[1, j], rows[4, j] * t + rows[5, j], False, False
+    margin = 1.0 - rows[9, j]
+    k1 = (eps1 * rows[2, j]) / (eps1 - fmin(abs_s, margin * eps1))
+    k2 = (eps2 * rows[6, j]) / (eps2 - fmin(abs_s, margin * eps2))
+    return k1, k2, True, abs_s > margin * eps_sw
+
+
+@jit
+def _update(
+    code: int,
+    t: float,
+    rows: np.ndarray,
+    s: np.ndarray,
+    k: np.ndarray,
+    flags: np.ndarray,
+    count: np.ndarray,
+) -> None:
+    for j in range(rows.shape[1]):
+        k[0, j], k[1, j], flags[0, j], flags[1, j] = gains_joint(
+            code, t, rows, j, abs(s[j]), flags[0, j]
+        )
+        count[j] += flags[1, j]
+
+
+class GainLaw:
+    """Runtime state of an STA gain law for ``nv`` joints.
 
     Call :meth:`update` once per sample; the attributes then hold the gains
-    and flags of that sample (arrays updated in place).
+    and flags of that sample (arrays updated in place). The evaluator of the
+    compiled :func:`gains_joint` over arrays (the controllers call the same
+    function from their own compiled step).
 
     Args:
         params: The gain law.
         nv: Number of joints.
 
     Attributes:
+        code: :data:`GAIN_CODES` of the law.
+        rows: Parameters packed as :func:`gain_rows` returns.
         k1: First STA gain per joint [gain unit of the surface: see the
             module docstring].
         k2: Second STA gain per joint [gain unit of the surface].
@@ -222,83 +316,59 @@ class BarrierGains:
         clamp_count: Per joint, samples with the clamp active since reset.
 
     Raises:
+        ParameterError: A per-joint value given as a list whose length is not
+            ``nv`` (named as e.g. ``k1.rho``).
+    """
+
+    def __init__(self, params: BarrierGainParams | FixedGainParams, nv: int) -> None:
+        self.params = params
+        self.nv = nv
+        self.code, self.rows = gain_rows(params, nv)
+        self._k = np.zeros((2, nv))
+        self._flags = np.zeros((2, nv), dtype=bool)
+        self.k1, self.k2 = self._k
+        self.switched, self.clamp_hit = self._flags
+        self.clamp_count = np.zeros(nv, dtype=np.int64)
+        self.reset()
+
+    def reset(self) -> None:
+        """Unswitch every joint and zero the clamp counters."""
+        self._k.fill(0.0)
+        if self.code == GAIN_CODES["fixed"]:
+            self._k[0], self._k[1] = self.rows[1], self.rows[5]
+        self._flags.fill(False)
+        self.clamp_count.fill(0)
+
+    def update(self, t: float, s: np.ndarray) -> None:
+        """Evaluate the gains at time ``t`` [s] and sliding variable ``s`` [unit of s].
+
+        Raises:
+            ParameterError: ``s`` not of shape (nv,).
+        """
+        s = joint_vector(s, self.nv, "s")
+        _update(self.code, float(t), self.rows, s, self._k, self._flags, self.clamp_count)
+
+
+class BarrierGains(GainLaw):
+    """The ramp-then-barrier gain law of BF-STA (see the module docstring).
+
+    Args:
+        params: The gain law.
+        nv: Number of joints.
+
+    Raises:
         ParameterError: A per-joint schedule value given as a list whose
             length is not ``nv`` (named as e.g. ``k1.rho``).
     """
 
     def __init__(self, params: BarrierGainParams, nv: int) -> None:
-        self.params = params
-        # Rows: gain 1, gain 2; evaluating both in one array halves the ufunc calls.
-        self._rho = np.stack([joint_array(s.rho, nv, f"{n}.rho") for n, s in self._pairs()])
-        self._zeta = np.stack([joint_array(s.zeta, nv, f"{n}.zeta") for n, s in self._pairs()])
-        self._b = np.stack([joint_array(s.b, nv, f"{n}.b") for n, s in self._pairs()])
-        self._eps = np.stack([joint_array(s.eps, nv, f"{n}.eps") for n, s in self._pairs()])
-        self._eps_b = self._eps * self._b
-        self._s_max = (1.0 - params.delta) * self._eps
-        eps_sw = self._eps.min(axis=0)
-        self._eps_switch = 0.5 * eps_sw if params.mode == "event" else eps_sw
-        self._compare = np.less_equal if params.mode == "event" else np.less
-        # Clamped for either gain <=> |s| > (1 - delta) min(eps_1, eps_2).
-        self._s_max_joint = (1.0 - params.delta) * eps_sw
-        self._all_switched = False
-        self._mode = params.mode
-        self._t1 = params.t1
-        self._k = np.zeros((2, nv))
-        self.k1 = self._k[0]
-        self.k2 = self._k[1]
-        self.switched = np.zeros(nv, dtype=bool)
-        self.clamp_hit = np.zeros(nv, dtype=bool)
-        self.clamp_count = np.zeros(nv, dtype=np.int64)
-        self._abs_s = np.zeros(nv)
-        self._near = np.zeros(nv, dtype=bool)
-        self._s_clamped = np.zeros((2, nv))
-        self._barrier = np.zeros((2, nv))
-
-    def _pairs(self) -> tuple[tuple[str, GainSchedule], tuple[str, GainSchedule]]:
-        return (("k1", self.params.k1), ("k2", self.params.k2))
-
-    def reset(self) -> None:
-        """Unswitch every joint and zero the clamp counters."""
-        self._k.fill(0.0)
-        self.switched.fill(False)
-        self.clamp_hit.fill(False)
-        self.clamp_count.fill(0)
-        self._all_switched = False
-
-    def update(self, t: float, s: np.ndarray) -> None:
-        """Evaluate the gains at time ``t`` [s] and sliding variable ``s`` [unit of s]."""
-        abs_s, switched, k = self._abs_s, self.switched, self._k
-        np.abs(s, out=abs_s)
-        if not self._all_switched:
-            if self._mode == "event" or t >= self._t1:
-                if self._mode == "time":
-                    switched.fill(True)
-                else:
-                    self._compare(abs_s, self._eps_switch, out=self._near)
-                    switched |= self._near
-                self._all_switched = bool(switched.all())
-            if not self._all_switched:
-                np.multiply(self._rho, t, out=k)  # the ramp
-                k += self._zeta
-                if not switched.any():
-                    self.clamp_hit.fill(False)
-                    return
-        # The barrier eps b / (eps - min(|s|, (1 - delta) eps)), both gains at once.
-        sc = self._s_clamped
-        np.minimum(abs_s, self._s_max, out=sc)
-        np.subtract(self._eps, sc, out=sc)
-        if self._all_switched:
-            np.divide(self._eps_b, sc, out=k)
-        else:
-            np.divide(self._eps_b, sc, out=self._barrier)
-            np.copyto(k, self._barrier, where=switched)
-        np.greater(abs_s, self._s_max_joint, out=self.clamp_hit)
-        self.clamp_hit &= switched
-        self.clamp_count += self.clamp_hit
+        if not isinstance(params, BarrierGainParams):
+            raise ParameterError(f"params: expected BarrierGainParams, got {params!r}")
+        super().__init__(params, nv)
 
 
-class FixedGains:
-    """Constant STA gains with the same interface as :class:`BarrierGains`.
+class FixedGains(GainLaw):
+    """Constant STA gains, with the interface of :class:`BarrierGains`.
 
     Args:
         params: The gains.
@@ -310,15 +380,6 @@ class FixedGains:
     """
 
     def __init__(self, params: FixedGainParams, nv: int) -> None:
-        self.params = params
-        self.k1 = joint_array(params.k1, nv, "k1")
-        self.k2 = joint_array(params.k2, nv, "k2")
-        self.switched = np.zeros(nv, dtype=bool)
-        self.clamp_hit = np.zeros(nv, dtype=bool)
-        self.clamp_count = np.zeros(nv, dtype=np.int64)
-
-    def reset(self) -> None:
-        """Nothing to reset: the gains are constant."""
-
-    def update(self, t: float, s: np.ndarray) -> None:
-        """Constant gains: nothing to evaluate."""
+        if not isinstance(params, FixedGainParams):
+            raise ParameterError(f"params: expected FixedGainParams, got {params!r}")
+        super().__init__(params, nv)

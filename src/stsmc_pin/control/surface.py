@@ -20,17 +20,19 @@ negative ``x`` never meets a fractional power.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
+from stsmc_pin.control._jit import fmax, jit
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
     as_plain,
     check_keys,
     joint_array,
+    joint_vector,
     per_joint,
 )
 from stsmc_pin.errors import ParameterError
@@ -142,26 +144,143 @@ def surface_params_from_dict(data: dict[str, object]) -> SurfaceParams:
     raise ParameterError(f"surface: expected one of {', '.join(SURFACES)}; got {kind!r}")
 
 
-class Surface(Protocol):
+SURFACE_CODES = {"terminal": 0, "nonsingular": 1}
+"""Integer code of each surface in the compiled kernels."""
+
+
+def surface_rows(params: SurfaceParams, nv: int) -> tuple[int, np.ndarray]:
+    """The surface's code and its parameters packed for the kernels.
+
+    Returns:
+        ``(code, rows)``: :data:`SURFACE_CODES` of the surface and a (3, nv)
+        array, rows ``beta, alpha, e_min`` (terminal) or
+        ``beta, gamma, de_min`` (non-singular).
+
+    Raises:
+        ParameterError: A per-joint value whose length is not ``nv``.
+    """
+    if isinstance(params, TerminalSurfaceParams):
+        names = ("beta", "alpha", "e_min")
+        code = SURFACE_CODES["terminal"]
+    else:
+        names = ("beta", "gamma", "de_min")
+        code = SURFACE_CODES["nonsingular"]
+    rows = np.stack([joint_array(getattr(params, n), nv, n) for n in names])
+    return code, rows
+
+
+@jit
+def surface_terms(
+    code: int, p0: float, p1: float, p2: float, e: float, de: float
+) -> tuple[float, float, float]:
+    """One joint's ``s``, ``a_eq`` and ``b_in`` at ``(e [rad], de [rad/s])``.
+
+    Args:
+        code: :data:`SURFACE_CODES` of the surface.
+        p0: ``beta``.
+        p1: ``alpha`` (terminal) or ``gamma`` (non-singular).
+        p2: ``e_min`` [rad] (terminal) or ``de_min`` [rad/s] (non-singular).
+        e: Position error [rad].
+        de: Velocity error [rad/s].
+
+    Returns:
+        ``(s, a_eq, b_in)`` such that ``a = a_d + a_eq + b_in u`` gives
+        ``ds/dt = u``: ``s`` in [rad/s] (terminal) or [rad] (non-singular),
+        ``a_eq`` in [rad/s^2], ``b_in`` 1 (terminal) or in [1/s].
+    """
+    if code == 0:  # terminal: s = de + beta sig(e)^alpha
+        beta, alpha, e_min = p0, p1, p2
+        ae = abs(e)
+        s = beta * math.copysign(ae**alpha, e) + de
+        a_eq = (fmax(ae, e_min) ** (alpha - 1.0) * de) * (-beta * alpha)
+        return s, a_eq, 1.0
+    beta, gamma, de_min = p0, p1, p2  # non-singular: s = e + sig(de)^gamma / beta
+    ade = abs(de)
+    beta_over_gamma = beta / gamma
+    s = (1.0 / beta) * math.copysign(ade**gamma, de) + e
+    a_eq = -beta_over_gamma * math.copysign(ade ** (2.0 - gamma), de)
+    b_in = beta_over_gamma * fmax(ade, de_min) ** (1.0 - gamma)
+    return s, a_eq, b_in
+
+
+@jit
+def command(a_d: float, a_eq: float, b_in: float, u: float) -> float:
+    """The acceleration ``a_d + a_eq + b_in u`` that gives ``ds/dt = u`` [rad/s^2]."""
+    return a_d + a_eq + b_in * u
+
+
+@jit
+def _update(code: int, rows: np.ndarray, e: np.ndarray, de: np.ndarray, out: np.ndarray) -> None:
+    for j in range(rows.shape[1]):
+        out[0, j], out[1, j], out[2, j] = surface_terms(
+            code, rows[0, j], rows[1, j], rows[2, j], e[j], de[j]
+        )
+
+
+@jit
+def _command(terms: np.ndarray, a_d: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+    for j in range(terms.shape[1]):
+        out[j] = command(a_d[j], terms[1, j], terms[2, j], u[j])
+
+
+class Surface:
     """A sliding surface evaluated in place, for one robot's joints.
 
+    The evaluator of the compiled :func:`surface_terms` over arrays (the
+    controllers call the same function from their own compiled step).
+
+    Args:
+        params: Surface parameters.
+        nv: Number of joints.
+
     Attributes:
+        code: :data:`SURFACE_CODES` of the surface.
+        rows: Parameters packed as :func:`surface_rows` returns, (3, nv).
         s: Sliding variable of the last :meth:`update`, shape (nv,):
             [rad/s] for the terminal surface, [rad] for the non-singular one
             (m instead of rad on prismatic joints).
+        a_eq: Equivalent acceleration [rad/s^2], shape (nv,).
+        b_in: Input gain from ``u`` to the acceleration (1 for the terminal
+            surface, [1/s] for the non-singular one), shape (nv,).
+
+    Raises:
+        ParameterError: A per-joint parameter given as a list whose length is
+            not ``nv``.
     """
 
-    s: np.ndarray
+    def __init__(self, params: SurfaceParams, nv: int) -> None:
+        self.params = params
+        self.nv = nv
+        self.code, self.rows = surface_rows(params, nv)
+        self._terms = np.zeros((3, nv))
+        self.s, self.a_eq, self.b_in = self._terms
 
     def update(self, e: np.ndarray, de: np.ndarray) -> None:
-        """Evaluate ``s`` (and the terms :meth:`command` needs) at ``(e, de)``."""
+        """Evaluate ``s``, ``a_eq`` and ``b_in`` at ``(e [rad], de [rad/s])``.
+
+        Raises:
+            ParameterError: ``e`` or ``de`` not of shape (nv,).
+        """
+        e, de = (joint_vector(x, self.nv, n) for x, n in ((e, "e"), (de, "de")))
+        _update(self.code, self.rows, e, de, self._terms)
 
     def command(self, a_d: np.ndarray, u: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """Write into ``out`` the acceleration that gives ``ds/dt = u`` [rad/s^2]."""
-        ...
+        """Write into ``out`` the acceleration that gives ``ds/dt = u`` [rad/s^2].
+
+        Args:
+            a_d: Reference acceleration [rad/s^2], shape (nv,).
+            u: Sliding rate [unit of s / s], shape (nv,).
+            out: Output, shape (nv,).
+
+        Raises:
+            ParameterError: An argument not of shape (nv,).
+        """
+        a_d, u = (joint_vector(x, self.nv, n) for x, n in ((a_d, "a_d"), (u, "u")))
+        _command(self._terms, a_d, u, joint_vector(out, self.nv, "out", writable=True))
+        return out
 
 
-class TerminalSurface:
+class TerminalSurface(Surface):
     """The terminal surface of the paper, with the ``e_min`` guard.
 
     ``s = de + beta sig(e)^alpha``, hence
@@ -187,38 +306,13 @@ class TerminalSurface:
     """
 
     def __init__(self, params: TerminalSurfaceParams, nv: int) -> None:
-        self.params = params
-        self.beta = joint_array(params.beta, nv, "beta")
-        self.alpha = joint_array(params.alpha, nv, "alpha")
-        self.e_min = joint_array(params.e_min, nv, "e_min")
-        self._alpha_m1 = self.alpha - 1.0
-        self._neg_beta_alpha = -self.beta * self.alpha
-        self.s = np.zeros(nv)
-        self.a_eq = np.zeros(nv)
-        self._abs = np.zeros(nv)
-        self._tmp = np.zeros(nv)
-
-    def update(self, e: np.ndarray, de: np.ndarray) -> None:
-        """Evaluate ``s`` and ``a_eq`` at ``(e [rad], de [rad/s])``."""
-        ae, tmp = self._abs, self._tmp
-        np.abs(e, out=ae)
-        np.power(ae, self.alpha, out=tmp)
-        np.copysign(tmp, e, out=tmp)  # sig(e)^alpha
-        np.multiply(self.beta, tmp, out=self.s)
-        self.s += de
-        np.maximum(ae, self.e_min, out=ae)
-        np.power(ae, self._alpha_m1, out=ae)
-        np.multiply(ae, de, out=self.a_eq)
-        self.a_eq *= self._neg_beta_alpha
-
-    def command(self, a_d: np.ndarray, u: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """``out = a_d + a_eq + u`` [rad/s^2]; ``u`` in [rad/s^2]."""
-        np.add(a_d, self.a_eq, out=out)
-        out += u
-        return out
+        if not isinstance(params, TerminalSurfaceParams):
+            raise ParameterError(f"params: expected TerminalSurfaceParams, got {params!r}")
+        super().__init__(params, nv)
+        self.beta, self.alpha, self.e_min = self.rows
 
 
-class NonsingularSurface:
+class NonsingularSurface(Surface):
     """The non-singular terminal surface of Feng, Yu & Man (Automatica 2002).
 
     ``s = e + (1 / beta) sig(de)^gamma`` with 1 < gamma < 2, hence
@@ -257,42 +351,10 @@ class NonsingularSurface:
     """
 
     def __init__(self, params: NonsingularSurfaceParams, nv: int) -> None:
-        self.params = params
-        self.beta = joint_array(params.beta, nv, "beta")
-        self.gamma = joint_array(params.gamma, nv, "gamma")
-        self.de_min = joint_array(params.de_min, nv, "de_min")
-        self._inv_beta = 1.0 / self.beta
-        self._beta_over_gamma = self.beta / self.gamma
-        self._neg_beta_over_gamma = -self._beta_over_gamma
-        self._two_m_gamma = 2.0 - self.gamma
-        self._one_m_gamma = 1.0 - self.gamma
-        self.s = np.zeros(nv)
-        self.a_eq = np.zeros(nv)
-        self.b_in = np.zeros(nv)
-        self._abs = np.zeros(nv)
-        self._tmp = np.zeros(nv)
-
-    def update(self, e: np.ndarray, de: np.ndarray) -> None:
-        """Evaluate ``s``, ``a_eq`` and ``b_in`` at ``(e [rad], de [rad/s])``."""
-        ade, tmp = self._abs, self._tmp
-        np.abs(de, out=ade)
-        np.power(ade, self.gamma, out=tmp)
-        np.copysign(tmp, de, out=tmp)  # sig(de)^gamma
-        np.multiply(self._inv_beta, tmp, out=self.s)
-        self.s += e
-        np.power(ade, self._two_m_gamma, out=tmp)
-        np.copysign(tmp, de, out=tmp)  # sig(de)^(2 - gamma)
-        np.multiply(self._neg_beta_over_gamma, tmp, out=self.a_eq)
-        np.maximum(ade, self.de_min, out=ade)
-        np.power(ade, self._one_m_gamma, out=ade)
-        np.multiply(self._beta_over_gamma, ade, out=self.b_in)
-
-    def command(self, a_d: np.ndarray, u: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """``out = a_d + a_eq + b_in u`` [rad/s^2]; ``u`` in [rad/s]."""
-        np.multiply(self.b_in, u, out=out)
-        out += a_d
-        out += self.a_eq
-        return out
+        if not isinstance(params, NonsingularSurfaceParams):
+            raise ParameterError(f"params: expected NonsingularSurfaceParams, got {params!r}")
+        super().__init__(params, nv)
+        self.beta, self.gamma, self.de_min = self.rows
 
 
 def make_surface(params: SurfaceParams, nv: int) -> TerminalSurface | NonsingularSurface:
