@@ -127,7 +127,7 @@ def _implicit_many(
 
 def _flat(*arrays: object) -> tuple[tuple[int, ...], list[np.ndarray]]:
     b = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays))
-    return b[0].shape, [np.ascontiguousarray(x).ravel() for x in b]
+    return b[0].shape, [np.array(x).ravel() for x in b]  # copies: broadcasts are read-only
 
 
 def explicit_sta_step(
