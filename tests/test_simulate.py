@@ -196,6 +196,16 @@ def test_reference_size_must_match(two_link: RobotModel) -> None:
         simulate(ComputedTorque(two_link, 0.01), SineReference(0.1, 1.0, nv=3), duration=1.0)
 
 
+def test_controller_output_of_the_wrong_size_is_named(two_link: RobotModel) -> None:
+    three = Scripted(two_link, 0.01, lambda t: np.zeros(3))
+    with pytest.raises(ParameterError, match=r"controller: .* shape \(2,\), got tau \(3,\)"):
+        simulate(three, PaperReference(), duration=0.05)
+    short_s = Scripted(two_link, 0.01, lambda t: np.zeros(2))
+    short_s.signals.s = np.zeros(1)
+    with pytest.raises(ParameterError, match=r"s \(1,\)"):
+        simulate(short_s, PaperReference(), duration=0.05)
+
+
 # ---------------------------------------------------------------- the paper's case
 # 2 s runs: the transient is over by 0.3 s, and the RMS window [1, 2] s holds a
 # full period of the 0.5 Hz reference.

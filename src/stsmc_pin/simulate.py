@@ -8,11 +8,13 @@ convention), called once per RK4 stage, with ``tau + tau_d(t)`` where the distur
 each stage's time. The plant may differ from the controller's model (e.g.
 ``robot.perturbed(1.2)``).
 
-The plant step is compiled when the optional extension ``stsmc_pin._rk4`` is
-built (``python -m stsmc_pin._build_rk4``, see docs/performance.md) and numpy
-otherwise: the same RK4 arithmetic around the same Pinocchio ABA, agreeing to
-round-off; ``result.meta["plant_step"]`` says which ran. The controller, the
-reference and the disturbance are always the Python ones.
+The plant step is the optional C++ extension ``stsmc_pin._rk4`` when it is
+built (``python -m stsmc_pin._build_rk4``, see docs/performance.md), and
+otherwise Pinocchio's ABA called from Python with the RK4 arithmetic between
+the stages compiled by Numba: the same RK4 around the same ABA, agreeing to
+round-off; ``result.meta["plant_step"]`` says which ran (``"compiled"`` or
+``"python"``). The controller, the reference and the disturbance are always
+the package's own.
 
 Everything is logged on the control sample grid into arrays preallocated for
 the whole run, ``8 (8 nv + 1)`` bytes per sample, and returned as a
@@ -37,6 +39,7 @@ from typing import Any, TextIO
 import numpy as np
 import pinocchio as pin
 
+from stsmc_pin._jit import jit
 from stsmc_pin.control.base import Controller
 from stsmc_pin.disturbance import Disturbance
 from stsmc_pin.errors import ParameterError
@@ -153,6 +156,82 @@ _RK4: Any = _load_rk4()
 PlantStep = Callable[[float, np.ndarray], int]
 
 
+@jit
+def _rk4_stage(stages: np.ndarray, i: int, a: np.ndarray, coef: float) -> None:
+    """Store stage ``i``'s acceleration ``a`` and set stage ``i + 1`` to ``x + coef d_i``.
+
+    ``stages`` rows are ``[q_i, v_i, a_i]`` (row 0 the plant state), so the
+    derivative ``d_i = [v_i, a_i]`` is ``stages[i, nv:]``.
+    """
+    nv = a.shape[0]
+    for k in range(nv):
+        stages[i, 2 * nv + k] = a[k]
+    for k in range(2 * nv):
+        stages[i + 1, k] = stages[0, k] + coef * stages[i, nv + k]
+
+
+@jit
+def _rk4_finish(stages: np.ndarray, a: np.ndarray, h6: float, v_max2: float) -> int:
+    """Store stage 4's ``a``, then ``x += h/6 (d1 + 2 d2 + 2 d3 + d4)``.
+
+    Returns:
+        2 if the cheap divergence test fires on the new state (``v.v >
+        v_max2`` or ``x.x`` not finite), else 0.
+    """
+    nv = a.shape[0]
+    for k in range(nv):
+        stages[3, 2 * nv + k] = a[k]
+    xx, vv = 0.0, 0.0
+    for k in range(2 * nv):
+        d = stages[0, nv + k] + 2.0 * stages[1, nv + k] + 2.0 * stages[2, nv + k]
+        x = stages[0, k] + h6 * (d + stages[3, nv + k])
+        stages[0, k] = x
+        xx += x * x
+        if k >= nv:
+            vv += x * x
+    return 0 if (vv <= v_max2 and math.isfinite(xx)) else 2
+
+
+@jit
+def _log_sample(
+    log: np.ndarray,
+    k: int,
+    x: np.ndarray,
+    tau: np.ndarray,
+    s: np.ndarray,
+    k1: np.ndarray,
+    k2: np.ndarray,
+) -> int:
+    """Write sample ``k`` of ``q, v`` (from ``x = [q, v]``), ``tau, s, k1, k2`` into ``log``.
+
+    ``log`` rows are ``[q, v, q_ref, v_ref, tau, s, k1, k2]``; the reference
+    rows are written by the caller.
+
+    Returns:
+        0, or 1 if one of ``tau, s, k1, k2`` is not of size nv (nothing
+        written then).
+    """
+    nv = log.shape[2]
+    if tau.shape[0] != nv or s.shape[0] != nv or k1.shape[0] != nv or k2.shape[0] != nv:
+        return 1
+    for j in range(nv):
+        log[0, k, j] = x[j]
+        log[1, k, j] = x[nv + j]
+        log[4, k, j] = tau[j]
+        log[5, k, j] = s[j]
+        log[6, k, j] = k1[j]
+        log[7, k, j] = k2[j]
+    return 0
+
+
+def _output_error(nv: int, **arrays: np.ndarray) -> ParameterError:
+    """The error for a controller whose torque or signals are not of shape (nv,)."""
+    shapes = ", ".join(f"{name} {np.shape(a)}" for name, a in arrays.items())
+    return ParameterError(
+        f"controller: expected its torque and signals of shape ({nv},), got {shapes}"
+    )
+
+
 def _plant_step(
     plant: RobotModel,
     x0: np.ndarray,
@@ -200,51 +279,37 @@ def _plant_step(
         return advance_compiled_disturbed, x, True
 
     # RK4 stages in one buffer, row i = [q_i, v_i, a_i]: the stage state is
-    # row[:2nv] and its derivative [v_i, a_i] is row[nv:], both contiguous, so
-    # each stage costs one ABA copy and two vector operations. Row 0 holds the
-    # plant state x itself.
+    # row[:2nv] and its derivative [v_i, a_i] is row[nv:]. Row 0 holds the
+    # plant state x itself. ABA runs from Python; the arithmetic between the
+    # stages is compiled (_rk4_stage, _rk4_finish).
     stages = np.zeros((4, 3 * nv))
     x = stages[0, : 2 * nv]
     x[:] = x0
-    (q1, v1, a1), (q2, v2, a2), (q3, v3, a3), (q4, v4, a4) = (
-        (stages[i, :nv], stages[i, nv : 2 * nv], stages[i, 2 * nv :]) for i in range(4)
+    (q1, v1), (q2, v2), (q3, v3), (q4, v4) = (
+        (stages[i, :nv], stages[i, nv : 2 * nv]) for i in range(4)
     )
-    x2, x3, x4 = (stages[i, : 2 * nv] for i in range(1, 4))
-    d1, d2, d3 = (stages[i, nv:] for i in range(3))  # stage derivatives [v_i, a_i]
-    all_d = stages[:, nv:]
-    weights = np.array([1.0, 2.0, 2.0, 1.0]) * (h / 6.0)
-    incr = np.empty(2 * nv)
     tau_in = np.empty(nv)
-    v = x[nv:]
+    h6 = h / 6.0
     model, data, aba = plant.model, plant.data, pin.aba
     # The world convention: the same accelerations as the default (local) one
     # to round-off, 5-10 % faster on 6-7 joint arms; the compiled step uses it too.
     world = pin.Convention.WORLD
-    multiply, add, dot, isfinite = np.multiply, np.add, np.dot, math.isfinite
+    add, isfinite = np.add, math.isfinite
 
     def advance_python(t: float, tau: np.ndarray) -> int:
         if not isfinite(tau @ tau):
             return 1
+        code = 0
         for j in range(substeps):
             ts = t + j * h
-            # Stage 1 at (ts, x): row 0 is x.
             u = tau if dist is None else add(tau, dist(ts), out=tau_in)
-            a1[:] = aba(model, data, q1, v1, u, world)
-            multiply(d1, half_h, out=x2)  # stage 2 at ts + h/2
-            add(x2, x, out=x2)
+            _rk4_stage(stages, 0, aba(model, data, q1, v1, u, world), half_h)
             u = tau if dist is None else add(tau, dist(ts + half_h), out=tau_in)
-            a2[:] = aba(model, data, q2, v2, u, world)
-            multiply(d2, half_h, out=x3)  # stage 3, same time and input
-            add(x3, x, out=x3)
-            a3[:] = aba(model, data, q3, v3, u, world)
-            multiply(d3, h, out=x4)  # stage 4 at ts + h
-            add(x4, x, out=x4)
+            _rk4_stage(stages, 1, aba(model, data, q2, v2, u, world), half_h)
+            _rk4_stage(stages, 2, aba(model, data, q3, v3, u, world), h)  # same time and input
             u = tau if dist is None else add(tau, dist(ts + h), out=tau_in)
-            a4[:] = aba(model, data, q4, v4, u, world)
-            dot(weights, all_d, out=incr)
-            add(x, incr, out=x)
-        # Cheap test (v.v bounds max|v|^2; x.x is non-finite iff some entry is).
-        return 0 if v @ v <= v_max2 and isfinite(x @ x) else 2
+            code = _rk4_finish(stages, aba(model, data, q4, v4, u, world), h6, v_max2)
+        return code
 
     return advance_python, x, False
 
@@ -336,12 +401,12 @@ def simulate(
     # v_ref, tau, s, k1, k2][i], so the result takes views of it without a
     # copy and a run's memory stays at one log (8 nv + 1 floats per sample).
     log = np.empty((8, n_samples, nv))
-    log_q, log_v, log_qd, log_vd, log_tau, log_s, log_k1, log_k2 = log
+    log_q, log_qd, log_vd = log[0], log[2], log[3]
     advance, x, kernel = _plant_step(
         plant, np.concatenate([q_init, v_init]), dist, h, int(substeps), v_max * v_max
     )
     q, v = x[:nv], x[nv:]  # views: the plant step moves them
-    tau = np.zeros(nv)
+    tau_sat = np.zeros(nv)
     limit_hits = np.zeros(nv, dtype=np.int64)
     sample, control = reference.sample, controller.step
     # A reference that evaluates a whole time grid at once (same numbers as
@@ -376,17 +441,13 @@ def simulate(
                 code = 1
             else:
                 if limit is None:
-                    tau[:] = tau_c
+                    tau = tau_c  # used before the controller's next step overwrites it
                 else:
-                    np.clip(tau_c, -limit, limit, out=tau)
+                    tau = np.clip(tau_c, -limit, limit, out=tau_sat)
                     limit_hits += tau != tau_c
                 signals = controller.signals
-                log_q[k] = q
-                log_v[k] = v
-                log_tau[k] = tau
-                log_s[k] = signals.s
-                log_k1[k] = signals.k1
-                log_k2[k] = signals.k2
+                if _log_sample(log, k, x, tau, signals.s, signals.k1, signals.k2):
+                    raise _output_error(nv, tau=tau, s=signals.s, k1=signals.k1, k2=signals.k2)
                 n_done = k + 1
                 if last:
                     break

@@ -13,7 +13,7 @@ from typing import Any, Protocol, cast
 import numpy as np
 from numba.core.errors import TypingError
 
-from stsmc_pin.control._jit import jit
+from stsmc_pin._jit import jit
 from stsmc_pin.control._validate import joint_vector
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import RobotModel

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stsmc_pin.control._jit import jit
+from stsmc_pin._jit import jit
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,

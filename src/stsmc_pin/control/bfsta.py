@@ -44,7 +44,7 @@ from typing import Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 
-from stsmc_pin.control._jit import jit
+from stsmc_pin._jit import jit
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,

@@ -39,7 +39,7 @@ import math
 
 import numpy as np
 
-from stsmc_pin.control._jit import fmax, jit, sign
+from stsmc_pin._jit import fmax, jit, sign
 
 DISCRETIZATIONS = ("explicit", "implicit", "implicit-dc")
 """Names of the STA discretizations."""

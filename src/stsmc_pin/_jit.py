@@ -1,10 +1,12 @@
-"""The compiler of the control law, and the scalar helpers its kernels share.
+"""The compiler of the package's compiled code, and the scalar helpers it shares.
 
 Every equation of the control law is written once, as a Numba function on
-one joint's scalars (surface.py, gains.py, sta.py); a controller's step is
-one compiled loop over its joints that calls them (bfsta.py, baselines.py),
-and the array functions the tests and users call loop over the same scalar
-functions. With ``NUMBA_DISABLE_JIT=1`` the same code runs as plain Python.
+one joint's scalars (control/surface.py, gains.py, sta.py); a controller's
+step is one compiled loop over its joints that calls them (control/bfsta.py,
+baselines.py), and the array functions the tests and users call loop over
+the same scalar functions. The plant's RK4 arithmetic around Pinocchio's ABA
+is compiled the same way (simulate.py). With ``NUMBA_DISABLE_JIT=1`` the
+same code runs as plain Python.
 
 ``error_model="numpy"``: IEEE arithmetic (a division by zero gives inf or
 nan, as numpy does) instead of raising; no fastmath, so every operation is
