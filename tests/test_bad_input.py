@@ -342,6 +342,26 @@ def test_replay_of_a_run_whose_urdf_became_an_xxe_payload(tmp_path: Path) -> Non
     assert not (tmp_path / "page.html").exists()
 
 
+def test_xxe_in_a_collada_mesh_is_refused_before_anything_reads_it(tmp_path: Path) -> None:
+    # A .dae mesh is XML, and the replay page embeds it: same rule as the URDF.
+    secret = tmp_path / "secret.txt"
+    secret.write_text(_SECRET, encoding="utf-8")
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "arm.dae").write_text(
+        '<?xml version="1.0"?>\n'
+        f'<!DOCTYPE COLLADA [<!ENTITY secret SYSTEM "{secret.as_uri()}">]>\n'
+        '<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">'
+        "<asset><title>&secret;</title></asset></COLLADA>\n"
+    )
+    mesh = '<visual><geometry><mesh filename="meshes/arm.dae"/></geometry></visual>'
+    (tmp_path / "arm.urdf").write_text(_urdf(mesh), encoding="utf-8")
+    (tmp_path / "c.toml").write_text('[robot]\nurdf = "arm.urdf"\n[simulation]\nduration = 0.05\n')
+    proc = _stsmc("run", "c.toml", "--out", "out", cwd=tmp_path)
+    line = _assert_one_line_error(proc.returncode, proc.stderr, "mesh 'meshes/arm.dae'")
+    assert "DOCTYPE/ENTITY" in line and _SECRET not in line + proc.stdout
+    assert not (tmp_path / "out" / "replay.html").exists()
+
+
 # ----------------------------------------------------------- atomic outputs
 
 

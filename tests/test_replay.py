@@ -50,7 +50,16 @@ def test_frame_times_follow_fps_and_time_scale() -> None:
 
 
 @pytest.mark.parametrize(
-    ("fps", "time_scale"), [(0.0, 1.0), (-30.0, 1.0), (1000.0, 1.0), (30.0, 0.0), (np.nan, 1)]
+    ("fps", "time_scale"),
+    [
+        (0.0, 1.0),
+        (-30.0, 1.0),
+        (1000.0, 1.0),
+        (30.0, 0.0),
+        (np.nan, 1),
+        ("fast", 1.0),
+        (30.0, None),
+    ],
 )
 def test_frame_times_refuse_bad_rates(fps: float, time_scale: float) -> None:
     with pytest.raises(ParameterError, match="fps|time_scale"):

@@ -104,7 +104,10 @@ def frame_times(t: np.ndarray, fps: float, time_scale: float = 1.0) -> np.ndarra
 
 
 def _positive(value: float, name: str) -> float:
-    value = float(value)
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}: expected a positive finite number, got {value!r}") from None
     if not (math.isfinite(value) and value > 0.0):
         raise ParameterError(f"{name}: expected a positive finite number, got {value}")
     return value

@@ -10,7 +10,8 @@ prismatic. Floating bases, continuous joints (``nq != nv``), planar or
 floating joints, mimic joints not locked together with their leader, unreadable
 or negative inertials and moving bodies without mass (singular ``M``) are
 refused with a :class:`~stsmc_pin.errors.RobotModelError`, never silently
-modelled wrong. URDFs with a DOCTYPE (entities) are refused too.
+modelled wrong. URDFs and COLLADA (.dae) meshes with a DOCTYPE (entities) are
+refused too.
 
 Locking joints (``pin.buildReducedModel``) merges each locked or fixed child
 into the body of the moving joint that carries it: joint ``i`` of the model
@@ -97,6 +98,10 @@ class _UrdfInfo:
     mimic_affine: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
+# Refused in a URDF and its COLLADA meshes: with no entity, no external entity (XXE).
+_XML_DECLARATIONS = re.compile(rb"<!DOCTYPE|<!ENTITY", flags=re.IGNORECASE)
+
+
 def _default_package_dirs(path: Path) -> list[str]:
     """The URDF's folder and its parents, so relative and package:// meshes resolve."""
     dirs = [str(path.parent)]
@@ -128,7 +133,7 @@ def _read_urdf(path: Path, package_dirs: Sequence[str] | None) -> _UrdfInfo:
         raise RobotModelError(f"URDF {path}: not a file")
     raw = path.read_bytes()
     # Entities are refused outright: no external entity (XXE) can reach a file.
-    if re.search(rb"<!DOCTYPE|<!ENTITY", raw, flags=re.IGNORECASE):
+    if _XML_DECLARATIONS.search(raw):
         raise RobotModelError(f"URDF {path}: XML DOCTYPE/ENTITY declarations are not accepted")
     try:
         root = ET.fromstring(raw)
@@ -199,13 +204,23 @@ def _read_urdf(path: Path, package_dirs: Sequence[str] | None) -> _UrdfInfo:
         raise RobotModelError(
             f"URDF {path}: expected one root link, found {len(roots)}: {sorted(str(r) for r in roots)}"
         )
+    checked: set[Path] = set()
     for mesh in root.iter("mesh"):
         filename = mesh.get("filename", "")
-        if _resolve_mesh(filename, path.parent, dirs) is None:
+        mesh_path = _resolve_mesh(filename, path.parent, dirs)
+        if mesh_path is None:
             raise RobotModelError(
                 f"URDF {path}: mesh '{filename}' not found (searched the URDF folder and "
                 f"package_dirs {dirs})"
             )
+        # COLLADA meshes are XML that the replay page embeds: same rule as the URDF.
+        if mesh_path.suffix.lower() == ".dae" and mesh_path not in checked:
+            checked.add(mesh_path)
+            if _XML_DECLARATIONS.search(mesh_path.read_bytes()):
+                raise RobotModelError(
+                    f"URDF {path}: mesh '{filename}': XML DOCTYPE/ENTITY declarations are "
+                    "not accepted"
+                )
     return _UrdfInfo(xml=xml, path=path, package_dirs=dirs, mimic=mimic, mimic_affine=mimic_affine)
 
 
