@@ -7,7 +7,9 @@ default (BF-STA with the default discretization, paper reference and
 disturbance) at 10 kHz, logged by :func:`stsmc_pin.simulate.simulate`. The
 table gives the peak of the memory traced by ``tracemalloc`` during the run
 (numpy arrays included), the growth of the process's peak resident set
-(``ru_maxrss``), the size of the returned result's arrays, and the traced
+(``ru_maxrss``), both after a warm-up run of 10 samples that loads the
+compiled code (its own RSS growth, a fixed cost of the process, is printed
+above the table), the size of the returned result's arrays, and the traced
 peak per logged sample, next to the logged bytes per sample
 ``8 (8 nv + 1)`` (t plus eight (N, nv) arrays of float64). A run whose peak
 per sample stays flat as the duration grows is linear in the duration.
@@ -39,6 +41,9 @@ def child(robot_name: str, rate: float, duration: float) -> dict[str, float]:
     else:
         reference = SineReference(0.3, 0.5, offset=robot.home(), nv=robot.nv)
         disturbance = None
+    # Warm-up: load the compiled code (a fixed cost of the process, not of the log).
+    rss_start = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    simulate_run(make_controller("bf-sta", robot, 1.0 / rate), reference, disturbance, 10 / rate)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     tracemalloc.start()
     result = simulate_run(controller, reference, disturbance, duration)
@@ -56,6 +61,7 @@ def child(robot_name: str, rate: float, duration: float) -> dict[str, float]:
         "rss_growth": float(rss1 - rss0) * 1024.0,  # ru_maxrss is in kB on Linux
         "result_bytes": float(arrays),
         "nv": float(robot.nv),
+        "warmup_rss": float(rss0 - rss_start) * 1024.0,
     }
 
 
@@ -84,7 +90,7 @@ def main() -> None:
         print(json.dumps(child(args.robot, args.rate, args.durations[0])))
         return
 
-    rows = []
+    rows, warmups = [], []
     for duration in args.durations:
         out = subprocess.run(
             [sys.executable, __file__, "--child", "--robot", args.robot, "--rate", str(args.rate)]
@@ -95,6 +101,7 @@ def main() -> None:
         )
         m = json.loads(out.stdout.strip().splitlines()[-1])
         n, nv = m["samples"], int(m["nv"])
+        warmups.append(m["warmup_rss"] / 1e6)
         rows.append(
             [
                 duration,
@@ -108,6 +115,7 @@ def main() -> None:
             ]
         )
     print(f"{args.robot} (BF-STA, default discretization) at {args.rate:g} Hz, logged")
+    print(f"warm-up (compiled code loaded): {min(warmups):.0f}-{max(warmups):.0f} MB of RSS")
     print_table(
         [
             "duration [s]",

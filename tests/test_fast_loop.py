@@ -6,7 +6,7 @@ classic RK4 step per sample, ``pin.aba`` per stage). The package's simulator
 is written for speed (stacked state, preallocated stage buffers, optionally
 the compiled RK4 plant step ``stsmc_pin._rk4``): these tests prove the
 speed-ups change nothing, to 1e-12 on a short run, with the same controller
-and the same plant, and that the compiled and the pure-Python plant steps
+and the same plant, and that the compiled and the Python plant steps
 agree, divergence handling included.
 
 The compiled step is optional (``python -m stsmc_pin._build_rk4``); its tests

@@ -3,8 +3,8 @@
 Usage: ``python -m stsmc_pin._build_rk4`` (after ``pip install cmeel-eigen``).
 
 :mod:`stsmc_pin.simulate` integrates the plant with ``_rk4`` when it is
-importable and with its pure-Python RK4 otherwise; both give the same
-trajectory (tested to 1e-12). The extension is compiled with the system C++
+importable and with its Python RK4 (ABA called from Python) otherwise; both
+give the same trajectory (tested to 1e-12). The extension is compiled with the system C++
 compiler against what PyPI wheels ship: Pinocchio's headers and
 ``libpinocchio_default`` from the ``pin`` wheel, Boost from ``cmeel-boost``
 (a dependency of ``pin``) and Eigen's headers from ``cmeel-eigen``. It calls

@@ -4,7 +4,7 @@
 // dq/dt = v, dv/dt = aba(q, v, tau + tau_d) with the torque held, calling
 // Pinocchio's own precompiled ABA (the function pinocchio.aba calls, world
 // convention) on the caller's pin.Model, passed as its serialized string. The stage arithmetic
-// and the divergence tests are those of the pure-Python path in simulate.py,
+// and the divergence tests are those of the Python path in simulate.py,
 // operation for operation. No control law runs here: the controller stays in
 // Python, the one implementation.
 #define PY_SSIZE_T_CLEAN
@@ -27,7 +27,7 @@ struct Plant {
 
 const char *const kCapsule = "stsmc_pin._rk4.Plant";
 // ABA in the world convention: the same accelerations as the default local
-// one to round-off, and 5-10 % faster on 6-7 joint arms. The pure-Python path
+// one to round-off, and 5-10 % faster on 6-7 joint arms. The Python path
 // of simulate.py passes the same convention.
 const pinocchio::Convention kWorld = pinocchio::Convention::WORLD;
 

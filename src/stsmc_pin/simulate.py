@@ -132,7 +132,7 @@ def _load_rk4() -> Any:
     """The optional compiled plant step, or None if not built (``python -m stsmc_pin._build_rk4``).
 
     A build made for another Pinocchio release (e.g. before an upgrade) is not
-    used: the pure-Python step runs, with a warning.
+    used: the Python step runs, with a warning.
     """
     try:
         module = importlib.import_module("stsmc_pin._rk4")
@@ -142,7 +142,7 @@ def _load_rk4() -> Any:
     if built_for != pin.__version__:
         warnings.warn(
             f"stsmc_pin._rk4 was built for pinocchio {built_for}, this is {pin.__version__}: "
-            "using the pure-Python plant step (rebuild: python -m stsmc_pin._build_rk4)",
+            "using the Python plant step (rebuild: python -m stsmc_pin._build_rk4)",
             RuntimeWarning,
             stacklevel=2,
         )
@@ -150,7 +150,7 @@ def _load_rk4() -> Any:
     return module
 
 
-#: The compiled RK4 plant step when built, else None (the pure-Python step runs).
+#: The compiled RK4 plant step when built, else None (the Python step runs).
 _RK4: Any = _load_rk4()
 
 PlantStep = Callable[[float, np.ndarray], int]
