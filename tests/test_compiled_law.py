@@ -99,3 +99,20 @@ def test_step_accepts_sequences_and_names_a_wrong_argument(two_link: RobotModel,
     for name, args in cases.items():
         with pytest.raises(ParameterError, match=rf"^{name}: expected"):
             ctrl.step(0.0, *args)  # type: ignore[arg-type]
+
+
+def test_works_where_numba_has_no_cache_folder(two_link: RobotModel, tmp_path: Path) -> None:
+    """A read-only install with no user cache: compiled in the process, same torque."""
+    code = (
+        "import numba.core.caching as c\n"
+        "c.CacheImpl._locator_classes = []  # what Numba sees with no writable folder\n"
+        "import numpy as np\n"
+        "from stsmc_pin import RobotModel, make_controller\n"
+        "ctrl = make_controller('bf-sta', RobotModel.default(), 1e-3)\n"
+        "q = np.array([0.1, -0.2]); z = np.zeros(2)\n"
+        f"np.save({str(tmp_path / 'tau.npy')!r}, ctrl.step(0.0, q, z, z, z, z))\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
+    ctrl = make_controller("bf-sta", two_link, DT)
+    q, zero = np.array([0.1, -0.2]), np.zeros(2)
+    np.testing.assert_array_equal(np.load(tmp_path / "tau.npy"), ctrl.step(0.0, q, *[zero] * 4))

@@ -27,8 +27,15 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 def jit(fn: F) -> F:
-    """Compile ``fn`` in nopython mode (cached, IEEE arithmetic)."""
-    return cast(F, numba.njit(cache=True, error_model="numpy")(fn))
+    """Compile ``fn`` in nopython mode (cached, IEEE arithmetic).
+
+    Where Numba finds no writable cache folder, ``fn`` is compiled in each
+    process instead (about 2 s at its first call).
+    """
+    try:
+        return cast(F, numba.njit(cache=True, error_model="numpy")(fn))
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        return cast(F, numba.njit(error_model="numpy")(fn))
 
 
 @jit
