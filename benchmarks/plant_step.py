@@ -55,10 +55,10 @@ def main() -> None:
                 continue
             simulate_module._RK4 = kernel
             try:
-                advance, _, _ = simulate_module._plant_step(robot, x0, None, h, 1, math.inf)
+                advance, _, _ = simulate_module._plant_step(robot, x0, h, 1, math.inf)
             finally:
                 simulate_module._RK4 = compiled
-            fns[label] = lambda a=advance, u=tau: a(0.0, u)
+            fns[label] = lambda a=advance, u=tau: a(0.0, u, None)
         if mujoco is not None:
             mj_model = mujoco_model(robot, h)
             mj_data = mujoco.MjData(mj_model)

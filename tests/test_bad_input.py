@@ -446,10 +446,10 @@ def _read_until(fd: int, marker: bytes | None, timeout: float) -> bytes:
 
 
 def test_ctrl_c_during_a_run_saves_the_partial_result(tmp_path: Path) -> None:
-    # 60 s of simulated time take about 15 s of wall time. stderr is a
+    # 600 s of simulated time take 20-40 s of wall time. stderr is a
     # terminal, so the run shows its progress bar once it has simulated for
     # 2 s: the signal is sent only then, when the simulation is surely running.
-    (tmp_path / "long.toml").write_text("[simulation]\nduration = 60.0\n")
+    (tmp_path / "long.toml").write_text("[simulation]\nduration = 600.0\n")
     out = tmp_path / "out"
     master, slave = pty.openpty()
     proc = subprocess.Popen(
@@ -475,7 +475,7 @@ def test_ctrl_c_during_a_run_saves_the_partial_result(tmp_path: Path) -> None:
     assert "Traceback" not in err and "interrupted at t = " in err
     result = Result.load(out / "run.npz")
     assert result.status == "interrupted"
-    assert 0.0 < result.t[-1] < 60.0 and result.message.startswith("interrupted at t = ")
+    assert 0.0 < result.t[-1] < 600.0 and result.message.startswith("interrupted at t = ")
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "interrupted" and metrics["t_end"] == pytest.approx(result.t[-1])
     for name in ("config.toml", "torques.png", "replay.html"):

@@ -1,4 +1,4 @@
-"""Disturbances: the paper's formula with its t = 0 guard, sine, none, input checks."""
+"""Disturbances: the paper's formula with its t = 0 guard, sine, none, input checks, blocks."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from stsmc_pin.control import make_controller
 from stsmc_pin.disturbance import (
     PAPER_HOLD_TIME,
     NoDisturbance,
@@ -15,6 +16,9 @@ from stsmc_pin.disturbance import (
     make_disturbance,
 )
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.reference import PaperReference
+from stsmc_pin.robot import RobotModel
+from stsmc_pin.simulate import simulate
 
 
 def test_paper_formula_and_guard() -> None:
@@ -59,3 +63,47 @@ def test_make_disturbance_and_errors() -> None:
         make_disturbance("none", 2, amplitude=1.0)
     with pytest.raises(ParameterError, match="nv"):
         NoDisturbance(0)
+
+
+@pytest.mark.parametrize(
+    "dist",
+    [
+        PaperDisturbance(),
+        PaperDisturbance(3, amplitude=[1.0, 2.0, 3.0]),
+        SineDisturbance(2, amplitude=[1.0, 2.0], frequency=[3.0, 0.5], phase=[0.0, 1.0]),
+    ],
+)
+def test_sample_many_equals_call(dist: PaperDisturbance | SineDisturbance) -> None:
+    t = np.concatenate([[0.0, 1e-4, 1e-3], np.linspace(0.0, 3.0, 3001)])
+    np.testing.assert_array_equal(dist.sample_many(t), np.array([dist(x).copy() for x in t]))
+
+
+class _CallOnly:
+    """A user disturbance with ``__call__`` only: the simulator calls it per stage time."""
+
+    is_zero = False
+
+    def __init__(self, inner: PaperDisturbance) -> None:
+        self.inner, self.nv = inner, inner.nv
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.inner(t)
+
+    def describe(self) -> dict[str, str]:
+        return {"kind": "call-only"}
+
+
+def test_sample_many_and_call_drive_the_same_run() -> None:
+    robot = RobotModel.default()
+    runs = [
+        simulate(
+            make_controller("bf-sta", robot, 1e-3),
+            PaperReference(),
+            duration=0.3,
+            substeps=3,
+            disturbance=d,
+        )
+        for d in (PaperDisturbance(), _CallOnly(PaperDisturbance()))
+    ]
+    for name in ("q", "v", "tau"):
+        np.testing.assert_array_equal(getattr(runs[0], name), getattr(runs[1], name))

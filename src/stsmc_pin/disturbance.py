@@ -2,7 +2,11 @@
 
 Every disturbance has ``nv``, ``is_zero`` (the simulator skips a zero one),
 ``__call__(t)`` returning ``tau_d`` in an array it owns (overwritten by the
-next call: copy it to keep it) and ``describe()``.
+next call: copy it to keep it) and ``describe()``. The package's own also
+have ``sample_many(t)``, ``tau_d`` at many times at once (the same numbers:
+both evaluate one compiled formula), which the simulator uses to evaluate a
+block of RK4 stage times in one call; a disturbance without it is called
+once per stage.
 
 - :class:`PaperDisturbance` (``"paper"``): ``[sin(20 / (pi t)), cos(20 / (pi t))]``,
   the paper's printed disturbance, singular at t = 0: its argument is held at
@@ -20,6 +24,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from stsmc_pin._jit import fmax, jit
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import _as_joint_vector as _joint_vector
 
@@ -31,6 +36,10 @@ PAPER_HOLD_TIME = 1e-3
 
 class Disturbance(Protocol):
     """An external joint torque as a function of time.
+
+    A disturbance may also offer ``sample_many(t) -> (len(t), nv)`` with the
+    same numbers as ``__call__`` at each time; the simulator then evaluates
+    it for many RK4 stage times in one call.
 
     Attributes:
         nv: Number of joints.
@@ -102,28 +111,35 @@ class PaperDisturbance:
     def __init__(self, nv: int = 2, amplitude: float | Sequence[float] | np.ndarray = 1.0) -> None:
         self.nv = _check_nv(nv)
         self.amplitude = _joint_vector(amplitude, self.nv, "amplitude")
-        self._sin_mask = (np.arange(self.nv) % 2) == 0
-        self._out = np.empty(self.nv)
-        # For 2 joints, scalar Python math is cheaper than vector calls.
-        self._two = self.nv == 2
-        self._a0 = float(self.amplitude[0])
-        self._a1 = float(self.amplitude[-1])
+        self._t = np.zeros(1)
+        self._out2 = np.empty((1, self.nv))
+        self._out = self._out2[0]
 
     def __call__(self, t: float) -> np.ndarray:
         """``tau_d(t)`` [N m], shape (nv,)."""
-        arg = 20.0 / (math.pi * max(t, PAPER_HOLD_TIME))
-        s, c = math.sin(arg), math.cos(arg)
-        out = self._out
-        if self._two:
-            out[0] = self._a0 * s
-            out[1] = self._a1 * c
-        else:
-            np.multiply(self.amplitude, np.where(self._sin_mask, s, c), out=out)
+        self._t[0] = t
+        _paper_many(self._t, self.amplitude, self._out2)
+        return self._out
+
+    def sample_many(self, t: np.ndarray) -> np.ndarray:
+        """``tau_d`` at each time of ``t`` [s], shape (len(t), nv) [N m]."""
+        t = np.ascontiguousarray(t, dtype=float)
+        out = np.empty((t.shape[0], self.nv))
+        _paper_many(t, self.amplitude, out)
         return out
 
     def describe(self) -> dict[str, Any]:
         """Plain-data record."""
         return {"kind": "paper", "amplitude": self.amplitude.tolist()}
+
+
+@jit
+def _paper_many(t: np.ndarray, amplitude: np.ndarray, out: np.ndarray) -> None:
+    for i in range(t.shape[0]):
+        arg = 20.0 / (math.pi * fmax(t[i], PAPER_HOLD_TIME))
+        s, c = math.sin(arg), math.cos(arg)
+        for j in range(amplitude.shape[0]):
+            out[i, j] = amplitude[j] * (s if j % 2 == 0 else c)
 
 
 class SineDisturbance:
@@ -158,15 +174,21 @@ class SineDisturbance:
         if np.any(self.frequency < 0.0):
             raise ParameterError(f"frequency: must be >= 0 [Hz], got {self.frequency.tolist()}")
         self._omega = 2.0 * math.pi * self.frequency
-        self._out = np.empty(self.nv)
+        self._t = np.zeros(1)
+        self._out2 = np.empty((1, self.nv))
+        self._out = self._out2[0]
 
     def __call__(self, t: float) -> np.ndarray:
         """``tau_d(t)`` [N m], shape (nv,)."""
-        out = self._out
-        np.multiply(self._omega, t, out=out)
-        out += self.phase
-        np.sin(out, out=out)
-        out *= self.amplitude
+        self._t[0] = t
+        _sine_many(self._t, self._omega, self.phase, self.amplitude, self._out2)
+        return self._out
+
+    def sample_many(self, t: np.ndarray) -> np.ndarray:
+        """``tau_d`` at each time of ``t`` [s], shape (len(t), nv) [N m]."""
+        t = np.ascontiguousarray(t, dtype=float)
+        out = np.empty((t.shape[0], self.nv))
+        _sine_many(t, self._omega, self.phase, self.amplitude, out)
         return out
 
     def describe(self) -> dict[str, Any]:
@@ -177,6 +199,15 @@ class SineDisturbance:
             "frequency": self.frequency.tolist(),
             "phase": self.phase.tolist(),
         }
+
+
+@jit
+def _sine_many(
+    t: np.ndarray, omega: np.ndarray, phase: np.ndarray, amplitude: np.ndarray, out: np.ndarray
+) -> None:
+    for i in range(t.shape[0]):
+        for j in range(omega.shape[0]):
+            out[i, j] = amplitude[j] * math.sin(omega[j] * t[i] + phase[j])
 
 
 def make_disturbance(kind: str, nv: int, **params: Any) -> Disturbance:

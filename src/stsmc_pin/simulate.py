@@ -153,8 +153,6 @@ def _load_rk4() -> Any:
 #: The compiled RK4 plant step when built, else None (the Python step runs).
 _RK4: Any = _load_rk4()
 
-PlantStep = Callable[[float, np.ndarray], int]
-
 
 @jit
 def _rk4_stage(stages: np.ndarray, i: int, a: np.ndarray, coef: float) -> None:
@@ -232,25 +230,57 @@ def _output_error(nv: int, **arrays: np.ndarray) -> ParameterError:
     )
 
 
+class _StageDisturbance:
+    """The disturbance at every RK4 stage time of each control period, in blocks.
+
+    Stage times of period ``k`` are ``ts + (0, h/2, h)`` with
+    ``ts = k dt + j h`` for substeps ``j``, computed as the loop would compute
+    them; a block of periods is evaluated with one ``sample_many`` call when
+    the disturbance offers it, else stage by stage.
+    """
+
+    def __init__(self, dist: Disturbance, dt: float, h: float, substeps: int, n: int) -> None:
+        self.dist, self.dt, self.h, self.n = dist, dt, h, n
+        self.offsets = np.arange(substeps) * h  # j h, as the loop's j * h
+        self.block = max(1, min(_BLOCK, 65536 // (3 * substeps)))  # periods per block
+        self.b0, self.b1 = 0, 0
+        self.values = np.empty((0, substeps, 3, dist.nv))
+
+    def period(self, k: int) -> np.ndarray:
+        """``(substeps, 3, nv)``: the disturbance at period ``k``'s stage times [N m]."""
+        if not self.b0 <= k < self.b1:
+            self.b0, self.b1 = k, min(k + self.block, self.n)
+            ts = (np.arange(self.b0, self.b1) * self.dt)[:, None] + self.offsets
+            times = np.stack([ts, ts + 0.5 * self.h, ts + self.h], axis=-1).ravel()
+            sample_many = getattr(self.dist, "sample_many", None)
+            if sample_many is not None:
+                flat = sample_many(times)
+            else:  # each call returns the disturbance's own buffer: copy it out
+                flat = np.empty((times.shape[0], self.dist.nv))
+                for i, t in enumerate(times.tolist()):
+                    flat[i] = self.dist(t)
+            self.values = flat.reshape(self.b1 - self.b0, *self.values.shape[1:])
+        return self.values[k - self.b0]
+
+
+PlantStep = Callable[[float, np.ndarray, "np.ndarray | None"], int]
+
+
 def _plant_step(
-    plant: RobotModel,
-    x0: np.ndarray,
-    dist: Disturbance | None,
-    h: float,
-    substeps: int,
-    v_max2: float,
+    plant: RobotModel, x0: np.ndarray, h: float, substeps: int, v_max2: float
 ) -> tuple[PlantStep, np.ndarray, bool]:
-    """The plant over one control period: ``advance(t, tau) -> code``.
+    """The plant over one control period: ``advance(t, tau, d) -> code``.
 
     ``advance`` integrates the plant state ``x = [q, v]`` (initially ``x0``)
-    in place over ``[t, t + substeps h]``
-    with ``substeps`` classic RK4 steps of ``h`` and ``tau`` held (plus
-    ``dist`` at each stage time), and returns 0, 1 if ``tau`` is not finite
+    in place over ``[t, t + substeps h]`` with ``substeps`` classic RK4 steps
+    of ``h`` and ``tau`` held, plus ``d[j, i]`` at stage ``i`` (times
+    ``ts``, ``ts + h/2``, ``ts + h``) of substep ``j`` when ``d`` (shape
+    ``(substeps, 3, nv)``) is given. It returns 0, 1 if ``tau`` is not finite
     (``x`` untouched), or 2 if the cheap divergence test fires on the new
     state (``v.v > v_max2`` or ``x.x`` not finite; the caller decides with
-    the exact test). It is the compiled step ``_rk4.step`` when built, the
-    same arithmetic in numpy otherwise: both call Pinocchio's ABA and give the
-    same numbers to round-off.
+    the exact test). It is the compiled step ``_rk4.step`` when built, else
+    ABA called from Python with the arithmetic between the stages compiled:
+    the same RK4 and the same numbers to round-off.
 
     Returns:
         ``advance``, the state ``x`` it moves, and whether it is compiled.
@@ -260,23 +290,11 @@ def _plant_step(
     if _RK4 is not None:
         step, handle = _RK4.step, _RK4.create(plant.model.saveToString().encode())
         x = x0.copy()
-        if dist is None:
 
-            def advance_compiled(t: float, tau: np.ndarray) -> int:
-                return step(handle, x, tau, None, h, substeps, v_max2)
+        def advance_compiled(t: float, tau: np.ndarray, d: np.ndarray | None) -> int:
+            return step(handle, x, tau, d, h, substeps, v_max2)
 
-            return advance_compiled, x, True
-        d_stages = np.empty((substeps, 3, nv))
-
-        def advance_compiled_disturbed(t: float, tau: np.ndarray) -> int:
-            for j in range(substeps):
-                ts = t + j * h
-                d_stages[j, 0] = dist(ts)
-                d_stages[j, 1] = dist(ts + half_h)
-                d_stages[j, 2] = dist(ts + h)
-            return step(handle, x, tau, d_stages, h, substeps, v_max2)
-
-        return advance_compiled_disturbed, x, True
+        return advance_compiled, x, True
 
     # RK4 stages in one buffer, row i = [q_i, v_i, a_i]: the stage state is
     # row[:2nv] and its derivative [v_i, a_i] is row[nv:]. Row 0 holds the
@@ -296,18 +314,17 @@ def _plant_step(
     world = pin.Convention.WORLD
     add, isfinite = np.add, math.isfinite
 
-    def advance_python(t: float, tau: np.ndarray) -> int:
+    def advance_python(t: float, tau: np.ndarray, d: np.ndarray | None) -> int:
         if not isfinite(tau @ tau):
             return 1
         code = 0
         for j in range(substeps):
-            ts = t + j * h
-            u = tau if dist is None else add(tau, dist(ts), out=tau_in)
+            u = tau if d is None else add(tau, d[j, 0], out=tau_in)
             _rk4_stage(stages, 0, aba(model, data, q1, v1, u, world), half_h)
-            u = tau if dist is None else add(tau, dist(ts + half_h), out=tau_in)
+            u = tau if d is None else add(tau, d[j, 1], out=tau_in)
             _rk4_stage(stages, 1, aba(model, data, q2, v2, u, world), half_h)
             _rk4_stage(stages, 2, aba(model, data, q3, v3, u, world), h)  # same time and input
-            u = tau if dist is None else add(tau, dist(ts + h), out=tau_in)
+            u = tau if d is None else add(tau, d[j, 2], out=tau_in)
             code = _rk4_finish(stages, aba(model, data, q4, v4, u, world), h6, v_max2)
         return code
 
@@ -403,8 +420,10 @@ def simulate(
     log = np.empty((8, n_samples, nv))
     log_q, log_qd, log_vd = log[0], log[2], log[3]
     advance, x, kernel = _plant_step(
-        plant, np.concatenate([q_init, v_init]), dist, h, int(substeps), v_max * v_max
+        plant, np.concatenate([q_init, v_init]), h, int(substeps), v_max * v_max
     )
+    # n_samples - 1 periods are integrated (none after the last sample).
+    stage_d = None if dist is None else _StageDisturbance(dist, dt, h, int(substeps), n_samples - 1)
     q, v = x[:nv], x[nv:]  # views: the plant step moves them
     tau_sat = np.zeros(nv)
     limit_hits = np.zeros(nv, dtype=np.int64)
@@ -451,7 +470,7 @@ def simulate(
                 n_done = k + 1
                 if last:
                     break
-                code = advance(t, tau)
+                code = advance(t, tau, None if stage_d is None else stage_d.period(k))
             if code == 1:
                 n_done = k
                 status = "diverged"
