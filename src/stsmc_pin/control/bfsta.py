@@ -62,12 +62,12 @@ from stsmc_pin.control.base import (
     computed_torque,
 )
 from stsmc_pin.control.gains import (
-    GAIN_CODES,
     GAIN_ROWS,
     BarrierGainParams,
     FixedGainParams,
     gain_rows,
     gains_joint,
+    initial_gains,
 )
 from stsmc_pin.control.sta import DISCRETIZATIONS, explicit_sta, implicit_sta
 from stsmc_pin.control.surface import (
@@ -256,10 +256,10 @@ def _sliding_sta_step(
     delay_comp = ints[nv + 3] != 0
     dc = scheme == 2
     have_prev = ints[nv + 4] != 0
-    gain_par = par[_GAINS]
+    surf_par, gain_par = par[_SURFACE], par[_GAINS]
     for j in range(nv):
         s, a_eq, b_in = surface_terms(
-            surface, par[0, j], par[1, j], par[2, j], q[j] - q_d[j], v[j] - v_d[j]
+            surface, surf_par[0, j], surf_par[1, j], surf_par[2, j], q[j] - q_d[j], v[j] - v_d[j]
         )
         x[_S, j] = s
         if delay_comp:
@@ -357,8 +357,7 @@ class SlidingStaController(CompiledController):
         state, par = self._state, self._par
         state.fill(0.0)
         state[_W] = par[_W0]
-        if self._law == GAIN_CODES["fixed"]:
-            state[_K1], state[_K2] = par[_GAINS][1], par[_GAINS][5]  # the constant gains
+        initial_gains(self._law, par[_GAINS], state[_K1], state[_K2])
         self._flags.fill(False)
         self._ints[:nv] = 0
         self._ints[-1] = 0

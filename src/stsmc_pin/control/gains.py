@@ -242,6 +242,13 @@ def gain_rows(params: BarrierGainParams | FixedGainParams, nv: int) -> tuple[int
     return GAIN_CODES[params.mode], rows
 
 
+def initial_gains(code: int, rows: np.ndarray, k1: np.ndarray, k2: np.ndarray) -> None:
+    """Set the gains before the first sample: the constants, or zero for a schedule."""
+    fixed = code == GAIN_CODES["fixed"]
+    k1[:] = rows[1] if fixed else 0.0
+    k2[:] = rows[5] if fixed else 0.0
+
+
 @jit
 def gains_joint(
     code: int, t: float, rows: np.ndarray, j: int, abs_s: float, switched: bool
@@ -333,9 +340,7 @@ class GainLaw:
 
     def reset(self) -> None:
         """Unswitch every joint and zero the clamp counters."""
-        self._k.fill(0.0)
-        if self.code == GAIN_CODES["fixed"]:
-            self._k[0], self._k[1] = self.rows[1], self.rows[5]
+        initial_gains(self.code, self.rows, self.k1, self.k2)
         self._flags.fill(False)
         self.clamp_count.fill(0)
 
