@@ -20,12 +20,11 @@ negative ``x`` never meets a fractional power.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from stsmc_pin._jit import fmax, jit
+from stsmc_pin._jit import fmax, jit, sig
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
@@ -190,16 +189,14 @@ def surface_terms(
     """
     if code == 0:  # terminal: s = de + beta sig(e)^alpha
         beta, alpha, e_min = p0, p1, p2
-        ae = abs(e)
-        s = beta * math.copysign(ae**alpha, e) + de
-        a_eq = (fmax(ae, e_min) ** (alpha - 1.0) * de) * (-beta * alpha)
+        s = beta * sig(e, alpha) + de
+        a_eq = (fmax(abs(e), e_min) ** (alpha - 1.0) * de) * (-beta * alpha)
         return s, a_eq, 1.0
     beta, gamma, de_min = p0, p1, p2  # non-singular: s = e + sig(de)^gamma / beta
-    ade = abs(de)
     beta_over_gamma = beta / gamma
-    s = (1.0 / beta) * math.copysign(ade**gamma, de) + e
-    a_eq = -beta_over_gamma * math.copysign(ade ** (2.0 - gamma), de)
-    b_in = beta_over_gamma * fmax(ade, de_min) ** (1.0 - gamma)
+    s = (1.0 / beta) * sig(de, gamma) + e
+    a_eq = -beta_over_gamma * sig(de, 2.0 - gamma)
+    b_in = beta_over_gamma * fmax(abs(de), de_min) ** (1.0 - gamma)
     return s, a_eq, b_in
 
 
