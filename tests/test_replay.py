@@ -13,7 +13,7 @@ from replay_helpers import animation_of, page_commands, synthetic_run
 
 from stsmc_pin import ParameterError
 from stsmc_pin.cli import main
-from stsmc_pin.replay import ReplayError, export_html, frame_times
+from stsmc_pin.replay import MAX_FRAMES, ReplayError, export_html, frame_times
 from stsmc_pin.result import Result
 from stsmc_pin.robot import RobotModel
 
@@ -64,6 +64,28 @@ def test_frame_times_follow_fps_and_time_scale() -> None:
 def test_frame_times_refuse_bad_rates(fps: float, time_scale: float) -> None:
     with pytest.raises(ParameterError, match="fps|time_scale"):
         frame_times(np.linspace(0, 1, 11), fps, time_scale)
+
+
+@pytest.mark.parametrize(
+    ("t_end", "time_scale"), [(10.0, 1e-6), (1e6, 1.0), (1e300, 1e-300), (3600.0 * 1.2, 1.0)]
+)
+def test_frame_count_is_capped_before_any_frame_is_made(t_end: float, time_scale: float) -> None:
+    # Issue 17, case 2: t stretched by 1e6, or --time-scale 1e-6, made frames without bound.
+    with pytest.raises(ParameterError, match=f"more than the {MAX_FRAMES} a replay holds"):
+        frame_times(np.array([0.0, t_end]), 30.0, time_scale)
+    # An hour at 30 fps is the cap itself.
+    assert frame_times(np.array([0.0, 3599.0]), 30.0).size == 3599 * 30 + 1 <= MAX_FRAMES
+
+
+def test_cli_time_scale_that_makes_too_many_frames_is_one_line(
+    tmp_path: Path, two_link: RobotModel, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = synthetic_run(two_link, duration=1.0).save(tmp_path / "run.npz")
+    argv = ["replay", str(run), "--html", str(tmp_path / "r.html"), "--time-scale", "1e-6"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "raise --time-scale or lower --fps" in err
+    assert not (tmp_path / "r.html").exists()
 
 
 def test_page_holds_one_track_per_geometry_with_expected_frames(

@@ -253,3 +253,62 @@ def test_probe_sees_a_network_fetch(chromium: str, workdir: Path, two_link_page:
     """Control for the test above: one http image in the page shows up in the report."""
     report = probe(chromium, workdir, two_link_page, '<img src="http://127.0.0.1:9/x.png">')
     assert report["resources"] == ["http://127.0.0.1:9/x.png"]
+
+
+@contextmanager
+def request_recorder() -> Iterator[tuple[int, list[str]]]:
+    """An HTTP server on 127.0.0.1 that records every request it gets; yields (port, requests)."""
+    import http.server
+    import threading
+
+    requests: list[str] = []
+
+    class Recorder(http.server.BaseHTTPRequestHandler):
+        def do_GET(self) -> None:  # noqa: N802 - the http.server name
+            requests.append(self.path)
+            self.send_response(404)
+            self.end_headers()
+
+        def log_message(self, *args: Any) -> None:
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Recorder)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield server.server_address[1], requests
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+def test_pages_make_no_request_even_from_a_crafted_mesh(chromium: str, workdir: Path) -> None:
+    """A server on 127.0.0.1 listens while Chromium shows the pages: it must hear nothing.
+
+    One page has a textured COLLADA mesh (the texture embedded); the other
+    robot's mesh names its texture by a URL of that server, in a document
+    without the COLLADA namespace, so that Pinocchio's converter embeds no
+    texture while the viewer's loader reads it: the package must refuse it
+    (were it embedded as is, the page would fetch it).
+    """
+    from collada_helpers import textured_robot
+
+    from stsmc_pin.errors import RobotModelError
+
+    with request_recorder() as (port, requests):
+        legit = RobotModel.from_urdf(textured_robot(workdir.parent / "textured"))
+        pages = [export_html(synthetic_run(legit, duration=1.0), workdir / "textured.html")]
+        crafted = textured_robot(
+            workdir.parent / "crafted",
+            texture=f"http://127.0.0.1:{port}/leak.png",
+            namespace=False,
+        )
+        try:
+            robot = RobotModel.from_urdf(crafted)
+            pages.append(export_html(synthetic_run(robot, duration=1.0), workdir / "crafted.html"))
+        except RobotModelError as exc:
+            assert "is a URL" in str(exc)
+        for page in pages:
+            report = probe(chromium, workdir, page)
+            assert report["errors"] == [] and report["canvas"] == 1
+        assert requests == []

@@ -193,8 +193,8 @@ def _wait_for_url(proc: subprocess.Popen[str]) -> tuple[str, str]:
     raise AssertionError(f"no URL printed: {lines} {proc.stderr.read() if proc.stderr else ''}")
 
 
-def check_live_process(proc: subprocess.Popen[str], sig: int) -> str:
-    """Loopback-only while serving; after ``sig`` it exits cleanly and its ports close."""
+def check_live_process(proc: subprocess.Popen[str], sig: int, status: int = 0) -> str:
+    """Loopback-only while serving; after ``sig`` it exits with ``status`` and its ports close."""
     try:
         url, printed = _wait_for_url(proc)
         sockets = listening_sockets(proc.pid)
@@ -207,7 +207,8 @@ def check_live_process(proc: subprocess.Popen[str], sig: int) -> str:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 0, err
+    assert proc.returncode == status, err
+    assert "Traceback" not in err
     assert not any(port_is_listening(p) for _, p in sockets)
     with pytest.raises(ProcessLookupError):
         os.killpg(proc.pid, 0)  # no process of its session is left
@@ -225,5 +226,107 @@ def test_play_live_process_cleans_up_on_sigterm() -> None:
 def test_cli_live_cleans_up_on_signal(sig: int, tmp_path: Path, two_link: RobotModel) -> None:
     run = synthetic_run(two_link, duration=2.0).save(tmp_path / "run.npz")
     proc = _start([sys.executable, "-m", "stsmc_pin.cli", "replay", str(run), "--live"])
-    out = check_live_process(proc, sig)
+    # The command reports how it ended, as a shell does: 130 after Ctrl-C, 143 after SIGTERM.
+    out = check_live_process(proc, sig, status=128 + sig)
     assert "61 frames" in out
+
+
+# ------------------------------------------- hostile peers (issue 17, cases 7 and 9)
+
+
+def _http_status(port: int, host: str, path: str = "/static/", upgrade: bool = False) -> int:
+    """Status of a GET to 127.0.0.1:port with the ``Host`` header given."""
+    import http.client
+
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+    headers = {"Host": host}
+    if upgrade:
+        headers.update(
+            {
+                "Upgrade": "websocket",
+                "Connection": "Upgrade",
+                "Sec-WebSocket-Key": "dGhlIHNhbXBsZSBub25jZQ==",
+                "Sec-WebSocket-Version": "13",
+            }
+        )
+    conn.request("GET", path, headers=headers)
+    status = conn.getresponse().status
+    conn.close()
+    return status
+
+
+def test_live_viewer_refuses_a_foreign_host_header() -> None:
+    """DNS rebinding: a page from evil.example rebound to 127.0.0.1 sends its own Host."""
+    with LoopbackServer() as server:
+        port = _port(server.web_url)
+        for host in (f"127.0.0.1:{port}", f"localhost:{port}"):
+            assert _http_status(port, host) == 200
+            assert _http_status(port, host, "/", upgrade=True) == 101
+        for host in (f"evil.example:{port}", "evil.example", f"127.0.0.1:{port + 1}"):
+            assert _http_status(port, host) == 403
+            assert _http_status(port, host, "/", upgrade=True) == 403
+
+
+def test_the_zmq_socket_listens_on_loopback_only() -> None:
+    with LoopbackServer() as server:
+        assert server.zmq_url.startswith("tcp://127.0.0.1:")
+        port = _port(server.zmq_url)
+        assert ("127.0.0.1", port) in listening_sockets(os.getpid())
+
+
+@pytest.mark.parametrize(
+    "url", ["tcp://*:6000", "tcp://127.0.0.1", "tcp://127.0.0.1:99999", "tcp://h:1\n", "ws://x:1"]
+)
+def test_unusable_zmq_urls_are_one_line_errors(
+    url: str, tmp_path: Path, two_link: RobotModel, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from stsmc_pin.cli import main
+
+    run = synthetic_run(two_link, duration=0.2).save(tmp_path / "run.npz")
+    assert main(["replay", str(run), "--live", "--zmq-url", url, "--timeout", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "zmq_url: expected tcp://HOST:PORT" in err
+
+
+class _FakeServer:
+    """A zmq REP socket on 127.0.0.1 that answers every request with ``reply``."""
+
+    def __init__(self, reply: bytes) -> None:
+        import zmq
+
+        self.socket = zmq.Context.instance().socket(zmq.REP)
+        self.socket.setsockopt(zmq.LINGER, 0)
+        port = self.socket.bind_to_random_port("tcp://127.0.0.1")
+        self.url = f"tcp://127.0.0.1:{port}"
+        self.reply = reply
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    def _serve(self) -> None:
+        while self.socket.poll(5000):
+            self.socket.recv_multipart()
+            self.socket.send(self.reply)
+
+    def close(self) -> None:
+        self.thread.join(10)
+        self.socket.close(linger=0)
+
+
+@pytest.mark.parametrize(
+    "reply", [b"\xff\xfe not utf-8", b"http://127.0.0.1:7000/static/\x1b[2J\x1b[31mOWNED", b"ok\n"]
+)
+def test_a_hostile_server_reply_is_one_escaped_line(
+    reply: bytes, tmp_path: Path, two_link: RobotModel, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from stsmc_pin.cli import main
+
+    run = synthetic_run(two_link, duration=0.2).save(tmp_path / "run.npz")
+    server = _FakeServer(reply)
+    try:
+        code = main(["replay", str(run), "--live", "--zmq-url", server.url, "--timeout", "2"])
+    finally:
+        server.close()
+    captured = capsys.readouterr()
+    assert code == 2
+    assert captured.err.count("\n") == 1 and "not the http:// address of its page" in captured.err
+    assert "\x1b" not in captured.err + captured.out and "Traceback" not in captured.err

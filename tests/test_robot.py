@@ -498,7 +498,13 @@ def test_mesh_paths_resolve(tmp_path: Path, filename: str, user_dirs: bool) -> N
         _robot(_link("l1", _mesh_visual(filename)), _joint("j1", "base", "l1")), encoding="utf-8"
     )
     # Explicit package_dirs name the folder holding the package, not the URDF's folder.
-    robot = RobotModel.from_urdf(path, package_dirs=[str(tmp_path)] if user_dirs else None)
+    dirs = [str(tmp_path)] if user_dirs else None
+    if not user_dirs and not filename.startswith("package://"):
+        # Outside the URDF's folder and not through a package: not the robot's own file.
+        with pytest.raises(RobotModelError, match="outside the robot's folders"):
+            RobotModel.from_urdf(path, package_dirs=dirs)
+        return
+    robot = RobotModel.from_urdf(path, package_dirs=dirs)
     geom = robot.visual_model()
     assert geom.ngeoms == 1
     assert Path(geom.geometryObjects[0].meshPath).resolve() == mesh.resolve()

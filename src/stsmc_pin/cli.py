@@ -28,9 +28,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from stsmc_pin import __version__
+from stsmc_pin import __version__, interrupts
 from stsmc_pin.config import Experiment, paper_case_config, run_experiment, run_paper_case
-from stsmc_pin.errors import RobotModelError, StsmcError
+from stsmc_pin.errors import RobotModelError, StsmcError, one_line
 from stsmc_pin.metrics import comparison_table, compute_metrics
 from stsmc_pin.result import Result, write_text_atomic
 from stsmc_pin.robot import RobotModel, example_urdf_path, list_example_robots
@@ -39,15 +39,16 @@ PROG = "stsmc-pin"
 #: Default demo output folder.
 DEMO_OUT = "stsmc-demo"
 DISCRETIZATION_CHOICES = ("implicit", "implicit-dc", "explicit")
-#: Exit status after Ctrl-C (128 + SIGINT, as a shell reports it).
-EXIT_INTERRUPTED = 130
+#: Exit status after Ctrl-C (128 + SIGINT, as a shell reports it); 143 after SIGTERM.
+EXIT_INTERRUPTED = interrupts.EXIT_SIGINT
+EXIT_TERMINATED = interrupts.EXIT_SIGTERM
 
 
 class _Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line on stderr and exit status 2."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
 
 
 def _positive_float(text: str) -> float:
@@ -201,9 +202,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     if not result.completed:
-        print(f"{PROG} run: {result.message}", file=sys.stderr)
-        # Ctrl-C: the partial run was saved; exit like an interrupted program.
-        return EXIT_INTERRUPTED if result.status == "interrupted" else 1
+        print(f"{PROG} run: {one_line(result.message)}", file=sys.stderr)
+        # Ctrl-C or SIGTERM: the partial run was saved; exit like an interrupted program.
+        return interrupts.exit_status() if result.status == "interrupted" else 1
     return 0
 
 
@@ -413,13 +414,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
     """``stsmc-pin replay``: a page (``--html``) or a live viewer (``--live``).
 
     With ``--live`` and no ``--zmq-url`` the call serves the viewer until
-    Ctrl-C or SIGTERM, which end it normally (exit status 0).
+    Ctrl-C or SIGTERM, which shut the server down and end the command with
+    status 130 or 143.
 
     Args:
         args: The parsed command line.
 
     Returns:
-        The exit status, 0.
+        The exit status: 0, or 130/143 after Ctrl-C/SIGTERM ended ``--live``.
 
     Raises:
         ParameterError: ``--zmq-url`` without ``--live``, or a bad ``--fps``,
@@ -442,6 +444,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     options = dict(fps=args.fps, time_scale=args.time_scale, show_reference=not args.no_reference)
     if args.live:
         play_live(result, zmq_url=args.zmq_url, timeout=args.timeout, **options)
+        # Serving ends with Ctrl-C or SIGTERM: report it as the signal's status.
+        return interrupts.exit_status() if interrupts.received() else 0
     else:
         print(f"wrote {export_html(result, args.html, **options)}", file=sys.stderr)
     return 0
@@ -522,21 +526,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args))
+        # SIGTERM (timeout, systemd, schedulers) is handled like Ctrl-C everywhere.
+        with interrupts.interrupt_on_signals():
+            return int(args.func(args))
     except StsmcError as exc:
         if args.debug:
             traceback.print_exc()
-        print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{PROG} {args.command}: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except OSError as exc:  # an output or input path the system refuses
         if args.debug:
             traceback.print_exc()
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"{PROG} {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        text = one_line(f"{where}{exc.strerror or exc}")
+        print(f"{PROG} {args.command}: error: {text}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print(f"{PROG} {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return interrupts.exit_status(exc)
 
 
 if __name__ == "__main__":  # pragma: no cover

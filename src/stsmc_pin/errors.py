@@ -33,3 +33,27 @@ class ResultFileError(StsmcError):
 
 class ReplayError(StsmcError):
     """A replay cannot be built or shown (no meshcat server answering, bad run)."""
+
+
+def one_line(text: str) -> str:
+    """``text`` with newlines and other control characters escaped, for one terminal line.
+
+    A name read from a file (a TOML key, a joint name, a server's reply) may
+    hold a newline that would fake a line of output, or an ANSI escape that
+    would drive the terminal: they are shown as ``\\n``, ``\\r``, ``\\t`` and
+    ``\\x1b`` instead (a backslash stays a backslash).
+    """
+    out = []
+    for ch in text:
+        code = ord(ch)
+        if ch == "\n":
+            out.append("\\n")
+        elif ch == "\r":
+            out.append("\\r")
+        elif ch == "\t":
+            out.append("\\t")
+        elif code < 0x20 or 0x7F <= code < 0xA0 or code in (0x2028, 0x2029):
+            out.append(f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}")
+        else:
+            out.append(ch)
+    return "".join(out)

@@ -32,14 +32,12 @@ import asyncio
 import base64
 import math
 import os
-import signal
+import re
 import sys
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
-from types import FrameType
 from typing import Any, TextIO
 
 import meshcat
@@ -52,7 +50,9 @@ import zmq
 from meshcat.servers.tree import SceneTree, find_node, walk
 from pinocchio.visualize import MeshcatVisualizer
 
-from stsmc_pin.errors import ParameterError, ReplayError
+from stsmc_pin.errors import ParameterError, ReplayError, one_line
+from stsmc_pin.interrupts import interrupt_on_signals
+from stsmc_pin.meshes import image_references, parse_xml
 from stsmc_pin.result import Result, write_text_atomic
 from stsmc_pin.robot import RobotModel
 
@@ -65,6 +65,10 @@ LOOPBACK = "127.0.0.1"
 #: Highest accepted playback frame rate [1/s]: beyond screens' refresh rates
 #: frames only grow the page.
 MAX_FPS = 240.0
+#: Most animation frames of one replay: an hour of playback at 30 fps. Each
+#: frame costs memory and page size for every visual geometry, so a run with
+#: stretched times or a tiny ``time_scale`` is refused instead of filling memory.
+MAX_FRAMES = 108_000
 
 _REFERENCE_COLOR = 0x1B9E3A  # green: reference path and marker
 _ACTUAL_COLOR = 0xE07B00  # orange: path the end effector took
@@ -88,7 +92,8 @@ def frame_times(t: np.ndarray, fps: float, time_scale: float = 1.0) -> np.ndarra
 
     Raises:
         ParameterError: ``fps`` not in (0, MAX_FPS], ``time_scale`` not
-            positive and finite, or ``t`` empty.
+            positive and finite, ``t`` empty or not finite, or more than
+            :data:`MAX_FRAMES` frames.
     """
     fps = _positive(fps, "fps")
     if fps > MAX_FPS:
@@ -97,10 +102,18 @@ def frame_times(t: np.ndarray, fps: float, time_scale: float = 1.0) -> np.ndarra
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size == 0:
         raise ParameterError(f"t: expected a non-empty 1-D array of times, got shape {t.shape}")
+    if not (math.isfinite(t[0]) and math.isfinite(t[-1]) and t[-1] >= t[0]):
+        raise ParameterError(f"t: expected finite increasing times, from {t[0]:g} to {t[-1]:g} s")
     step = time_scale / fps
     # The small tolerance keeps a final sample that lands on the grid up to rounding.
-    n = int(math.floor((t[-1] - t[0]) / step + 1e-9)) + 1
-    return t[0] + step * np.arange(n)
+    span = float(t[-1] - t[0]) / step + 1e-9  # frames after the first
+    if not span < MAX_FRAMES:  # also refuses an overflow to inf
+        raise ParameterError(
+            f"time_scale: {float(t[-1] - t[0]):g} s at {fps:g} fps and time scale "
+            f"{time_scale:g} make {span + 1:.3g} frames, more than the {MAX_FRAMES} a replay "
+            "holds; raise --time-scale or lower --fps"
+        )
+    return t[0] + step * np.arange(math.floor(span) + 1)
 
 
 def _positive(value: float, name: str) -> float:
@@ -279,6 +292,39 @@ def _draw_reference(vis: meshcat.Visualizer, tip_ref: np.ndarray, tip_actual: np
     vis["marker"].set_transform(start)
 
 
+def check_self_contained(data: dict[str, Any]) -> None:
+    """Refuse a meshcat command whose mesh would make the viewer fetch a resource.
+
+    A COLLADA mesh names its textures; the viewer looks each name up in the
+    mesh's embedded ``resources`` and fetches it (relative to the page, or
+    from its URL) when it is not there. Every texture must therefore be
+    embedded as a ``data:`` URL. :mod:`stsmc_pin.meshes` has already refused
+    URLs and files outside the robot's folders when the robot was loaded;
+    this check holds for whatever reaches the page.
+
+    Raises:
+        ReplayError: A texture not embedded, or a resource that is not a
+            ``data:`` URL.
+    """
+    if data.get("type") != "set_object":
+        return
+    obj = data.get("object", {}).get("object", {})
+    if obj.get("type") != "_meshfile_object":
+        return
+    resources = obj.get("resources") or {}
+    node = data.get("path", "")
+    for name, value in resources.items():
+        if not (isinstance(value, str) and (value == "" or value.startswith("data:"))):
+            raise ReplayError(f"mesh {node}: resource {name!r} is not embedded as a data: URL")
+    if obj.get("format") == "dae":
+        raw = str(obj.get("data", "")).encode("utf-8")
+        for ref in image_references(parse_xml(raw, f"mesh {node}")):
+            if ref not in resources:
+                raise ReplayError(
+                    f"mesh {node}: texture {ref!r} is not embedded; the page would fetch it"
+                )
+
+
 # ----------------------------------------------------------- static page
 class RecordingWindow:
     """A meshcat window that keeps the scene in memory instead of sending it.
@@ -298,9 +344,12 @@ class RecordingWindow:
         Raises:
             ReplayError: A command type other than ``delete``,
                 ``set_object``, ``set_transform``, ``set_property`` and
-                ``set_animation`` (the ones a static page can replay).
+                ``set_animation`` (the ones a static page can replay), or a
+                mesh that would make the page fetch a resource
+                (:func:`check_self_contained`).
         """
         data = command.lower()
+        check_self_contained(data)
         packed = umsgpack.packb(data)
         path = [p for p in data["path"].split("/") if p]
         kind = data["type"]
@@ -440,6 +489,52 @@ def export_html(
 
 
 # -------------------------------------------------------------- live mode
+
+#: ``tcp://HOST:PORT`` (a host name or an IPv4 address) or ``ipc://PATH``.
+_ZMQ_URL = re.compile(
+    r"tcp://(?P<host>[A-Za-z0-9.-]+):(?P<port>[0-9]{1,5})|ipc://(?P<path>[^\x00-\x1f]+)"
+)
+#: An http(s) address of printable characters, as a meshcat server reports its page.
+_WEB_URL = re.compile(r"https?://[\x21-\x7e]{1,2000}")
+
+
+def check_zmq_url(zmq_url: str) -> str:
+    """``zmq_url`` if it is an address a client can connect to.
+
+    Raises:
+        ParameterError: Not ``tcp://HOST:PORT`` (port 1 to 65535; no ``*``,
+            which only a server binds) or ``ipc://PATH``.
+    """
+    match = _ZMQ_URL.fullmatch(zmq_url) if isinstance(zmq_url, str) else None
+    if match is None or (match["port"] is not None and not 0 < int(match["port"]) < 65536):
+        raise ParameterError(
+            f"zmq_url: expected tcp://HOST:PORT (port 1-65535) or ipc://PATH, got "
+            f"{one_line(str(zmq_url))!r}"
+        )
+    return zmq_url
+
+
+def _shown(data: bytes) -> str:
+    """Bytes from a server, decoded and escaped for one line of a message."""
+    return one_line(data.decode("utf-8", errors="backslashreplace"))
+
+
+def _web_url(reply: bytes, zmq_url: str) -> str:
+    """The page address a server reported, checked before it is printed.
+
+    Raises:
+        ReplayError: Not an http(s) URL of printable ASCII (non-UTF-8 bytes,
+            escape sequences, spaces).
+    """
+    text = reply.decode("ascii", errors="replace")
+    if _WEB_URL.fullmatch(text) is None:
+        raise ReplayError(
+            f"meshcat server at {zmq_url} answered with {_shown(reply[:200])!r}, "
+            "not the http:// address of its page"
+        )
+    return text
+
+
 class ZmqWindow:
     """A meshcat window over ZeroMQ whose every request times out.
 
@@ -464,20 +559,27 @@ class ZmqWindow:
     """
 
     def __init__(self, zmq_url: str, timeout: float = DEFAULT_TIMEOUT) -> None:
-        if not zmq_url.startswith(("tcp://", "ipc://")):
-            raise ParameterError(
-                f"zmq_url: expected tcp://HOST:PORT or ipc://PATH, got '{zmq_url}'"
-            )
-        self.zmq_url = zmq_url
+        self.zmq_url = check_zmq_url(zmq_url)
         self.timeout = _positive(timeout, "timeout")
         self.socket: zmq.Socket[bytes] = zmq.Context.instance().socket(zmq.REQ)
         self.socket.setsockopt(zmq.LINGER, 0)
-        self.socket.connect(zmq_url)
-        self.web_url = self._request([b"url"]).decode("utf-8")
+        try:
+            self.socket.connect(self.zmq_url)
+        except zmq.ZMQError as exc:
+            self.close()
+            raise ParameterError(
+                f"zmq_url: cannot connect to {one_line(zmq_url)!r} ({exc})"
+            ) from None
+        self.web_url = _web_url(self._request([b"url"]), self.zmq_url)
 
     def _request(self, frames: list[bytes]) -> bytes:
-        self.socket.send_multipart(frames)
-        if not self.socket.poll(int(self.timeout * 1000), zmq.POLLIN):
+        try:
+            self.socket.send_multipart(frames)
+            answered = self.socket.poll(int(self.timeout * 1000), zmq.POLLIN)
+        except zmq.ZMQError as exc:
+            self.close()
+            raise ReplayError(f"meshcat server at {self.zmq_url}: {exc}") from None
+        if not answered:
             self.close()
             raise ReplayError(
                 f"meshcat server at {self.zmq_url} did not answer within {self.timeout:g} s "
@@ -493,11 +595,14 @@ class ZmqWindow:
                 closed), or a reply other than ``ok``.
         """
         data = command.lower()
+        check_self_contained(data)
         reply = self._request(
             [data["type"].encode("utf-8"), data["path"].encode("utf-8"), umsgpack.packb(data)]
         )
         if reply != b"ok":
-            raise ReplayError(f"meshcat server at {self.zmq_url} refused a command: {reply!r}")
+            raise ReplayError(
+                f"meshcat server at {self.zmq_url} refused a command: {_shown(reply[:200])}"
+            )
 
     def get_scene(self) -> str:
         """The server's static page of its current scene.
@@ -506,7 +611,13 @@ class ZmqWindow:
             ReplayError: No reply within :attr:`timeout` (the socket is then
                 closed).
         """
-        return self._request([b"get_scene"]).decode("utf-8")
+        reply = self._request([b"get_scene"])
+        try:
+            return reply.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ReplayError(
+                f"meshcat server at {self.zmq_url} sent a scene that is not UTF-8 text"
+            ) from None
 
     def close(self) -> None:
         """Close the socket (idempotent)."""
@@ -570,10 +681,14 @@ class LoopbackServer:
                     [
                         (
                             r"/static/(.*)",
-                            zmqserver.StaticFileHandlerNoCache,
+                            _host_checked(zmqserver.StaticFileHandlerNoCache, self),
                             {"path": zmqserver.VIEWER_ROOT, "default_filename": "index.html"},
                         ),
-                        (r"/", zmqserver.WebSocketHandler, {"bridge": self}),
+                        (
+                            r"/",
+                            _host_checked(zmqserver.WebSocketHandler, self),
+                            {"bridge": self},
+                        ),
                     ]
                 )
 
@@ -612,25 +727,28 @@ class LoopbackServer:
         self.stop()
 
 
-class _SigtermError(Exception):
-    """Raised in the main thread by the SIGTERM handler of :func:`play_live`."""
+def allowed_hosts(port: int) -> frozenset[str]:
+    """``Host`` header values the live viewer answers: its loopback address and port.
+
+    A web page from elsewhere that rebinds its own DNS name to 127.0.0.1 sends
+    its own name as ``Host``; refusing every other value keeps it from reading
+    the scene over the WebSocket (DNS rebinding).
+    """
+    return frozenset({f"{LOOPBACK}:{port}", f"localhost:{port}"})
 
 
-@contextmanager
-def _sigterm_raises() -> Iterator[None]:
-    """Turn SIGTERM into an exception so cleanup runs (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+def _host_checked(handler: type, bridge: Any) -> type:
+    """A subclass of a tornado handler that answers 403 unless ``Host`` is the viewer's own."""
+    import tornado.web
 
-    def handler(signum: int, frame: FrameType | None) -> None:
-        raise _SigtermError
+    class HostChecked(handler):
+        def prepare(self) -> Any:
+            if self.request.host not in allowed_hosts(int(bridge.fileserver_port)):
+                raise tornado.web.HTTPError(403, "Host header not allowed")
+            return super().prepare()
 
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    HostChecked.__name__ = f"HostChecked{handler.__name__}"
+    return HostChecked
 
 
 def play_live(
@@ -675,7 +793,7 @@ def play_live(
     frame_times(result.t[:1], fps, time_scale)  # validate before starting anything
     server = LoopbackServer() if zmq_url is None else None
     window: ZmqWindow | None = None
-    with _sigterm_raises():
+    with interrupt_on_signals():
         try:
             if server is not None:
                 server.start(timeout)
@@ -694,7 +812,7 @@ def play_live(
                 while time.monotonic() < deadline:
                     time.sleep(min(0.2, max(0.0, deadline - time.monotonic())))
             return window.web_url
-        except (KeyboardInterrupt, _SigtermError):
+        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (interrupts.Terminated)
             return window.web_url if window is not None else ""
         finally:
             if window is not None:

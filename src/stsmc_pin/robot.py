@@ -10,8 +10,9 @@ prismatic. Floating bases, continuous joints (``nq != nv``), planar or
 floating joints, mimic joints not locked together with their leader, unreadable
 or negative inertials and moving bodies without mass (singular ``M``) are
 refused with a :class:`~stsmc_pin.errors.RobotModelError`, never silently
-modelled wrong. URDFs and COLLADA (.dae) meshes with a DOCTYPE (entities) are
-refused too.
+modelled wrong. URDFs and COLLADA (.dae) meshes are parsed with
+:mod:`defusedxml` and refused if they hold a DOCTYPE (entities); every mesh
+must lie inside the robot's folders and be a mesh (:mod:`stsmc_pin.meshes`).
 
 Locking joints (``pin.buildReducedModel``) merges each locked or fixed child
 into the body of the moving joint that carries it: joint ``i`` of the model
@@ -23,7 +24,6 @@ from __future__ import annotations
 import copy
 import importlib.resources
 import os
-import re
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from stsmc_pin.errors import ParameterError, RobotModelError
+from stsmc_pin.meshes import check_mesh, parse_xml
 from stsmc_pin.two_link import PAPER_GRAVITY
 
 #: Gravity used for every URDF unless told otherwise [m/s^2].
@@ -96,10 +97,10 @@ class _UrdfInfo:
     mimic: dict[str, str] = field(default_factory=dict)
     #: Mimic joint -> (multiplier, offset): q = multiplier q_leader + offset.
     mimic_affine: dict[str, tuple[float, float]] = field(default_factory=dict)
-
-
-# Refused in a URDF and its COLLADA meshes: with no entity, no external entity (XXE).
-_XML_DECLARATIONS = re.compile(rb"<!DOCTYPE|<!ENTITY", flags=re.IGNORECASE)
+    #: Real paths of the mesh files checked (:func:`stsmc_pin.meshes.check_mesh`).
+    meshes: frozenset[Path] = frozenset()
+    #: The robot's folders given besides the URDF's (where meshes may lie).
+    roots: tuple[str, ...] = ()
 
 
 def _default_package_dirs(path: Path) -> list[str]:
@@ -109,36 +110,53 @@ def _default_package_dirs(path: Path) -> list[str]:
     return dirs
 
 
-def _resolve_mesh(filename: str, urdf_dir: Path, package_dirs: Sequence[str]) -> Path | None:
+def _resolve_mesh(
+    filename: str, urdf_dir: Path, package_dirs: Sequence[str]
+) -> tuple[Path | None, Path | None]:
+    """The file a mesh reference names, and for ``package://NAME/...`` the folder NAME found.
+
+    Returns:
+        ``(file or None if not found, package folder or None)``.
+    """
     if filename.startswith("package://"):
         rel = filename[len("package://") :]
+        package = rel.split("/", 1)[0]
         for d in package_dirs:
             candidate = Path(d) / rel
             if candidate.is_file():
-                return candidate
-        return None
+                # The package's own folder is one of the robot's folders; ".."
+                # or an empty name would make a parent of it one.
+                root = Path(d) / package if package not in ("", ".", "..") else None
+                return candidate, root
+        return None, None
     if filename.startswith("file://"):
         filename = filename[len("file://") :]
     candidate = Path(filename)
     if not candidate.is_absolute():
         candidate = urdf_dir / candidate
-    return candidate if candidate.is_file() else None
+    return (candidate if candidate.is_file() else None), None
 
 
-def _read_urdf(path: Path, package_dirs: Sequence[str] | None) -> _UrdfInfo:
-    """Read and check a URDF before Pinocchio sees it; errors name file and reason."""
+def _read_urdf(
+    path: Path, package_dirs: Sequence[str] | None, mesh_roots: Sequence[str] | None = None
+) -> _UrdfInfo:
+    """Read and check a URDF before Pinocchio sees it; errors name file and reason.
+
+    Args:
+        path: The URDF (resolved).
+        package_dirs: Folders searched for meshes; None: the URDF's folder
+            and its parents.
+        mesh_roots: The robot's folders, where every mesh must lie besides
+            the URDF's folder and the package folders found; None: the
+            given ``package_dirs``.
+    """
     if not path.exists():
         raise RobotModelError(f"URDF {path}: no such file")
     if not path.is_file():
         raise RobotModelError(f"URDF {path}: not a file")
     raw = path.read_bytes()
-    # Entities are refused outright: no external entity (XXE) can reach a file.
-    if _XML_DECLARATIONS.search(raw):
-        raise RobotModelError(f"URDF {path}: XML DOCTYPE/ENTITY declarations are not accepted")
-    try:
-        root = ET.fromstring(raw)
-    except ET.ParseError as exc:
-        raise RobotModelError(f"URDF {path}: not well-formed XML ({exc})") from None
+    # defusedxml refuses entities outright: no external entity (XXE) can reach a file.
+    root = parse_xml(raw, f"URDF {path}")
     if root.tag != "robot":
         raise RobotModelError(f"URDF {path}: root element is <{root.tag}>, expected <robot>")
     if package_dirs is None:
@@ -204,24 +222,31 @@ def _read_urdf(path: Path, package_dirs: Sequence[str] | None) -> _UrdfInfo:
         raise RobotModelError(
             f"URDF {path}: expected one root link, found {len(roots)}: {sorted(str(r) for r in roots)}"
         )
-    checked: set[Path] = set()
+    given = package_dirs if mesh_roots is None else mesh_roots
+    robot_dirs = [path.parent, *(Path(d) for d in (given or ()))]
+    checked: dict[Path, Path] = {}
     for mesh in root.iter("mesh"):
         filename = mesh.get("filename", "")
-        mesh_path = _resolve_mesh(filename, path.parent, dirs)
+        mesh_path, package_root = _resolve_mesh(filename, path.parent, dirs)
         if mesh_path is None:
             raise RobotModelError(
                 f"URDF {path}: mesh '{filename}' not found (searched the URDF folder and "
                 f"package_dirs {dirs})"
             )
-        # COLLADA meshes are XML that the replay page embeds: same rule as the URDF.
-        if mesh_path.suffix.lower() == ".dae" and mesh_path not in checked:
-            checked.add(mesh_path)
-            if _XML_DECLARATIONS.search(mesh_path.read_bytes()):
-                raise RobotModelError(
-                    f"URDF {path}: mesh '{filename}': XML DOCTYPE/ENTITY declarations are "
-                    "not accepted"
-                )
-    return _UrdfInfo(xml=xml, path=path, package_dirs=dirs, mimic=mimic, mimic_affine=mimic_affine)
+        if mesh_path not in checked:
+            # The replay page embeds meshes and their textures: each must be the
+            # robot's own file and a real mesh, found now rather than after a run.
+            allowed = robot_dirs if package_root is None else [*robot_dirs, package_root]
+            checked[mesh_path] = check_mesh(mesh_path, filename, allowed, f"URDF {path}")
+    return _UrdfInfo(
+        xml=xml,
+        path=path,
+        package_dirs=dirs,
+        mimic=mimic,
+        mimic_affine=mimic_affine,
+        meshes=frozenset(checked.values()),
+        roots=tuple(str(d) for d in (given or ())),
+    )
 
 
 def _check_inertial(path: Path, link: ET.Element) -> None:
@@ -304,6 +329,8 @@ class RobotModel:
         self.source = source
         self.urdf_path = urdf_path
         self.package_dirs = package_dirs
+        #: Folders besides the URDF's where its meshes may lie.
+        self.mesh_roots: tuple[str, ...] = ()
         self.mass_scale = np.ones(model.nv)
 
     # ------------------------------------------------------------------ loading
@@ -366,7 +393,11 @@ class RobotModel:
                 f"example robot '{name}' has a floating base; only fixed-base arms are supported"
             )
         urdf_path, package_dir = example_urdf_path(name)
-        info = _read_urdf(urdf_path.resolve(), [package_dir, *_default_package_dirs(urdf_path)])
+        info = _read_urdf(
+            urdf_path.resolve(),
+            [package_dir, *_default_package_dirs(urdf_path)],
+            mesh_roots=[package_dir],
+        )
         source = RobotSource(
             kind="example", name=name, locked_joints=_joint_names(locked_joints), gravity=gravity
         )
@@ -449,6 +480,7 @@ class RobotModel:
             raise RobotModelError(f"URDF {info.path}: the model has no moving joint")
         model.gravity.linear = np.array([0.0, 0.0, -source.gravity])
         robot = cls(model, source, info.path, info.package_dirs)
+        robot.mesh_roots = info.roots
         # A moving body with no mass or inertia makes M singular and ABA return NaN.
         try:
             np.linalg.cholesky(robot.mass_matrix(robot.home()))
@@ -594,7 +626,7 @@ class RobotModel:
                 malformed XML, entities, missing mesh), or Pinocchio cannot
                 build its visual geometry.
         """
-        info = _read_urdf(self.urdf_path, self.package_dirs)
+        info = _read_urdf(self.urdf_path, self.package_dirs, self._roots())
         xml = info.xml
         try:
             full = pin.buildModelFromXML(xml)
@@ -605,11 +637,22 @@ class RobotModel:
             raise RobotModelError(
                 f"URDF {self.urdf_path}: Pinocchio could not build the visual model ({exc})"
             ) from None
+        for g in geom.geometryObjects:
+            # Pinocchio resolves the meshes itself: it must have found the files checked.
+            if Path(g.meshPath).suffix and Path(g.meshPath).resolve() not in info.meshes:
+                raise RobotModelError(
+                    f"URDF {self.urdf_path}: geometry '{g.name}' loads {g.meshPath}, which is "
+                    "not a mesh file the URDF names inside the robot's folders"
+                )
         if self.source.locked_joints:
             _, geom = pin.buildReducedModel(
                 full, geom, *_lock_arguments(full, self.source.locked_joints, info)
             )
         return geom
+
+    def _roots(self) -> list[str]:
+        """The robot's folders besides the URDF's (see :mod:`stsmc_pin.meshes`)."""
+        return list(self.mesh_roots)
 
 
 def _lock_arguments(
