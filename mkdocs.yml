@@ -33,6 +33,7 @@ nav:
   - API reference:
       - Overview: api/index.md
       - stsmc_pin.robot: api/robot.md
+      - stsmc_pin.meshes: api/meshes.md
       - stsmc_pin.two_link: api/two_link.md
       - stsmc_pin.control: api/control.md
       - stsmc_pin.reference: api/reference.md
@@ -47,6 +48,7 @@ nav:
       - stsmc_pin.config: api/config.md
       - stsmc_pin.cli: api/cli.md
       - stsmc_pin.errors: api/errors.md
+      - stsmc_pin.interrupts: api/interrupts.md
   - Changelog: changelog.md
 
 markdown_extensions:
