@@ -24,6 +24,13 @@ import numpy as np
 
 from stsmc_pin.errors import ParameterError, ResultFileError
 from stsmc_pin.robot import RobotSource
+from stsmc_pin.run_file import (
+    MAX_RESULT_BYTES,
+    check_layout,
+    check_times,
+    inspect_archive,
+    parse_meta,
+)
 
 #: Names of the (N, nv) arrays of a result, in file order.
 JOINT_ARRAYS = ("q", "v", "q_ref", "v_ref", "tau", "s", "k1", "k2")
@@ -182,11 +189,19 @@ class Result:
         )
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> Result:
-        """Read a result written by :meth:`save`.
+    def load(cls, path: str | os.PathLike[str], max_bytes: int = MAX_RESULT_BYTES) -> Result:
+        """Read a result written by :meth:`save`, checking it first (:mod:`stsmc_pin.run_file`).
+
+        Args:
+            path: The ``.npz`` file.
+            max_bytes: Most uncompressed bytes accepted (the memory a load may
+                take) [bytes].
 
         Raises:
-            ResultFileError: Missing, truncated or foreign file, or missing arrays.
+            ResultFileError: Missing, truncated or foreign file, missing
+                arrays, sizes above ``max_bytes`` or not matching the declared
+                shapes, wrong types or shapes, times not finite and
+                increasing, or metadata of the wrong types.
         """
         path = Path(path)
         if not path.is_file():
@@ -195,22 +210,17 @@ class Result:
             raise ResultFileError(
                 f"result file {path}: not a complete .npz archive (truncated, or another format)"
             )
+        keys = ("t", "joint_names", "meta", *JOINT_ARRAYS)
+        check_layout(path, inspect_archive(path, keys, max_bytes), JOINT_ARRAYS)
         try:
             with np.load(path, allow_pickle=False) as data:
-                missing = [
-                    k for k in ("t", "joint_names", "meta", *JOINT_ARRAYS) if k not in data.files
-                ]
-                if missing:
-                    raise ResultFileError(
-                        f"result file {path}: not a stsmc_pin result (missing {missing})"
-                    )
-                arrays = {k: np.array(data[k]) for k in ("t", *JOINT_ARRAYS)}
+                arrays = {k: np.asarray(data[k], dtype=float) for k in ("t", *JOINT_ARRAYS)}
                 names = [str(x) for x in data["joint_names"]]
-                meta = json.loads(str(data["meta"]))
-        except ResultFileError:
-            raise
+                meta_text = str(data["meta"])
         except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
             raise ResultFileError(f"result file {path}: unreadable or truncated ({exc})") from None
+        check_times(path, arrays["t"])
+        meta = parse_meta(path, meta_text, STATUSES)
         robot = RobotSource.from_dict(meta.pop("robot", {}))
         status = meta.pop("status", "completed")
         message = meta.pop("message", "")
