@@ -140,6 +140,17 @@ _LIMITED = textwrap.dedent(
 )
 
 
+def _replay_limited(path: Path, page: Path) -> subprocess.CompletedProcess[str]:
+    """``stsmc-pin replay path --html page`` with 400 MB of address space to spare."""
+    return subprocess.run(
+        [sys.executable, "-c", _LIMITED.format(limit_mb=400), str(path), str(page)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+
+
 def test_a_size_bomb_is_refused_in_bounded_memory(good: dict[str, Any], tmp_path: Path) -> None:
     """1.2 GB of zeros deflated to about 1.2 MB, under a 400 MB address-space limit."""
     nv = good["q"].shape[1]
@@ -156,13 +167,7 @@ def test_a_size_bomb_is_refused_in_bounded_memory(good: dict[str, Any], tmp_path
     path = tmp_path / "bomb.npz"
     _with_member(good, path, "q", bomb)
     assert path.stat().st_size < 5_000_000
-    proc = subprocess.run(
-        [sys.executable, "-c", _LIMITED.format(limit_mb=400), str(path), str(tmp_path / "r.html")],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+    proc = _replay_limited(path, tmp_path / "r.html")
     assert proc.returncode == 2, proc.stderr[-2000:]
     lines = proc.stderr.splitlines()
     assert len(lines) == 1, proc.stderr[-2000:]
@@ -173,12 +178,6 @@ def test_a_good_run_file_loads_under_the_same_limit(good: dict[str, Any], tmp_pa
     """Control for the test above: the limit leaves room for a normal replay."""
     path = tmp_path / "run.npz"
     np.savez(path, **good)
-    proc = subprocess.run(
-        [sys.executable, "-c", _LIMITED.format(limit_mb=400), str(path), str(tmp_path / "r.html")],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+    proc = _replay_limited(path, tmp_path / "r.html")
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert (tmp_path / "r.html").is_file()
