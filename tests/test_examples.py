@@ -134,6 +134,27 @@ def test_cli_compare_tabulates_each_controller(
     ]
     assert (out / "comparison.md").read_text().endswith(printed)
     assert read_toml(out / "config-ct-pd.toml")["controller"]["kind"] == "ct-pd"
+    header = printed.splitlines()[0]
+    assert "q1 within 0.12 s" in header and "q2 within 0.21 s" in header  # the paper's case
+
+
+def test_cli_compare_on_the_ur5_ranks_without_the_papers_claims(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = _short_config(tmp_path, "ur5_sine.toml", duration=1.2)
+    out = tmp_path / "cmp"
+    assert main(["compare", str(config), "--controllers", "bf-sta,ct-pd", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    header = [c.strip() for c in printed.splitlines()[0].strip("|").split("|")]
+    assert not any("within" in c for c in header), header
+    for column in ("RMS e", "max abs(e)", "chattering"):
+        assert any(c.startswith(column) and "worst joint" in c for c in header), column
+    rows = [line for line in printed.splitlines() if line.startswith("| ")][1:]
+    assert len(rows) == 2
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert len(cells) == len(header)
+        assert "," not in "".join(cells[2:])  # one value per cell, not one per joint
 
 
 def test_cli_robots_lists_arms_and_says_what_to_lock(capsys: pytest.CaptureFixture[str]) -> None:

@@ -7,7 +7,7 @@ import pytest
 from matplotlib.image import imread
 
 from stsmc_pin.errors import ParameterError
-from stsmc_pin.figures import FIGURES, draw_figure, write_figures
+from stsmc_pin.figures import FIGURES, decimate_for_drawing, draw_figure, write_figures
 from stsmc_pin.result import Result
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -55,3 +55,35 @@ def test_one_subplot_per_joint_with_labels(result: Result) -> None:
 def test_unknown_figure_name(result: Result, tmp_path) -> None:
     with pytest.raises(ParameterError, match="torques"):
         write_figures(result, tmp_path, names=["torque"])
+
+
+def test_a_decimated_line_keeps_the_global_min_max_and_each_columns_extremes() -> None:
+    # 15 s at 1 kHz with a one-sample spike up and one down inside a fast
+    # oscillation: the drawn line has far fewer points, both spikes, and in
+    # each run of samples the same extremes as the full line.
+    n = 15001
+    t = np.arange(n) * 1e-3
+    rng = np.random.default_rng(3)
+    tau = np.sin(2 * np.pi * 0.5 * t) + 0.05 * rng.standard_normal(n)
+    tau[4321], tau[9876] = 7.5, -6.25
+    zeros = np.zeros((n, 1))
+    run = Result(t=t, q=zeros, v=zeros, q_ref=zeros, v_ref=zeros, tau=tau[:, None], s=zeros,
+                 k1=zeros, k2=zeros, joint_names=["j"], meta={"dt": 1e-3})  # fmt: skip
+    line = draw_figure(run, "torques").get_axes()[0].get_lines()[0]
+    x, y = np.asarray(line.get_xdata()), np.asarray(line.get_ydata())
+    assert len(y) < n / 4
+    assert y.max() == 7.5 and y.min() == -6.25
+    assert x[np.argmax(y)] == t[4321] and x[np.argmin(y)] == t[9876]
+    assert x[0] == t[0] and x[-1] == t[-1] and np.all(np.diff(x) > 0)
+    # Every run of n / 880 samples (one pixel column of the 8 in x 110 dpi
+    # figure) keeps its own largest and smallest sample.
+    per = -(-n // 880)
+    drawn = dict(zip(x.tolist(), y.tolist(), strict=True))
+    for start in range(0, n, per):
+        run_t, run_y = t[start : start + per], tau[start : start + per]
+        assert drawn.get(run_t[np.argmax(run_y)]) == run_y.max()
+        assert drawn.get(run_t[np.argmin(run_y)]) == run_y.min()
+    t_kept, y_kept = decimate_for_drawing(t, tau, 100)
+    assert len(t_kept) <= 2 * 100 + 2 and {7.5, -6.25} <= set(y_kept)
+    short_t, short_y = decimate_for_drawing(t[:300], tau[:300], 100)
+    assert short_y is tau[:300] or np.array_equal(short_y, tau[:300])  # few samples: as is

@@ -13,6 +13,7 @@ import pytest
 from stsmc_pin.cli import main
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robustness import (
+    CHATTER_BOUND,
     CONVERGED_BOUND,
     QUICK_INERTIA,
     QUICK_NOISE,
@@ -74,11 +75,18 @@ def test_delay_needs_its_compensation_and_only_then(cases: dict, disc: str) -> N
 
 
 @pytest.mark.slow
-def test_poor_noise_breaks_convergence_and_encoder_noise_does_not(cases: dict) -> None:
+def test_poor_noise_breaks_tracking_and_encoder_noise_makes_the_torque_chatter(
+    cases: dict,
+) -> None:
+    # The deadbeat step passes velocity noise into the torque (about M sigma_v / h):
+    # with encoder-like noise the arm still tracks within 0.01 rad, but the torque
+    # chatters at several percent of its peak; poor noise loses the tracking.
     for disc in ("implicit", "implicit-dc"):
         v = _verdicts(cases, "noise", disc)
-        assert v["1e-6 rad, 1e-3 rad/s"] == "converged"
-        assert v["1e-3 rad, 1e0 rad/s"] != "converged"
+        assert v["1e-6 rad, 1e-3 rad/s"] == "chattering"
+        assert v["1e-3 rad, 1e0 rad/s"] == "bounded"
+        m = cases[("noise", "1e-6 rad, 1e-3 rad/s", disc)]["metrics"]
+        assert max(m["chattering"]) > CHATTER_BOUND * max(m["peak_torque_steady"])
     # Noise erases most of implicit-dc's advantage: its error grows by orders of magnitude.
     clean = max(cases[("nominal", "none", "implicit-dc")]["metrics"]["rms_error"])
     noisy = max(cases[("noise", "1e-6 rad, 1e-3 rad/s", "implicit-dc")]["metrics"]["rms_error"])
@@ -94,6 +102,37 @@ def test_torque_limit_is_respected_and_a_heavier_plant_is_safe(cases: dict) -> N
             assert all(p <= lim * (1 + 1e-12) for p, lim in zip(peaks, limit, strict=True))
     for disc in ("implicit", "implicit-dc"):
         assert _verdicts(cases, "inertia", disc)["2x"] == "converged"
+
+
+@pytest.mark.slow
+def test_quick_study_does_not_call_an_unstable_inner_loop_converged(cases: dict) -> None:
+    # Plant 0.5x (model/plant inertia 2, the implicit inner loop's stability
+    # edge): within 2 s the error still looks settled, but the torque chatters
+    # at 1e4-1e5 N m; the full study's 5 s runs see the error grow as well.
+    case = cases[("inertia", "0.5x", "implicit")]
+    assert case["verdict"] in ("chattering", "bounded")
+    assert max(case["metrics"]["chattering"]) > 1e3
+
+
+def test_verdict_sees_a_chattering_torque_that_tracks() -> None:
+    # The same small error with a smooth torque and with a torque chattering at
+    # 5 % of its peak: converged, then chattering.
+    import numpy as np
+
+    from stsmc_pin.result import Result
+
+    t = np.arange(2001) * 1e-3
+    e = 1e-4 * np.sin(np.pi * t)[:, None]
+    smooth = 100.0 * np.cos(np.pi * t)[:, None]
+    chatter = smooth + 5.0 * (-1.0) ** np.arange(2001)[:, None]
+    zeros = np.zeros_like(e)
+
+    def run(tau: np.ndarray) -> Result:
+        return Result(t=t, q=e, v=zeros, q_ref=zeros, v_ref=zeros, tau=tau, s=zeros,
+                      k1=zeros, k2=zeros, joint_names=["j"], meta={"dt": 1e-3})  # fmt: skip
+
+    assert verdict(run(smooth)) == "converged"
+    assert verdict(run(chatter)) == "chattering"
 
 
 @pytest.mark.slow

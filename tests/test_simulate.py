@@ -238,11 +238,12 @@ def test_paper_case_converges_like_the_paper(paper_runs: dict, name: str) -> Non
     assert max(m["rms_error"]) < 1e-4
 
 
-def test_implicit_ripple_far_below_explicit(paper_runs: dict) -> None:
-    implicit = paper_runs["implicit 1k"]["metrics"]["ripple"]
-    explicit = paper_runs["explicit 10k"]["metrics"]["ripple"]
-    for r_imp, r_exp in zip(implicit, explicit, strict=True):
-        assert 1000.0 * r_imp <= r_exp
+def test_explicit_10khz_chatters_100x_the_implicit_1khz(paper_runs: dict) -> None:
+    implicit = paper_runs["implicit 1k"]["metrics"]["chattering"]
+    explicit = paper_runs["explicit 10k"]["metrics"]["chattering"]
+    for c_imp, c_exp in zip(implicit, explicit, strict=True):
+        assert c_imp is not None and c_exp is not None
+        assert 100.0 * c_imp <= c_exp
 
 
 def test_explicit_1khz_fails_and_says_so(paper_runs: dict) -> None:

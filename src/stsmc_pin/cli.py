@@ -29,7 +29,13 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from stsmc_pin import __version__, interrupts
-from stsmc_pin.config import Experiment, paper_case_config, run_experiment, run_paper_case
+from stsmc_pin.config import (
+    Experiment,
+    is_paper_case,
+    paper_case_config,
+    run_experiment,
+    run_paper_case,
+)
 from stsmc_pin.errors import RobotModelError, StsmcError, one_line
 from stsmc_pin.metrics import comparison_table, compute_metrics
 from stsmc_pin.result import Result, write_text_atomic
@@ -126,7 +132,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             result = run_paper_case(kind, rate, discretization, args.duration)
             metrics = compute_metrics(result)
         rows.append((label, metrics))
-    table = comparison_table(rows)
+    table = comparison_table(rows, paper_case=True)
     header = (
         f"# The paper's 2-link case, {args.duration:g} s\n\n"
         "Same arm, reference, disturbance and plant (RK4, 0.1 ms step) for every row; "
@@ -154,15 +160,19 @@ def _default_out(config: Path, out: Path | None) -> Path:
 
 
 def _worst_rms(metrics: dict[str, Any]) -> str:
-    """``"<value> rad (<joint>)"`` for the worst RMS error after 1 s, or why there is none."""
+    """``"worst RMS error after 1 s <value> rad (<joint>)"``, or why a run has none."""
     rms = metrics["rms_error"]
     values = [
         (v, name) for v, name in zip(rms, metrics["joint_names"], strict=True) if v is not None
     ]
+    t_steady = metrics["t_steady"]
     if not values:
-        return f"no samples after {metrics['t_steady']:g} s"
+        return (
+            f"no RMS error: the run ends at {metrics['t_end']:g} s, before the steady-state "
+            f"window starts ({t_steady:g} s)"
+        )
     value, name = max(values)
-    return f"{value:.2e} rad ({name})"
+    return f"worst RMS error after {t_steady:g} s {value:.2e} rad ({name})"
 
 
 def _add_run(subparsers: Any, common: argparse.ArgumentParser) -> None:
@@ -197,7 +207,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     result = outputs.result
     print(
-        f"{PROG} run: {result.status}; worst RMS error after 1 s {_worst_rms(outputs.metrics)}; "
+        f"{PROG} run: {result.status}; {_worst_rms(outputs.metrics)}; "
         f"wrote {len(outputs.files)} files to {out} in {time.perf_counter() - wall0:.1f} s",
         file=sys.stderr,
     )
@@ -278,17 +288,23 @@ def cmd_compare(args: argparse.Namespace) -> int:
         rows.append((label, compute_metrics(variant.run())))
         name = label.replace(" ", "-")
         files.append(write_text_atomic(out / f"config-{name}.toml", variant.to_toml()))
-    table = comparison_table(rows)
+    paper = is_paper_case(experiment)
+    table = comparison_table(rows, paper_case=paper)
     sim = experiment.config["simulation"]
     robot = experiment.robot
+    cells = (
+        "Per-joint values in joint order; the last two columns are the paper's claims."
+        if paper
+        else "Each cell is the worst joint's value (comparison.json has every joint)."
+    )
     header = (
         f"# {args.config.name}: {len(rows)} controllers\n\n"
         f"Robot {robot.source.name or 'the 2-link arm'} ({robot.nv} joints), trajectory "
         f"{experiment.config['trajectory']['kind']}, plant mass scale "
         f"{experiment.config['plant']['mass_scale']}, {sim['duration']:g} s at "
-        f"{sim['rate']:g} Hz. Per-joint values in joint order; a settle time is the time "
-        "after which |e| stays below the bound. The last two columns are the paper's "
-        "claims for its 2-link arm.\n\n"
+        f"{sim['rate']:g} Hz. {cells} A settle time is the time after which |e| stays "
+        "below the bound; chattering is the RMS of the torque above a twentieth of the "
+        "control rate.\n\n"
     )
     files.append(write_text_atomic(out / "comparison.md", header + table))
     files.append(

@@ -1015,6 +1015,15 @@ def paper_case_config(
     }
 
 
+def is_paper_case(experiment: Experiment) -> bool:
+    """Whether ``experiment`` is the paper's case: its 2-link arm on its reference.
+
+    Only there do the paper's claims (q1 within 0.12 s, q2 within 0.21 s) mean
+    something; tables of other arms leave them out.
+    """
+    return _is_paper_arm(experiment.robot) and experiment.config["trajectory"]["kind"] == "paper"
+
+
 def run_paper_case(
     kind: str = "bf-sta",
     rate: float = 1000.0,

@@ -4,7 +4,9 @@
 v_ref), ``velocity_errors.png`` (de), ``torques.png`` (tau) and
 ``sliding_surfaces.png`` (s): one subplot per joint, titled, with units and
 legends, so each file reads on its own. Figures are drawn on the Agg canvas
-directly (no pyplot state, no display) and written atomically.
+directly (no pyplot state, no display) and written atomically. A line is
+drawn from at most a few samples per pixel column, the minimum and maximum
+of each (:func:`decimate_for_drawing`), so peaks and chattering bands stay.
 """
 
 from __future__ import annotations
@@ -15,12 +17,17 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.result import Result, write_with
 
+#: Resolution of the PNGs [dots per inch] and width of every figure [in].
+DPI = 110
+FIG_WIDTH = 8.0
 #: File stem -> (title, y label, quantity, reference quantity or None).
 FIGURES: dict[str, tuple[str, str, str, str | None]] = {
     "positions": ("Joint positions and reference", "position [rad]", "q", "q_ref"),
@@ -49,31 +56,115 @@ def _subtitle(result: Result) -> str:
     return ", ".join(parts)
 
 
+def decimate_for_drawing(
+    t: np.ndarray, y: np.ndarray, columns: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of ``y(t)`` a line drawing ``columns`` pixels wide can show.
+
+    The samples are cut into ``columns`` runs of consecutive samples (one per
+    pixel column when ``t`` is evenly spaced); of each run the minimum and
+    the maximum are kept, in time order, and so are the first and last
+    sample. Peaks, the global minimum and maximum and a chattering band
+    are drawn as with every sample. A line of at most ``4 columns`` samples,
+    or one with a non-finite value, is returned as it is.
+
+    Args:
+        t: Sample times [s], shape (N,).
+        y: Values, shape (N,).
+        columns: Width of the drawing [pixels], >= 1.
+
+    Returns:
+        ``(t_kept, y_kept)``: views or copies of ``t`` and ``y`` at the kept samples.
+    """
+    n = y.shape[0]
+    per = -(-n // max(1, columns))  # samples per column, rounded up
+    if n <= 4 * columns or per < 3 or not np.all(np.isfinite(y)):
+        return t, y
+    rows = -(-n // per)
+    padded = np.empty(rows * per)
+    padded[:n] = y
+    padded[n:] = y[-1]  # the last run repeats its last sample: its extremes stay in range
+    runs = padded.reshape(rows, per)
+    start = np.arange(rows) * per
+    kept = np.concatenate([start + runs.argmin(axis=1), start + runs.argmax(axis=1), [0, n - 1]])
+    kept = np.unique(np.minimum(kept, n - 1))
+    return t[kept], y[kept]
+
+
+class _Figures:
+    """One figure with a subplot per joint, redrawn for each of :data:`FIGURES`.
+
+    Building the subplots, their ticks and texts costs more than drawing the
+    lines, so the six figures of a run share one figure whose lines, labels
+    and titles change between saves.
+    """
+
+    def __init__(self, result: Result) -> None:
+        self.result = result
+        nv = result.nv
+        height = 1.0 + 2.2 * nv
+        # Fixed margins [in]: constrained layout would draw every figure twice.
+        # Drawn at the PNGs' resolution, so saving reuses the renderer and its text layouts.
+        self.fig = Figure(figsize=(FIG_WIDTH, height), dpi=DPI)
+        FigureCanvasAgg(self.fig)
+        self.fig.subplots_adjust(
+            left=0.11, right=0.98, bottom=0.5 / height, top=1.0 - 0.85 / height, hspace=0.45
+        )
+        self.axes = self.fig.subplots(nv, 1, sharex=True, squeeze=False)[:, 0]
+        self.lines: list[Line2D] = []
+        self.refs: list[Line2D | None] = [None] * nv
+        self.zeros: list[Line2D | None] = [None] * nv
+        for j, ax in enumerate(self.axes):
+            self.lines.append(ax.plot([], [], lw=1.2)[0])
+            # An explicit y keeps matplotlib from placing each title by the ticks' extent.
+            ax.set_title(f"joint {j + 1}: {result.joint_names[j]}", fontsize="medium", y=1.0)
+            ax.grid(True, alpha=0.3)
+        self.axes[-1].set_xlabel("time [s]")
+        self.axes[-1].set_xlim(float(result.t[0]), float(result.t[-1]) if result.t.size else 1.0)
+        self.columns = int(FIG_WIDTH * DPI)
+
+    def draw(self, name: str) -> Figure:
+        title, ylabel, quantity, ref = FIGURES[name]
+        result = self.result
+        y = getattr(result, quantity)
+        y_ref = getattr(result, ref) if ref else None
+        for j, ax in enumerate(self.axes):
+            main = self.lines[j]
+            main.set_data(*decimate_for_drawing(result.t, y[:, j], self.columns))
+            main.set_label(f"{quantity} (simulated)")
+            ref_line, zero = self.refs[j], self.zeros[j]
+            if y_ref is not None:
+                if ref_line is None:
+                    ref_line = self.refs[j] = ax.plot([], [], "--", lw=1.0, color="C1")[0]
+                ref_line.set_data(*decimate_for_drawing(result.t, y_ref[:, j], self.columns))
+                ref_line.set_label(f"{ref} (reference)")
+            elif ref_line is not None:
+                ref_line.remove()
+                self.refs[j] = None
+            wants_zero = ref is None and quantity in ("e", "de", "s")
+            if wants_zero and zero is None:
+                self.zeros[j] = ax.axhline(0.0, color="0.6", lw=0.6)
+            elif not wants_zero and zero is not None:
+                zero.remove()
+                self.zeros[j] = None
+            ax.set_ylabel(ylabel)
+            ax.relim(visible_only=True)
+            ax.autoscale_view(scalex=False)
+        # Every subplot has the same lines: one legend, on the first, says what they are.
+        self.axes[0].legend(loc="upper right", fontsize="small")
+        self.fig.suptitle(f"{title}\n({_subtitle(result)})")
+        return self.fig
+
+
 def draw_figure(result: Result, name: str) -> Figure:
-    """One of :data:`FIGURES` as a matplotlib figure (one subplot per joint)."""
-    title, ylabel, quantity, ref = FIGURES[name]
-    nv = result.nv
-    fig = Figure(figsize=(8.0, 1.0 + 2.2 * nv), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nv, 1, sharex=True, squeeze=False)[:, 0]
-    y = getattr(result, quantity)
-    y_ref = getattr(result, ref) if ref else None
-    for j, ax in enumerate(axes):
-        ax.plot(result.t, y[:, j], label=f"{quantity} (simulated)", lw=1.2)
-        if y_ref is not None:
-            ax.plot(result.t, y_ref[:, j], "--", label=f"{ref} (reference)", lw=1.0)
-        if ref is None and quantity in ("e", "de", "s"):
-            ax.axhline(0.0, color="0.6", lw=0.6)
-        ax.set_ylabel(ylabel)
-        ax.set_title(f"joint {j + 1}: {result.joint_names[j]}", fontsize="medium")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize="small")
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"{title}\n({_subtitle(result)})")
-    return fig
+    """One of :data:`FIGURES` as a matplotlib figure (one subplot per joint).
+
+    Each line is drawn from :func:`decimate_for_drawing` of its samples.
+    """
+    return _Figures(result).draw(name)
 
 
-def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 110) -> Path:
+def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = DPI) -> Path:
     """Render ``fig`` as PNG and write it to ``path`` atomically."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi)
@@ -100,8 +191,5 @@ def write_figures(
     unknown = [n for n in chosen if n not in FIGURES]
     if unknown:
         raise ParameterError(f"names: unknown {unknown}; known: {', '.join(FIGURES)}")
-    paths = []
-    for name in chosen:
-        fig = draw_figure(result, name)
-        paths.append(save_figure(fig, out / f"{name}.png"))
-    return paths
+    figures = _Figures(result)
+    return [save_figure(figures.draw(name), out / f"{name}.png") for name in chosen]

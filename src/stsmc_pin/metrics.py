@@ -8,11 +8,16 @@ All metrics are per joint (lists in joint order) unless said otherwise:
 - ``rms_error``: RMS of ``e`` for ``t >= t_steady`` [rad].
 - ``peak_torque`` and ``peak_torque_steady``: max ``|tau|`` overall and for
   ``t >= t_steady`` [N m].
-- ``ripple``: RMS of ``tau`` minus its centred moving average over 5 ms, for
-  ``t >= t_steady`` [N m]: the chattering measure.
-- ``total_variation_rate``: total variation of ``tau`` per second, for
-  ``t >= t_steady`` [N m/s]. For a sampled super-twisting controller it
-  barely depends on the rate; ripple is the honest chattering measure.
+- ``max_error``: max ``|e|`` for ``t >= t_steady`` [rad].
+- ``chattering``: RMS, for ``t >= t_steady``, of the torque's content above
+  ``chattering_cutoff_hz`` (:func:`high_pass`, a zero-phase Butterworth
+  high-pass of the whole log at :data:`CHATTER_CUTOFF_FRACTION` of the
+  control rate) [N m]: the chattering measure.
+- ``torque_variation``: total variation of ``tau`` per second over the whole
+  run [N m/s], the chattering index OpenSMC reports (it sums the joints).
+- ``total_variation_rate``: the same for ``t >= t_steady`` only [N m/s].
+  For a sampled super-twisting controller either barely depends on the
+  rate; ``chattering`` is the honest chattering measure.
 - ``energy``: integral of ``tau^2`` over the run (zero-order hold: each
   sample's torque counts for one period) [N^2 m^2 s].
 - ``peak_k1``, ``peak_k2``: largest STA gains.
@@ -31,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.signal import butter, sosfiltfilt
 
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.result import Result, write_text_atomic
@@ -39,8 +45,14 @@ from stsmc_pin.result import Result, write_text_atomic
 SETTLE_THRESHOLDS = (0.01, 0.001)
 #: Start of the steady-state window [s].
 STEADY_AFTER = 1.0
-#: Width of the centred moving average used for the ripple [s].
-RIPPLE_WINDOW = 0.005
+#: Cutoff of the chattering high-pass, as a fraction of the control rate:
+#: 50 Hz at 1 kHz. A sampled sliding-mode loop chatters in cycles of a few
+#: samples (2 for the explicit STA's cycle, rate / 2), all above it; the
+#: references and disturbances a task asks for lie below a few Hz, 15 or
+#: more octaves under it at 1 kHz, where the filter passes less than 1e-12.
+CHATTER_CUTOFF_FRACTION = 0.05
+#: Order of the Butterworth high-pass (run forward and backward: twice that).
+CHATTER_ORDER = 4
 #: The paper's claims: joint i tracks (|e| <= 0.01 rad) within this time [s].
 PAPER_CLAIMS = (0.12, 0.21)
 
@@ -78,24 +90,54 @@ def settle_times(t: np.ndarray, e: np.ndarray, threshold: float) -> list[float |
     return out
 
 
-def moving_average_residual(x: np.ndarray, width: int) -> np.ndarray:
-    """``x`` minus its centred moving average over ``width`` samples (odd).
+def high_pass(x: np.ndarray, dt: float, cutoff: float, order: int = CHATTER_ORDER) -> np.ndarray:
+    """``x``'s content above ``cutoff``: a zero-phase Butterworth high-pass along axis 0.
 
-    Only samples with a full window are returned: shape (N - width + 1, nv),
-    row ``i`` belonging to sample ``i + width // 2``.
+    The filter runs forward and backward (:func:`scipy.signal.sosfiltfilt`),
+    so it shifts nothing in time and its gain is the square of the
+    Butterworth's, ``g(f) = (f / cutoff)^(2 order) / (1 + (f / cutoff)^(2 order))``.
+    Each end of the log is extended, for four periods of the cutoff, by the
+    least-squares cubic through its last period: the filter then sees no
+    jump in value, slope or curvature at the ends, so a smooth signal keeps
+    no edge transient (the default odd reflection flips the curvature there,
+    which leaves about 1e-5 of a smooth torque's RMS over a few seconds).
+
+    Args:
+        x: Samples ``dt`` apart, shape (N, ...).
+        dt: Sample period [s].
+        cutoff: Cutoff frequency [Hz], below the Nyquist frequency ``1 / (2 dt)``.
+        order: Butterworth order.
+
+    Returns:
+        The filtered samples, shape of ``x`` (zeros if N < 2).
 
     Raises:
-        ParameterError: ``width`` is not an odd number >= 1.
+        ParameterError: ``cutoff`` not in (0, 1 / (2 dt)).
     """
-    if width < 1 or width % 2 == 0:
-        raise ParameterError(f"width: expected an odd number >= 1, got {width}")
+    nyquist = 0.5 / dt
+    if not (0.0 < cutoff < nyquist):
+        raise ParameterError(f"cutoff: expected a frequency in (0, {nyquist:g}) Hz, got {cutoff}")
     n = x.shape[0]
-    if n < width:
-        return np.zeros((0, *x.shape[1:]))
-    csum = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
-    mean = (csum[width:] - csum[: n - width + 1]) / width
-    half = width // 2
-    return x[half : n - half] - mean
+    if n < 2:
+        return np.zeros(x.shape)
+    sos = butter(order, cutoff / nyquist, btype="highpass", output="sos")
+    period = max(2, math.ceil(1.0 / (cutoff * dt)))  # samples per period of the cutoff
+    pad = 4 * period
+    flat = x.reshape(n, -1).astype(float)
+    left = _extrapolate(flat[: min(period, n)][::-1], pad)[::-1]
+    right = _extrapolate(flat[-min(period, n) :], pad)
+    y = sosfiltfilt(sos, np.concatenate([left, flat, right]), axis=0, padlen=0)
+    return np.asarray(y[pad : pad + n]).reshape(x.shape)
+
+
+def _extrapolate(segment: np.ndarray, count: int) -> np.ndarray:
+    """The least-squares cubic (lower degree if short) through ``segment``'s rows, continued ``count`` samples."""
+    m = segment.shape[0]
+    u = np.arange(m, dtype=float) / m  # scaled, so the fit is well conditioned
+    degree = min(3, m - 1)
+    coef, *_ = np.linalg.lstsq(np.vander(u, degree + 1), segment, rcond=None)
+    ahead = (m - 1 + np.arange(1, count + 1, dtype=float)) / m
+    return np.asarray(np.vander(ahead, degree + 1) @ coef)
 
 
 def _rms(x: np.ndarray) -> list[float | None]:
@@ -110,15 +152,41 @@ def _peak(x: np.ndarray) -> list[float | None]:
     return [_opt(p) for p in np.max(np.abs(x), axis=0)]
 
 
-def compute_metrics(result: Result, t_steady: float = STEADY_AFTER) -> dict[str, Any]:
+def chattering(tau: np.ndarray, dt: float, steady: np.ndarray, cutoff: float) -> list[float | None]:
+    """Per joint, the RMS of ``tau``'s content above ``cutoff`` over the ``steady`` samples.
+
+    The whole log is filtered (:func:`high_pass`), so the window's start sees
+    the filter settled on the samples before it; a log with a non-finite
+    torque has no chattering value (None).
+
+    Args:
+        tau: Torques, shape (N, nv) [N m].
+        dt: Sample period [s].
+        steady: Which samples count, boolean, shape (N,).
+        cutoff: Cutoff frequency [Hz].
+    """
+    nv = tau.shape[1]
+    if not steady.any() or not np.all(np.isfinite(tau)):
+        return [None] * nv
+    return _rms(high_pass(tau, dt, cutoff)[steady])
+
+
+def compute_metrics(
+    result: Result, t_steady: float = STEADY_AFTER, chattering_cutoff: float | None = None
+) -> dict[str, Any]:
     """The metrics of a run (see the module docstring), JSON-ready.
 
     Args:
         result: A logged run.
         t_steady: Start of the steady-state window [s].
+        chattering_cutoff: Cutoff of the chattering high-pass [Hz]; None:
+            :data:`CHATTER_CUTOFF_FRACTION` of the control rate.
 
     Returns:
         A dict of plain floats, ints, lists, strings and None.
+
+    Raises:
+        ParameterError: ``chattering_cutoff`` not below the Nyquist frequency.
     """
     t, e, tau = result.t, result.e, result.tau
     n, nv = e.shape
@@ -130,19 +198,12 @@ def compute_metrics(result: Result, t_steady: float = STEADY_AFTER) -> dict[str,
     for thr in SETTLE_THRESHOLDS:
         settle[f"{thr:g}"] = [None] * nv if diverged else settle_times(t, e, thr)
 
-    width = max(1, int(round(RIPPLE_WINDOW / dt))) if dt > 0 else 1
-    width += 1 - width % 2  # odd, so the average is centred on a sample
-    resid = moving_average_residual(tau, width)
-    half = width // 2
-    resid_steady = resid[steady[half : n - half]] if resid.shape[0] else resid
+    cutoff = CHATTER_CUTOFF_FRACTION / dt if chattering_cutoff is None else chattering_cutoff
+    chatter = chattering(tau, dt, steady, cutoff) if dt > 0 else [None] * nv
 
     tau_s = tau[steady]
     t_s = t[steady]
-    if tau_s.shape[0] > 1:
-        span = float(t_s[-1] - t_s[0])
-        tv = [_opt(x) for x in np.sum(np.abs(np.diff(tau_s, axis=0)), axis=0) / span]
-    else:
-        tv = [None] * nv
+    tv_steady = _variation_rate(t_s, tau_s)
     # Zero-order hold: tau_k acts over [t_k, t_k+1); the last sample is never applied.
     energy = [_opt(x) for x in np.sum(tau[:-1] ** 2, axis=0) * dt] if n > 1 else [0.0] * nv
 
@@ -158,17 +219,27 @@ def compute_metrics(result: Result, t_steady: float = STEADY_AFTER) -> dict[str,
         "t_steady": float(t_steady),
         "settle_time": settle,
         "rms_error": _rms(e[steady]),
+        "max_error": _peak(e[steady]),
         "peak_torque": _peak(tau),
         "peak_torque_steady": _peak(tau_s),
-        "ripple": _rms(resid_steady),
-        "ripple_window_samples": width,
-        "total_variation_rate": tv,
+        "chattering": chatter,
+        "chattering_cutoff_hz": float(cutoff) if dt > 0 else None,
+        "torque_variation": _variation_rate(t, tau),
+        "total_variation_rate": tv_steady,
         "energy": energy,
         "peak_k1": _peak(result.k1),
         "peak_k2": _peak(result.k2),
         "barrier_clamp_hits": meta.get("barrier_clamp_hits"),
         "torque_limit_hits": meta.get("torque_limit_hits"),
     }
+
+
+def _variation_rate(t: np.ndarray, x: np.ndarray) -> list[float | None]:
+    """Per column, ``sum |x_(k+1) - x_k|`` divided by the time spanned [unit of x / s]."""
+    if x.shape[0] < 2 or t[-1] <= t[0]:
+        return [None] * x.shape[1]
+    span = float(t[-1] - t[0])
+    return [_opt(v) for v in np.sum(np.abs(np.diff(x, axis=0)), axis=0) / span]
 
 
 def paper_claims(metrics: dict[str, Any]) -> list[bool]:
@@ -190,37 +261,84 @@ def _cell(values: list[float | None], fmt: str, missing: str = "n/a") -> str:
     return ", ".join(missing if x is None else format(x, fmt) for x in values)
 
 
-def comparison_table(rows: Sequence[tuple[str, dict[str, Any]]]) -> str:
-    """A Markdown table comparing runs by their metrics.
+def _worst(values: Sequence[float | None] | None, *, none_wins: bool = False) -> float | None:
+    """The largest entry; with ``none_wins`` None if any is None (a joint that never settles)."""
+    if not values:
+        return None
+    if none_wins and any(v is None for v in values):
+        return None
+    present = [float(v) for v in values if v is not None]
+    return max(present) if present else None
+
+
+#: Columns of :func:`comparison_table`: (title, metrics key, format, missing
+#: text, whether a missing joint makes the worst-joint cell missing).
+_COLUMNS: tuple[tuple[str, str, str, str, bool], ...] = (
+    ("settle 0.01 rad [s]", "settle_time/0.01", ".3f", "never", True),
+    ("settle 0.001 rad [s]", "settle_time/0.001", ".3f", "never", True),
+    ("RMS e after {t} s [rad]", "rms_error", ".2e", "n/a", False),
+    ("max abs(e) after {t} s [rad]", "max_error", ".2e", "n/a", False),
+    ("chattering after {t} s [N m]", "chattering", ".2e", "n/a", False),
+    ("peak abs(tau) [N m]", "peak_torque", ".4g", "n/a", False),
+    ("peak tau / effort limit", "peak_torque_ratio", ".3g", "n/a", False),
+    ("saturated samples", "saturation_fraction", ".1%", "n/a", False),
+)
+#: Columns that a run which did not complete has no value for.
+_STEADY_KEYS = ("rms_error", "max_error", "chattering")
+
+
+def _values(metrics: dict[str, Any], key: str) -> list[float | None] | None:
+    head, _, tail = key.partition("/")
+    value = metrics.get(head)
+    return value.get(tail) if tail and isinstance(value, dict) else value
+
+
+def comparison_table(
+    rows: Sequence[tuple[str, dict[str, Any]]], *, paper_case: bool = False
+) -> str:
+    """A Markdown table comparing runs by the metrics that rank controllers.
 
     Args:
         rows: ``(label, metrics)`` pairs, metrics from :func:`compute_metrics`.
+        paper_case: The runs are the paper's 2-link case: cells list every
+            joint (q1, q2) and the table ends with whether the paper's
+            claims hold. Otherwise each cell is the worst joint's value, for
+            any number of joints.
 
     Returns:
-        The table: status, settle times to 0.01 and 0.001 rad, RMS error and
-        ripple after ``t_steady``, peak torque, and whether the paper's claims
-        hold (per joint, comma separated). A run that diverged shows its
-        status and time instead of numbers it does not have.
+        The table: status, settle times to 0.01 and 0.001 rad, RMS and max
+        error and chattering after ``t_steady``, peak torque, and, where the
+        metrics have them, the peak torque over the URDF effort limit and the
+        share of saturated samples. A run that did not complete shows its
+        status and time instead of steady-state numbers it does not have.
     """
-    header = (
-        "| variant | status | settle 0.01 rad [s] | settle 0.001 rad [s] | RMS e after 1 s [rad] "
-        "| peak abs(tau) [N m] | ripple after 1 s [N m] | q1 within 0.12 s | q2 within 0.21 s |"
-    )
-    lines = [header, "|" + "|".join(["---"] * 9) + "|"]
+    present = [c for c in _COLUMNS if any(_values(m, c[1]) is not None for _, m in rows)]
+    t_steady = rows[0][1].get("t_steady", STEADY_AFTER) if rows else STEADY_AFTER
+    titles = [c[0].format(t=f"{t_steady:g}") for c in present]
+    if not paper_case:
+        titles = [f"{title} (worst joint)" for title in titles]
+    claims = [f"q{i + 1} within {bound:g} s" for i, bound in enumerate(PAPER_CLAIMS)]
+    header = ["variant", "status", *titles, *(claims if paper_case else [])]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
     for label, m in rows:
         status = m["status"]
-        rms, ripple = _cell(m["rms_error"], ".2e"), _cell(m["ripple"], ".2e")
-        if status == "diverged":
-            # A log cut short has no steady state worth an RMS or a ripple.
-            status = f"diverged at t = {m['t_end']:.4g} s"
-            rms = ripple = "n/a"
-        claims = paper_claims(m)
-        claim_cells = ["yes" if c else "no" for c in claims]
-        claim_cells += ["n/a"] * (len(PAPER_CLAIMS) - len(claim_cells))
-        lines.append(
-            f"| {label} | {status} | {_cell(m['settle_time']['0.01'], '.3f', 'never')} "
-            f"| {_cell(m['settle_time']['0.001'], '.3f', 'never')} | {rms} "
-            f"| {_cell(m['peak_torque'], '.4g')} | {ripple} "
-            f"| {claim_cells[0]} | {claim_cells[1]} |"
-        )
+        stopped = status != "completed"
+        if stopped:
+            status = f"{status} at t = {m['t_end']:.4g} s"
+        cells = [label, status]
+        for _, key, fmt, missing, none_wins in present:
+            values = _values(m, key)
+            if values is None or (stopped and key in _STEADY_KEYS):
+                # A log cut short has no steady state worth an RMS or a chattering.
+                cells.append("n/a")
+            elif paper_case:
+                cells.append(_cell(values, fmt, missing))
+            else:
+                worst = _worst(values, none_wins=none_wins)
+                cells.append(missing if worst is None else format(worst, fmt))
+        if paper_case:
+            held = paper_claims(m)
+            cells += ["yes" if c else "no" for c in held]
+            cells += ["n/a"] * (len(PAPER_CLAIMS) - len(held))
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -17,9 +17,12 @@ fault at a time:
 * ``torque limit``: the torque clipped at a fraction of the peak the
   unconstrained implicit run needs (per joint).
 
-Each run gets a verdict: ``converged`` (completed, and every joint stays
-within :data:`CONVERGED_BOUND` of the reference from ``t_steady`` = 1 s to
-the end), ``bounded`` (completed, but not that close) or ``diverged``
+Each run gets a verdict (:func:`verdict`, the same rules for the quick and
+the full study): ``converged`` (completed, every joint stays within
+:data:`CONVERGED_BOUND` of the reference from ``t_steady`` = 1 s to the end,
+and its ``chattering`` is at most :data:`CHATTER_BOUND` of its peak steady
+torque), ``chattering`` (tracks that closely, but with a torque that
+chatters more), ``bounded`` (completed, but not that close) or ``diverged``
 (the simulator stopped it: a non-finite state or ``|v| > 50 rad/s``). The
 report is a Markdown table per fault and a JSON record with every metric,
 and says, per fault and discretization, from which level on it stops
@@ -49,6 +52,11 @@ from stsmc_pin.simulate import simulate
 RATE = 1000.0
 #: A run converges when every joint keeps ``|e|`` at or below this after 1 s [rad].
 CONVERGED_BOUND = 0.01
+#: ...and its chattering (RMS of the torque above 1/20 of the rate, after 1 s) is
+#: at most this fraction of its peak torque after 1 s, per joint. In the study
+#: the fault-free and well-handled runs stay below 3e-5 and every chattering
+#: one (noise, marginal inner loop, bang-bang under a torque limit) above 0.05.
+CHATTER_BOUND = 0.01
 #: Plant inertia factors (plant = model x factor).
 INERTIA_FACTORS = (0.5, 0.6, 0.7, 0.75, 0.8, 0.9, 1.25, 1.5, 2.0)
 #: Position noise levels [rad] (velocity noise ``sigma_q * RATE`` [rad/s]).
@@ -83,7 +91,7 @@ class Case:
         discretization: STA discretization.
         value: The level as a number, for ordering (factor, sigma_q [rad],
             fraction of the peak torque; delay cases use their index).
-        verdict: ``"converged"``, ``"bounded"`` or ``"diverged"``.
+        verdict: ``"converged"``, ``"chattering"``, ``"bounded"`` or ``"diverged"``.
         metrics: :func:`~stsmc_pin.metrics.compute_metrics` of the run.
         settings: What was changed from the paper's case (JSON-ready).
     """
@@ -152,6 +160,7 @@ class RobustnessReport:
             "duration": self.duration,
             "quick": self.quick,
             "converged_bound_rad": CONVERGED_BOUND,
+            "chatter_bound": CHATTER_BOUND,
             "t_steady": STEADY_AFTER,
             "noise_seed": NOISE_SEED,
             "wall_time_s": self.wall_time,
@@ -166,9 +175,12 @@ class RobustnessReport:
             "",
             f"{self.duration:g} s per run{' (quick level set)' if self.quick else ''}; "
             f"one fault at a time. converged: every joint within {CONVERGED_BOUND:g} rad of "
-            f"the reference from {STEADY_AFTER:g} s on; bounded: completed but not that close; "
+            f"the reference from {STEADY_AFTER:g} s on, with a chattering of at most "
+            f"{CHATTER_BOUND:g} of its peak torque after {STEADY_AFTER:g} s; chattering: that "
+            "close, but with more chattering; bounded: completed but not that close; "
             "diverged: stopped at |v| > 50 rad/s or a non-finite state. Worst joint shown; "
-            "settle: the time after which |e| stays below the bound.",
+            "settle: the time after which |e| stays below the bound; chattering: RMS of the "
+            "torque above 1/20 of the control rate.",
             "",
             "## Where each variant stops converging",
             "",
@@ -205,24 +217,24 @@ def _fmt(x: float | None, spec: str, missing: str = "n/a") -> str:
 def _table(cases: Sequence[Case]) -> list[str]:
     header = (
         "| level | discretization | verdict | settle 0.01 rad [s] | settle 0.001 rad [s] "
-        "| RMS e after 1 s [rad] | ripple after 1 s [N m] | peak abs(tau) [N m] | peak k1 "
+        "| RMS e after 1 s [rad] | chattering after 1 s [N m] | peak abs(tau) [N m] | peak k1 "
         "| clamp hits | torque limit hits |"
     )
     rows = [header, "|" + "|".join(["---"] * 11) + "|"]
     for c in cases:
         m = c.metrics
         verdict = c.verdict
-        rms, ripple = _fmt(_worst(m["rms_error"]), ".2e"), _fmt(_worst(m["ripple"]), ".2e")
+        rms, chatter = _fmt(_worst(m["rms_error"]), ".2e"), _fmt(_worst(m["chattering"]), ".2e")
         if verdict == "diverged":
             verdict = f"diverged at {m['t_end']:.3g} s"
-            rms = ripple = "n/a"
+            rms = chatter = "n/a"
         never = "n/a" if c.verdict == "diverged" else "never"
         clamp = sum(m["barrier_clamp_hits"] or [])
         limit_hits = sum(m["torque_limit_hits"] or [])
         rows.append(
             f"| {c.level} | {c.discretization} | {verdict} "
             f"| {_fmt(_worst(m['settle_time']['0.01']), '.3f', never)} "
-            f"| {_fmt(_worst(m['settle_time']['0.001']), '.3f', never)} | {rms} | {ripple} "
+            f"| {_fmt(_worst(m['settle_time']['0.001']), '.3f', never)} | {rms} | {chatter} "
             f"| {_fmt(_worst(m['peak_torque']), '.4g')} | {_fmt(_worst(m['peak_k1']), '.4g')} "
             f"| {clamp} | {limit_hits} |"
         )
@@ -260,17 +272,28 @@ def _side(ordered: Sequence[Case], what: str = "") -> str:
 
 
 def verdict(result: Result, metrics: dict[str, Any] | None = None) -> str:
-    """``"converged"``, ``"bounded"`` or ``"diverged"`` (see the module docstring).
+    """``"converged"``, ``"chattering"``, ``"bounded"`` or ``"diverged"`` (see the module docstring).
 
     Args:
         result: A run of at least :data:`~stsmc_pin.metrics.STEADY_AFTER` seconds.
         metrics: Its metrics, if already computed.
+
+    Returns:
+        The verdict; a run stopped for another reason than divergence gets
+        its status (``"interrupted"``).
     """
     if result.status != "completed":
         return "diverged" if result.status == "diverged" else result.status
     m = compute_metrics(result) if metrics is None else metrics
     settle = _worst(m["settle_time"][f"{CONVERGED_BOUND:g}"])
-    return "converged" if settle is not None and settle <= STEADY_AFTER + 1e-9 else "bounded"
+    if settle is None or settle > STEADY_AFTER + 1e-9:
+        return "bounded"
+    chatter, scale = m["chattering"], m["peak_torque_steady"]
+    smooth = all(
+        c is not None and p is not None and c <= CHATTER_BOUND * p
+        for c, p in zip(chatter, scale, strict=True)
+    )
+    return "converged" if smooth else "chattering"
 
 
 def run_case(

@@ -1,0 +1,114 @@
+"""Where the time of ``stsmc-pin run`` goes: simulation, metrics, figures, page, run.npz.
+
+Usage: ``python benchmarks/run_outputs.py [--config TOML] [--duration S] [--repeat N]``
+
+Runs the experiment of a configuration (by default the Panda example,
+``examples/panda_waypoints.toml``, stretched to 15 s) and times each stage of
+what ``stsmc-pin run`` does after parsing its configuration, in the order it
+does it: the simulation, ``run.npz``, the metrics (computed and written),
+the six figures and the replay page, each a median over ``--repeat`` runs
+(wall and process CPU time). It then prints the size of the files written,
+and, with ``--pages``, the replay page's size for the example arms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from _common import print_table
+
+from stsmc_pin.config import Experiment
+from stsmc_pin.figures import write_figures
+from stsmc_pin.metrics import compute_metrics, write_metrics
+from stsmc_pin.replay import export_html
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Example configurations whose replay page size is reported, with their duration [s].
+PAGE_CASES = (
+    ("examples/paper_2link.toml", 5.0),
+    ("examples/ur5_sine.toml", 5.0),
+    ("examples/panda_waypoints.toml", 15.0),
+)
+
+
+def _timed(fn: Callable[[], object]) -> tuple[float, float, object]:
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.perf_counter() - wall0, time.process_time() - cpu0, out
+
+
+def stages(experiment: Experiment, out: Path) -> dict[str, tuple[float, float]]:
+    """One ``stsmc-pin run``'s stages: name -> (wall [s], cpu [s])."""
+    times: dict[str, tuple[float, float]] = {}
+    wall, cpu, result = _timed(lambda: experiment.run(progress=False))
+    times["simulation"] = (wall, cpu)
+    wall, cpu, _ = _timed(lambda: result.save(out / "run.npz"))  # type: ignore[attr-defined]
+    times["run.npz"] = (wall, cpu)
+    wall, cpu, _ = _timed(
+        lambda: write_metrics(compute_metrics(result), out / "metrics.json")  # type: ignore[arg-type]
+    )
+    times["metrics"] = (wall, cpu)
+    wall, cpu, _ = _timed(lambda: write_figures(result, out))  # type: ignore[arg-type]
+    times["figures"] = (wall, cpu)
+    wall, cpu, _ = _timed(lambda: export_html(result, out / "replay.html"))  # type: ignore[arg-type]
+    times["page"] = (wall, cpu)
+    return times
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, default=ROOT / "examples/panda_waypoints.toml")
+    parser.add_argument("--duration", type=float, default=15.0, help="simulated time [s] (15)")
+    parser.add_argument("--repeat", type=int, default=5, help="runs per stage (5)")
+    parser.add_argument("--pages", action="store_true", help="also the page size of each example")
+    args = parser.parse_args()
+
+    experiment = Experiment.from_toml(args.config).with_changes(
+        {"simulation": {"duration": args.duration}}
+    )
+    experiment.run(progress=False)  # load the compiled code once, outside the timings
+    runs = []
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        for _ in range(args.repeat):
+            runs.append(stages(experiment, out))
+        sizes = {p.name: p.stat().st_size for p in sorted(out.iterdir())}
+    names = list(runs[0])
+    rows = []
+    for name in names:
+        wall = statistics.median(r[name][0] for r in runs)
+        cpu = statistics.median(r[name][1] for r in runs)
+        rows.append([name, f"{wall:.3f}", f"{cpu:.3f}"])
+    writing = [n for n in names if n != "simulation"]
+    total_w = statistics.median(sum(r[n][0] for n in writing) for r in runs)
+    total_c = statistics.median(sum(r[n][1] for n in writing) for r in runs)
+    rows.append(["writing (all but the simulation)", f"{total_w:.3f}", f"{total_c:.3f}"])
+    print(
+        f"{args.config.name}, {args.duration:g} s simulated, "
+        f"{experiment.robot.nv} joints; medians of {args.repeat} runs"
+    )
+    print_table(["stage", "wall [s]", "cpu [s]"], rows)
+    print()
+    print_table(
+        ["file", "size [kB]"], [[name, f"{size / 1e3:.1f}"] for name, size in sizes.items()]
+    )
+    if args.pages:
+        print()
+        page_rows = []
+        with tempfile.TemporaryDirectory() as tmp:
+            for config, duration in PAGE_CASES:
+                exp = Experiment.from_toml(ROOT / config).with_changes(
+                    {"simulation": {"duration": duration}}
+                )
+                path = export_html(exp.run(progress=False), Path(tmp) / "replay.html")
+                page_rows.append([config, f"{duration:g}", f"{path.stat().st_size / 1e6:.2f}"])
+        print_table(["configuration", "duration [s]", "replay.html [MB]"], page_rows)
+
+
+if __name__ == "__main__":
+    main()
