@@ -107,8 +107,15 @@ class _Figures:
         # Drawn at the PNGs' resolution, so saving reuses the renderer and its text layouts.
         self.fig = Figure(figsize=(FIG_WIDTH, height), dpi=DPI)
         FigureCanvasAgg(self.fig)
+        bottom, top, gap = 0.5, 1.0, 0.5  # [in]: x label, suptitle, between subplots
+        self.title_y = 1.0 - 0.1 / height  # the suptitle's top, 0.1 in below the edge
+        axes_height = (height - bottom - top - gap * (nv - 1)) / nv
         self.fig.subplots_adjust(
-            left=0.11, right=0.98, bottom=0.5 / height, top=1.0 - 0.85 / height, hspace=0.45
+            left=0.11,
+            right=0.98,
+            bottom=bottom / height,
+            top=1.0 - top / height,
+            hspace=gap / axes_height,
         )
         self.axes = self.fig.subplots(nv, 1, sharex=True, squeeze=False)[:, 0]
         self.lines: list[Line2D] = []
@@ -152,7 +159,7 @@ class _Figures:
             ax.autoscale_view(scalex=False)
         # Every subplot has the same lines: one legend, on the first, says what they are.
         self.axes[0].legend(loc="upper right", fontsize="small")
-        self.fig.suptitle(f"{title}\n({_subtitle(result)})")
+        self.fig.suptitle(f"{title}\n({_subtitle(result)})", y=self.title_y, va="top")
         return self.fig
 
 
