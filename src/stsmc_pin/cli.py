@@ -13,6 +13,7 @@ Subcommands:
     robots: the example robots that load as fixed-base arms.
     replay: a run.npz in meshcat, as a self-contained page or live.
     robustness: the paper's case under faults, where each variant stops converging.
+    sweep: a parameter sweep or Monte Carlo study, on local processes or a Dask cluster.
 """
 
 from __future__ import annotations
@@ -514,6 +515,129 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     return 0
 
 
+# -------------------------------------------------------------------- sweep
+
+#: Default output folder of ``sweep``: ``<SWEEPS_OUT>/<sweep file name>``.
+SWEEPS_OUT = "stsmc-sweeps"
+#: Seconds to wait for a Dask scheduler to answer.
+SCHEDULER_TIMEOUT = 30.0
+
+
+def _workers(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got '{text}'")
+    return value
+
+
+def _add_sweep(subparsers: Any, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "sweep",
+        parents=[common],
+        help="a parameter sweep or Monte Carlo study, on local processes or a Dask cluster",
+        description=(
+            "Run every run of a sweep file (an experiment configuration plus a [sweep] table) "
+            "and write runs.csv (one row per run, appended as each finishes), summary.json "
+            "(counts, metric quantiles, success rate with a 95 %% confidence interval), the "
+            "resolved sweep.toml and figures. Rerunning with the same --out continues where "
+            "it stopped. Exit status 0 when every run is recorded, 1 if runs were lost (rerun "
+            "to continue), 2 on a bad sweep file, 130 if interrupted with Ctrl-C."
+        ),
+    )
+    p.add_argument("sweep", type=Path, help="sweep file (TOML)")
+    p.add_argument(
+        "--out", type=_out_dir, default=None, help=f"output folder ({SWEEPS_OUT}/<sweep name>)"
+    )
+    p.add_argument(
+        "--workers", type=_workers, default=None, help="local worker processes (one per core)"
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a Dask scheduler, e.g. tcp://10.0.0.5:8786 (needs the extra 'distributed')",
+    )
+    p.add_argument("--keep-runs", action="store_true", help="also write runs/<index>/run.npz")
+    p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    p.set_defaults(func=cmd_sweep)
+
+
+def dask_client(address: str, timeout: float = SCHEDULER_TIMEOUT) -> Any:
+    """A Dask ``distributed.Client`` connected to the scheduler at ``address``.
+
+    Raises:
+        ConfigError: Dask's distributed is not installed (the message says how
+            to install it), or no scheduler answers at ``address``.
+    """
+    from stsmc_pin.errors import ConfigError
+
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ConfigError(
+            "--scheduler: needs Dask's distributed; install it with "
+            "pip install 'stsmc_pin[distributed]'"
+        ) from None
+    try:
+        return Client(address, timeout=timeout)
+    except (OSError, TimeoutError, ValueError) as exc:
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise ConfigError(f"--scheduler: no Dask scheduler answers at {address} ({text})") from None
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``stsmc-pin sweep SWEEP.toml``: every run of a sweep, resumable."""
+    from stsmc_pin.errors import ConfigError, SweepError
+    from stsmc_pin.sweep import Sweep, run_sweep
+    from stsmc_pin.sweep.report import summary_text
+
+    if args.scheduler is not None and args.workers is not None:
+        raise ConfigError("--workers: the Dask cluster's workers run the sweep; omit --workers")
+    sweep = Sweep.from_toml(args.sweep)
+    out = args.out if args.out is not None else Path(SWEEPS_OUT) / args.sweep.stem
+    client = dask_client(args.scheduler) if args.scheduler is not None else None
+    try:
+        result = run_sweep(
+            sweep,
+            out,
+            executor=client,
+            workers=args.workers,
+            keep_runs=args.keep_runs,
+            figures=not args.no_figures,
+        )
+    except SweepError as exc:
+        print(f"{PROG} sweep: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        done = _count_rows(out / "runs.csv")
+        print(
+            f"{PROG} sweep: interrupted with {done} of {sweep.n_runs} runs recorded in "
+            f"{out / 'runs.csv'}; rerun the same command to continue",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+    finally:
+        if client is not None:
+            client.close()
+    print(summary_text(result.summary))
+    print(
+        f"{PROG} sweep: {result.ran} runs in {result.wall_time:.1f} s "
+        f"({sweep.n_runs - result.ran} already recorded); wrote {len(result.files)} files to {out}",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def _count_rows(path: Path) -> int:
+    try:
+        return max(0, path.read_text(encoding="utf-8").count("\n") - 1)
+    except OSError:
+        return 0
+
+
 # ------------------------------------------------------------------- main
 
 
@@ -534,6 +658,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_robots(subparsers, common)
     _add_replay(subparsers, common)
     _add_robustness(subparsers, common)
+    _add_sweep(subparsers, common)
     return parser
 
 

@@ -1,6 +1,6 @@
 """Experiment configurations in TOML: one file describes a whole run.
 
-A configuration has six tables, every key optional::
+A configuration has seven tables, every key optional::
 
     [robot]        urdf = "arm.urdf" | example = "ur5"; locked_joints; package_dirs; gravity
     [plant]        mass_scale (the simulated plant's masses relative to the model)
@@ -8,6 +8,7 @@ A configuration has six tables, every key optional::
     [controller]   kind = "bf-sta" | "fixed-sta" | "ct-pd"; discretization; preset; overrides
     [disturbance]  kind = "paper" | "sine" | "none" and its parameters
     [simulation]   duration, rate, substeps, initial_q, initial_v, torque_limit, v_max
+    [faults]       delay, sigma_q, sigma_v, noise_seed (faults of the control loop)
 
 Per-joint parameters take one number (every joint) or one number per moving
 joint. Relative paths resolve from the configuration file's folder. Unknown
@@ -54,6 +55,11 @@ joint's range):
   at 1 kHz), ``initial_q`` [rad] (home; [0, 0] on the 2-link arm),
   ``initial_v`` [rad/s] (0), ``torque_limit`` ("none", "urdf" for the URDF
   effort limits, or a bound [N m]), ``v_max`` [rad/s] (1000: divergence bound).
+- ``[faults]``: ``delay`` (0: computation delay in control samples,
+  :class:`~stsmc_pin.faults.ComputationDelay`), ``sigma_q`` [rad] and
+  ``sigma_v`` [rad/s] (0: standard deviations of Gaussian noise on the
+  measured ``q`` and ``v``, :class:`~stsmc_pin.faults.MeasurementNoise`),
+  ``noise_seed`` (1: seed of that noise).
 
 So an empty file is the paper's case, and a file naming only a robot (and
 perhaps a trajectory kind) tracks a 0.3 rad, 0.5 Hz sine about home with the
@@ -117,6 +123,7 @@ from stsmc_pin.control import (
 )
 from stsmc_pin.disturbance import Disturbance, make_disturbance
 from stsmc_pin.errors import ConfigError, ParameterError, RobotModelError
+from stsmc_pin.faults import ComputationDelay, MeasurementNoise
 from stsmc_pin.metrics import compute_metrics, write_metrics
 from stsmc_pin.reference import WAYPOINT_BOUNDARY_CONDITIONS, Reference, make_reference
 from stsmc_pin.result import Result, write_text_atomic
@@ -130,7 +137,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 #: Tables of a configuration, in file order.
-SECTIONS = ("robot", "plant", "trajectory", "controller", "disturbance", "simulation")
+SECTIONS = ("robot", "plant", "trajectory", "controller", "disturbance", "simulation", "faults")
 #: Trajectory kinds and the keys each accepts (besides ``kind``).
 TRAJECTORY_KEYS: dict[str, tuple[str, ...]] = {
     "paper": (),
@@ -155,6 +162,8 @@ DEFAULT_RATE = 1000.0
 DEFAULT_PLANT_STEP = 1e-4
 #: Slack allowed on joint limits when checking a trajectory [rad or m].
 LIMIT_TOLERANCE = 1e-9
+#: Default seed of the measurement noise of ``[faults]``.
+DEFAULT_NOISE_SEED = 1
 #: Most control samples a run may log (duration x rate); 1e7 is about 2.8 h at 1 kHz.
 MAX_SAMPLES = 10_000_000
 
@@ -572,6 +581,15 @@ def _check_limits(name: str, q: np.ndarray, robot: RobotModel, t: np.ndarray | N
     )
 
 
+def _resolve_faults(table: _Table) -> dict[str, Any]:
+    delay = table.integer("delay", 0, low=0)
+    sigma_q = table.vector("sigma_q", 0.0, low=0.0)
+    sigma_v = table.vector("sigma_v", 0.0, low=0.0)
+    seed = table.integer("noise_seed", DEFAULT_NOISE_SEED, low=0)
+    table.finish()
+    return {"delay": delay, "sigma_q": sigma_q, "sigma_v": sigma_v, "noise_seed": seed}
+
+
 def _resolve_plant(table: _Table, robot: RobotModel) -> tuple[dict[str, Any], RobotModel]:
     scale = table.vector("mass_scale", 1.0, low=0.0, low_open=True)
     table.finish()
@@ -781,6 +799,7 @@ def _resolve_all(
     ctrl_cfg, controller = _resolve_controller(
         _Table("controller", data.get("controller", {}), nv), robot, 1.0 / sim.rate
     )
+    faults = _resolve_faults(_Table("faults", data.get("faults", {}), nv))
     config = {
         "robot": robot_cfg,
         "plant": plant_cfg,
@@ -788,6 +807,7 @@ def _resolve_all(
         "controller": ctrl_cfg,
         "disturbance": dist_cfg,
         "simulation": sim.to_dict(),
+        "faults": faults,
     }
     return config, _Built(robot, plant, reference, controller, disturbance, sim)
 
@@ -883,7 +903,7 @@ class Experiment:
         """
         sim = self._sim
         result = simulate(
-            self.controller,
+            self.faulty_controller(),
             self.reference,
             duration=sim.duration,
             plant=self.plant,
@@ -897,6 +917,22 @@ class Experiment:
         )
         result.meta["config"] = self.config
         return result
+
+    def faulty_controller(self) -> Controller:
+        """:attr:`controller` wrapped in the faults of ``[faults]`` (itself if there are none).
+
+        The noise acts on the measurement, the delay on the torque:
+        ``ComputationDelay(MeasurementNoise(controller))``.
+        """
+        faults = self.config["faults"]
+        controller: Controller = self.controller
+        if any(faults["sigma_q"]) or any(faults["sigma_v"]):
+            controller = MeasurementNoise(
+                controller, faults["sigma_q"], faults["sigma_v"], seed=faults["noise_seed"]
+            )
+        if faults["delay"] > 0:
+            controller = ComputationDelay(controller, faults["delay"])
+        return controller
 
     def to_toml(self) -> str:
         """The resolved configuration as TOML text, loadable with :meth:`from_toml`."""

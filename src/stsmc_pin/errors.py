@@ -57,3 +57,7 @@ def one_line(text: str) -> str:
         else:
             out.append(ch)
     return "".join(out)
+
+
+class SweepError(StsmcError):
+    """A sweep could not finish: its executor broke or lost runs (rerunning continues)."""

@@ -1,0 +1,374 @@
+"""Running a sweep on an executor: a local process pool, a Dask cluster, or this process.
+
+:func:`run_sweep` submits the runs not yet in ``runs.csv`` to an executor,
+appends each row as its run finishes, and writes the summary and figures at
+the end. Executors:
+
+* ``executor=None, workers=1``: every run in this process, one after another;
+* ``executor=None, workers=N``: a local pool of N processes
+  (:class:`concurrent.futures.ProcessPoolExecutor`) that the sweep owns:
+  when a worker process dies (killed, out of memory) the runs it had in
+  flight are run again, one at a time, in a new pool; a run whose worker
+  dies twice is recorded with status ``"error"``;
+* any :class:`concurrent.futures.Executor`, or a Dask
+  ``distributed.Client`` (its :meth:`get_executor` is used): the runs are
+  submitted to it; a Dask cluster itself reschedules the runs of a lost
+  worker.
+
+Ctrl-C cancels the runs not started and stops the local workers; the rows
+written stay, and the same call continues where the sweep stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from collections import Counter, deque
+from collections.abc import Callable, Mapping
+from concurrent.futures import FIRST_COMPLETED, CancelledError, Executor, Future, wait
+from concurrent.futures.process import BrokenProcessPool, ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from stsmc_pin.config import tomllib
+from stsmc_pin.errors import ConfigError, SweepError
+from stsmc_pin.result import write_text_atomic
+from stsmc_pin.sweep.runs import ERROR, METRIC_COLUMNS, RunRecord, RunsFile, RunTask, execute
+from stsmc_pin.sweep.spec import Sweep, sweep_columns
+
+#: Times the worker process running a run may die before the run is recorded as an error.
+MAX_WORKER_DEATHS = 2
+
+
+@dataclass
+class SweepResult:
+    """What :func:`run_sweep` did.
+
+    Attributes:
+        sweep: The sweep.
+        rows: Every row of runs.csv by run index (column to text), this
+            call's and earlier calls' (resumed).
+        records: This call's records by run index (metrics and results
+            when asked for).
+        summary: :func:`~stsmc_pin.sweep.report.summarize` of ``rows``.
+        files: Output name to path (``runs``, ``summary``, ``sweep``, figures).
+        ran: Runs run by this call.
+        wall_time: Wall time of this call [s].
+    """
+
+    sweep: Sweep
+    rows: dict[int, dict[str, str]]
+    records: dict[int, RunRecord] = field(default_factory=dict)
+    summary: dict[str, Any] = field(default_factory=dict)
+    files: dict[str, Path] = field(default_factory=dict)
+    ran: int = 0
+    wall_time: float = 0.0
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def _same_sweep(existing: Path, text: str) -> bool:
+    try:
+        with existing.open("rb") as handle:
+            return bool(tomllib.load(handle) == tomllib.loads(text))
+    except (OSError, tomllib.TOMLDecodeError):
+        return False
+
+
+def _prepare(out: Path, sweep: Sweep) -> None:
+    """Create ``out`` with sweep.toml, or check that it holds this same sweep."""
+    text = sweep.to_toml()
+    marker = out / "sweep.toml"
+    if marker.exists():
+        if not _same_sweep(marker, text):
+            raise ConfigError(
+                f"{out}: holds a different sweep (its sweep.toml differs from this one); "
+                "give another --out, or remove the folder to start again"
+            )
+        return
+    if (out / "runs.csv").exists():
+        raise ConfigError(f"{out}: has a runs.csv but no sweep.toml; give another --out")
+    write_text_atomic(marker, text)
+
+
+def _ignore_sigint() -> None:
+    # Local workers leave Ctrl-C to the parent, which cancels and stops them.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _LocalPool:
+    """A process pool that the sweep owns and replaces when a worker dies."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self.pool = self._new()
+
+    def _new(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(self.workers, initializer=_ignore_sigint)
+
+    def renew(self) -> None:
+        self.stop()
+        self.pool = self._new()
+
+    def stop(self) -> None:
+        # Terminate the workers: a run in flight is lost anyway, and waiting
+        # for it would make Ctrl-C take a whole run.
+        processes = dict(getattr(self.pool, "_processes", None) or {})
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes.values():
+            if process.is_alive():
+                process.terminate()
+        for process in processes.values():
+            process.join(timeout=5.0)
+
+
+class _Inline(Executor):
+    """Runs each submitted call at once, in this process."""
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future[Any]:
+        future: Future[Any] = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # noqa: B036 - KeyboardInterrupt must reach the caller
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            future.set_exception(exc)
+        return future
+
+
+def _as_executor(executor: Any) -> tuple[Executor, int]:
+    """A concurrent.futures executor and how many runs to keep in flight on it."""
+    if hasattr(executor, "get_executor") and hasattr(executor, "nthreads"):  # a Dask Client
+        threads = sum(dict(executor.nthreads()).values()) or 1
+        return executor.get_executor(pure=False), 2 * threads
+    if not callable(getattr(executor, "submit", None)):
+        raise ConfigError(
+            f"executor: expected a concurrent.futures.Executor or a dask Client, "
+            f"got {type(executor).__name__}"
+        )
+    workers = getattr(executor, "_max_workers", None) or default_workers()
+    return executor, 2 * int(workers)
+
+
+def _progress_bar(total: int, initial: int, enabled: bool | None) -> Any:
+    from tqdm import tqdm
+
+    show = sys.stderr.isatty() if enabled is None else enabled
+    return tqdm(
+        total=total, initial=initial, disable=not show, unit="run", file=sys.stderr, delay=0.5
+    )
+
+
+def run_sweep(
+    sweep: Sweep,
+    out_dir: str | os.PathLike[str] | None = None,
+    *,
+    executor: Any = None,
+    workers: int | None = None,
+    keep_runs: bool = False,
+    keep_metrics: bool = False,
+    progress: bool | None = None,
+    figures: bool = True,
+    on_record: Callable[[RunRecord], None] | None = None,
+) -> SweepResult:
+    """Run a sweep, appending each run's row to ``out_dir/runs.csv`` as it finishes.
+
+    Rerunning with the same ``out_dir`` runs only the runs not in runs.csv;
+    a folder holding a different sweep is refused.
+
+    Args:
+        sweep: The sweep.
+        out_dir: Output folder (runs.csv, summary.json, sweep.toml, figures,
+            ``runs/<index>/run.npz`` with ``keep_runs``); None: nothing is
+            written and every run is run.
+        executor: A :class:`concurrent.futures.Executor` or a Dask
+            ``Client``; None: ``workers`` local processes.
+        workers: Local worker processes when ``executor`` is None; default
+            one per core; 1 runs in this process.
+        keep_runs: Write each run's run.npz (needs ``out_dir``).
+        keep_metrics: Keep every metric of each run in the records.
+        progress: A progress bar with ETA on stderr; None: when stderr is a
+            terminal.
+        figures: Write the figures (with ``out_dir``).
+        on_record: Called with each record as its row is written.
+
+    Returns:
+        The rows, this call's records, the summary and the files written.
+
+    Raises:
+        ConfigError: ``out_dir`` holds a different sweep, or a bad executor
+            or worker count.
+        SweepError: The executor broke or lost runs; the rows written stay
+            and rerunning continues.
+        KeyboardInterrupt: Ctrl-C; the rows written stay.
+    """
+    from stsmc_pin.sweep.report import summarize, write_outputs
+
+    wall0 = time.perf_counter()
+    out = None if out_dir is None else Path(out_dir)
+    if keep_runs and out is None:
+        raise ConfigError("keep_runs: needs an output folder")
+    if workers is not None and (isinstance(workers, bool) or workers < 1):
+        raise ConfigError(f"workers: expected an integer >= 1, got {workers!r}")
+    columns = sweep_columns(sweep, METRIC_COLUMNS)
+    runs_file: RunsFile | None = None
+    done: dict[int, dict[str, str]] = {}
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        _prepare(out, sweep)
+        runs_file = RunsFile(out / "runs.csv", columns)
+        done = runs_file.open()
+    todo = deque(i for i in range(sweep.n_runs) if i not in done)
+    rows = dict(done)
+    records: dict[int, RunRecord] = {}
+    base_dir = str(sweep.base_dir)
+
+    local: _LocalPool | None = None
+    if executor is None:
+        n = default_workers() if workers is None else workers
+        if n == 1 or len(todo) <= 1:
+            pool: Executor = _Inline()
+            window = 1
+        else:
+            local = _LocalPool(min(n, len(todo)))
+            pool, window = local.pool, local.workers
+    else:
+        pool, window = _as_executor(executor)
+
+    def task(i: int) -> RunTask:
+        values = sweep.values(i)
+        return RunTask(i, sweep.run_tables(values), base_dir, keep_runs, keep_metrics)
+
+    def record(rec: RunRecord) -> None:
+        cells = [
+            rec.index,
+            *sweep.cells(sweep.values(rec.index)),
+            rec.status,
+            *(rec.values[c] for c in METRIC_COLUMNS),
+            rec.message,
+            f"{rec.wall_s:.3f}",
+        ]
+        if rec.result is not None and out is not None:
+            rec.result.save(out / "runs" / f"{rec.index:06d}" / "run.npz")
+            rec.result = None  # saved: do not hold every run in memory
+        if runs_file is not None:
+            rows[rec.index] = runs_file.append(cells)
+        else:
+            from stsmc_pin.sweep.runs import format_row
+
+            rows[rec.index] = dict(zip(columns, _parse_line(format_row(cells)), strict=True))
+        records[rec.index] = rec
+        bar.update(1)
+        if on_record is not None:
+            on_record(rec)
+
+    deaths: Counter[int] = Counter()
+    isolate: deque[int] = deque()  # runs whose worker died: retried one at a time
+    pending: dict[Future[RunRecord], int] = {}
+    lost: list[int] = []
+    bar = _progress_bar(sweep.n_runs, len(done), progress)
+    try:
+        while todo or pending or isolate:
+            limit = 1 if isolate else window
+            while len(pending) < limit and (isolate or todo):
+                i = isolate.popleft() if isolate else todo.popleft()
+                pending[pool.submit(execute, task(i))] = i
+            finished, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+            broken = False
+            for future in finished:
+                i = pending.pop(future)
+                try:
+                    rec = future.result()
+                except BrokenProcessPool:
+                    broken = True
+                    if local is None:
+                        lost.append(i)
+                        continue
+                    deaths[i] += 1
+                    if deaths[i] >= MAX_WORKER_DEATHS:
+                        record(_died(i, deaths[i]))
+                    else:
+                        isolate.append(i)
+                    continue
+                except CancelledError:
+                    lost.append(i)
+                    continue
+                except Exception as exc:  # e.g. Dask's KilledWorker: the run is the cause
+                    record(RunRecord(i, ERROR, dict.fromkeys(METRIC_COLUMNS), _one_line(exc), 0.0))
+                    continue
+                if rec.status == "interrupted":  # a worker saw Ctrl-C: stop here
+                    raise KeyboardInterrupt
+                record(rec)
+            if broken and local is not None:
+                # Every future of a broken pool fails: collect them, then start a new pool.
+                for future in list(pending):
+                    i = pending.pop(future)
+                    try:
+                        record(future.result())
+                    except Exception:
+                        deaths[i] += 1
+                        isolate.append(i)
+                local.renew()
+                pool = local.pool
+            elif broken:
+                raise SweepError(
+                    "the executor broke (a worker process died); the rows written are kept: "
+                    "rerun the same sweep to continue"
+                )
+    except BaseException:
+        for future in pending:
+            future.cancel()
+        raise
+    finally:
+        bar.close()
+        if local is not None:
+            local.stop()
+        if runs_file is not None:
+            runs_file.close()
+    result = SweepResult(sweep, dict(sorted(rows.items())), records)
+    result.ran = len(records)
+    result.summary = summarize(sweep, result.rows)
+    if out is not None:
+        result.files = write_outputs(sweep, result, out, figures=figures)
+    result.wall_time = time.perf_counter() - wall0
+    if lost:
+        raise SweepError(
+            f"{len(lost)} runs were lost (cancelled or their worker connection closed); "
+            "the rows written are kept: rerun the same sweep to continue"
+        )
+    return result
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(f"{type(exc).__name__}: {exc}".split())
+
+
+def _died(index: int, times: int) -> RunRecord:
+    return RunRecord(
+        index,
+        ERROR,
+        dict.fromkeys(METRIC_COLUMNS),
+        f"the worker process running it died {times} times (killed, or out of memory)",
+        0.0,
+    )
+
+
+def _parse_line(line: str) -> list[str]:
+    import csv
+
+    return next(csv.reader([line]))
+
+
+def summary_json(summary: Mapping[str, Any]) -> str:
+    """The summary as JSON text."""
+    return json.dumps(summary, indent=2, allow_nan=False) + "\n"
