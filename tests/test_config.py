@@ -75,6 +75,12 @@ def test_unknown_keys_are_refused_listing_the_valid_ones(
         ({"disturbance": {"kind": "sine", "frequency": -1.0}}, "disturbance.frequency"),
         ({"simulation": {"torque_limit": "max"}}, "simulation.torque_limit: 'max' unknown"),
         ({"simulation": {"torque_limit": -5.0}}, "simulation.torque_limit: expected a number > 0"),
+        ({"faults": {"delay": -1}}, "faults.delay: expected an integer >= 0"),
+        ({"faults": {"delay": 0.5}}, "faults.delay: expected an integer"),
+        ({"faults": {"sigma_q": -1e-3}}, "faults.sigma_q: expected a number >= 0"),
+        ({"faults": {"sigma_v": [0.1]}}, "faults.sigma_v: expected a number or 2"),
+        ({"faults": {"noise_seed": -2}}, "faults.noise_seed: expected an integer >= 0"),
+        ({"faults": {"jitter": 1}}, "faults.jitter: unknown key"),
     ],
 )
 def test_wrong_types_and_values_name_the_key(data: dict[str, Any], prefix: str) -> None:

@@ -174,3 +174,38 @@ def test_bad_delay_is_named(two_link: RobotModel, samples: object) -> None:
 def test_a_non_controller_is_refused() -> None:
     with pytest.raises(ParameterError, match="^controller: "):
         ComputationDelay(object(), 1)  # type: ignore[arg-type]
+
+
+def test_the_faults_table_wraps_the_controller_as_the_wrappers_do() -> None:
+    # [faults] in a configuration is the same run as wrapping the controller by hand.
+    from stsmc_pin.config import Experiment
+
+    tables = {
+        "simulation": {"duration": 0.3},
+        "faults": {"delay": 1, "sigma_q": 1e-5, "sigma_v": [1e-2, 2e-2], "noise_seed": 4},
+    }
+    experiment = Experiment.from_dict(tables)
+    by_config = experiment.run(progress=False)
+    plain = Experiment.from_dict({"simulation": {"duration": 0.3}})
+    wrapped = ComputationDelay(MeasurementNoise(plain.controller, 1e-5, [1e-2, 2e-2], seed=4), 1)
+    sim = plain.config["simulation"]
+    by_hand = simulate(
+        wrapped,
+        plain.reference,
+        duration=sim["duration"],
+        plant=plain.plant,
+        disturbance=plain.disturbance,
+        substeps=sim["substeps"],
+        q0=sim["initial_q"],
+        v0=sim["initial_v"],
+        v_max=sim["v_max"],
+        progress=False,
+    )
+    np.testing.assert_array_equal(by_config.tau, by_hand.tau)
+    assert np.all(by_config.tau[0] == 0.0)  # nothing computed has arrived yet
+    assert Experiment.from_dict({}).config["faults"] == {
+        "delay": 0,
+        "sigma_q": [0.0, 0.0],
+        "sigma_v": [0.0, 0.0],
+        "noise_seed": 1,
+    }

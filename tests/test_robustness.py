@@ -16,6 +16,7 @@ from stsmc_pin.robustness import (
     CHATTER_BOUND,
     CONVERGED_BOUND,
     QUICK_INERTIA,
+    QUICK_MONTE_CARLO_SAMPLES,
     QUICK_NOISE,
     QUICK_TORQUE,
     robustness_study,
@@ -143,12 +144,25 @@ def test_report_files_and_stdout(quick_run: tuple[Path, str], cases: dict) -> No
     for title in ("Where each variant stops converging", "Plant inertia", "computation delay"):
         assert title in md
     # One table row per case, and a limit sentence per fault and discretization.
-    rows = [line for line in md.splitlines() if line.startswith("| ") and "---" not in line]
-    assert len(rows) - md.count("| level |") == len(cases)
+    faults, _, mc = md.partition("## Monte Carlo of combined uncertainties")
+    rows = [line for line in faults.splitlines() if line.startswith("| ") and "---" not in line]
+    assert len(rows) - faults.count("| level |") == len(cases)
+    # The Monte Carlo: one row per case and discretization, from its own sweep folder.
+    mc_rows = [line for line in mc.splitlines() if line.startswith("| ") and "---" not in line]
+    assert len(mc_rows) == 1 + 2 * 2
     record = json.loads((out / "robustness.json").read_text())
     assert set(record["limits"]) == {"inertia", "noise", "torque limit", "delay"}
     assert "does not converge even without a fault" in record["limits"]["noise"]["explicit"]
     assert record["converged_bound_rad"] == CONVERGED_BOUND and record["quick"] is True
+    for m in record["monte_carlo"]:
+        assert m["n"] == QUICK_MONTE_CARLO_SAMPLES
+        low, high = m["ci95"]
+        assert low <= m["rate"] <= high
+        runs = (out / f"monte-carlo-{m['case']}-quick" / "runs.csv").read_text().splitlines()
+        assert len(runs) == 1 + 2 * QUICK_MONTE_CARLO_SAMPLES
+        disc = [line for line in runs[1:] if f",{m['discretization']}," in line]
+        assert sum(",completed," in line for line in disc) >= m["successes"]
+    assert {m["case"] for m in record["monte_carlo"]} == {"paper", "ur5"}
 
 
 def test_implicit_dc_inertia_boundary() -> None:
@@ -171,18 +185,20 @@ def test_study_refuses_bad_arguments() -> None:
 def test_ctrl_c_stops_the_whole_study(monkeypatch: pytest.MonkeyPatch) -> None:
     # simulate() turns Ctrl-C into an "interrupted" result; the study must not
     # carry on with the next case as if it were a verdict.
-    import stsmc_pin.robustness as robustness
+    from stsmc_pin.config import Experiment
 
     calls = []
+    real_run = Experiment.run
 
-    def interrupted_run(*args: Any, **kwargs: Any) -> Any:
-        result = run_case(*args, **{**kwargs, "duration": 0.01})
+    def interrupted_run(self: Experiment, progress: bool | None = None) -> Any:
+        short = self.with_changes({"simulation": {**self.config["simulation"], "duration": 0.01}})
+        result = real_run(short, progress)
         result.status = "interrupted"
-        calls.append(args)
+        calls.append(self)
         return result
 
-    monkeypatch.setattr(robustness, "run_case", interrupted_run)
-    seen = []
+    monkeypatch.setattr(Experiment, "run", interrupted_run)
+    seen: list[Any] = []
     with pytest.raises(KeyboardInterrupt):
         robustness_study(discretizations=("implicit",), on_case=seen.append)
     assert len(calls) == 1 and seen == []

@@ -482,9 +482,11 @@ def _add_robustness(subparsers: Any, common: argparse.ArgumentParser) -> None:
         description=(
             "Run the paper's 2-link case at 1 kHz with each STA discretization under one "
             "fault at a time (plant inertia 0.5x to 2x, one sample of computation delay with "
-            "and without compensation, measurement noise, torque limits), print where each "
-            "stops converging and a table per fault, and write robustness.md and "
-            "robustness.json."
+            "and without compensation, measurement noise, torque limits), then a Monte Carlo "
+            "of combined uncertainties on the paper's case and the UR5 (masses per body, "
+            "delay, sensor noise), print where each stops converging, a table per fault and "
+            "the success rates with 95 %% confidence intervals, and write robustness.md, "
+            "robustness.json and the Monte Carlo sweeps (monte-carlo-<case>/, resumable)."
         ),
     )
     p.add_argument(
@@ -494,21 +496,48 @@ def _add_robustness(subparsers: Any, common: argparse.ArgumentParser) -> None:
         help=f"output folder ({ROBUSTNESS_OUT})",
     )
     p.add_argument("--quick", action="store_true", help="fewer levels and 2 s runs")
+    p.add_argument(
+        "--samples",
+        type=_workers,
+        default=None,
+        help="Monte Carlo draws per case and discretization (100; 3 with --quick)",
+    )
+    p.add_argument(
+        "--no-monte-carlo",
+        action="store_true",
+        help="skip the Monte Carlo of combined uncertainties",
+    )
+    _add_executor_options(p)
     p.set_defaults(func=cmd_robustness)
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
-    """``stsmc-pin robustness``: the fault study and its report."""
+    """``stsmc-pin robustness``: the fault study, the Monte Carlo and their report."""
     from stsmc_pin.robustness import robustness_study, write_report
 
     def progress(case: Any) -> None:
         print(f"{case.fault} {case.level} {case.discretization}: {case.verdict}", file=sys.stderr)
 
-    report = robustness_study(quick=args.quick, on_case=progress if sys.stderr.isatty() else None)
+    client = dask_client(args.scheduler) if args.scheduler is not None else None
+    try:
+        report = robustness_study(
+            quick=args.quick,
+            on_case=progress if sys.stderr.isatty() else None,
+            executor=client,
+            workers=args.workers,
+            monte_carlo=not args.no_monte_carlo,
+            samples=args.samples,
+            mc_dir=args.out,
+            progress=None,
+        )
+    finally:
+        if client is not None:
+            client.close()
     files = write_report(report, args.out)
     print(report.to_markdown(), end="")
     print(
-        f"{PROG} robustness: {len(report.cases)} runs in {report.wall_time:.1f} s; "
+        f"{PROG} robustness: {len(report.cases)} runs and "
+        f"{sum(m['n'] for m in report.monte_carlo)} Monte Carlo runs in {report.wall_time:.1f} s; "
         f"wrote {', '.join(str(f) for f in files)}",
         file=sys.stderr,
     )
@@ -533,6 +562,19 @@ def _workers(text: str) -> int:
     return value
 
 
+def _add_executor_options(p: argparse.ArgumentParser) -> None:
+    """``--workers`` and ``--scheduler``: where the runs of a sweep run."""
+    p.add_argument(
+        "--workers", type=_workers, default=None, help="local worker processes (one per core)"
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a Dask scheduler, e.g. tcp://10.0.0.5:8786 (needs the extra 'distributed')",
+    )
+
+
 def _add_sweep(subparsers: Any, common: argparse.ArgumentParser) -> None:
     p = subparsers.add_parser(
         "sweep",
@@ -551,15 +593,7 @@ def _add_sweep(subparsers: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out", type=_out_dir, default=None, help=f"output folder ({SWEEPS_OUT}/<sweep name>)"
     )
-    p.add_argument(
-        "--workers", type=_workers, default=None, help="local worker processes (one per core)"
-    )
-    p.add_argument(
-        "--scheduler",
-        default=None,
-        metavar="ADDRESS",
-        help="a Dask scheduler, e.g. tcp://10.0.0.5:8786 (needs the extra 'distributed')",
-    )
+    _add_executor_options(p)
     p.add_argument("--keep-runs", action="store_true", help="also write runs/<index>/run.npz")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     p.set_defaults(func=cmd_sweep)

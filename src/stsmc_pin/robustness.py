@@ -27,6 +27,13 @@ chatters more), ``bounded`` (completed, but not that close) or ``diverged``
 report is a Markdown table per fault and a JSON record with every metric,
 and says, per fault and discretization, from which level on it stops
 converging.
+
+Every run goes through the sweep engine (:func:`~stsmc_pin.sweep.run_sweep`),
+so the study runs on local processes or a Dask cluster. It ends with a Monte
+Carlo of combined uncertainties (:func:`monte_carlo_sweep`): the paper's
+case and the UR5 with one sample of computation delay (compensated), random
+masses per body and random sensor noise, each drawn per run, reported as
+success rates (converged runs) with 95 % confidence intervals.
 """
 
 from __future__ import annotations
@@ -40,13 +47,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from stsmc_pin.config import Experiment, paper_case_config
-from stsmc_pin.control import DISCRETIZATIONS, Controller, make_controller
+from stsmc_pin.control import DISCRETIZATIONS
 from stsmc_pin.errors import ParameterError
-from stsmc_pin.faults import ComputationDelay, MeasurementNoise
 from stsmc_pin.metrics import STEADY_AFTER, compute_metrics
 from stsmc_pin.result import Result, write_text_atomic
-from stsmc_pin.simulate import simulate
+from stsmc_pin.sweep import LocalPool, RunRecord, Sweep, run_sweep, wilson_interval
+from stsmc_pin.sweep.spec import set_key
 
 #: Control rate of the study [Hz].
 RATE = 1000.0
@@ -78,6 +87,23 @@ FULL_DURATION = 5.0
 QUICK_DURATION = 2.0
 #: Seed of the measurement noise.
 NOISE_SEED = 1
+#: Monte Carlo cases: name -> the configuration tables (before the sweep's draws).
+MONTE_CARLO_CASES = ("paper", "ur5")
+#: Monte Carlo draws per case and discretization (full study, quick study).
+MONTE_CARLO_SAMPLES = 100
+QUICK_MONTE_CARLO_SAMPLES = 3
+#: Seed of the Monte Carlo draws.
+MONTE_CARLO_SEED = 2026
+#: The combined uncertainties of the Monte Carlo (``[sweep.vary]`` entries): masses and
+#: inertias per body 0.8x to 1.25x, position noise 1e-7 to 1e-4 rad and velocity noise
+#: 1e-4 to 1e-1 rad/s (log-uniform), on top of one sample of compensated delay.
+MONTE_CARLO_VARY: dict[str, dict[str, Any]] = {
+    "plant.mass_scale": {"uniform": [0.8, 1.25]},
+    "faults.sigma_q": {"loguniform": [1e-7, 1e-4], "per_joint": False},
+    "faults.sigma_v": {"loguniform": [1e-4, 1e-1], "per_joint": False},
+}
+#: Discretizations of the Monte Carlo (a grid).
+MONTE_CARLO_DISCRETIZATIONS = ("implicit", "implicit-dc")
 
 
 @dataclass
@@ -127,6 +153,8 @@ class RobustnessReport:
         rate: Control rate [Hz].
         quick: Whether the quick level set was used.
         wall_time: Wall-clock time of the study [s].
+        monte_carlo: One record per Monte Carlo case and discretization
+            (:func:`monte_carlo_summary`).
     """
 
     cases: list[Case]
@@ -134,6 +162,7 @@ class RobustnessReport:
     rate: float
     quick: bool
     wall_time: float
+    monte_carlo: list[dict[str, Any]] = field(default_factory=list)
 
     def limits(self) -> dict[str, dict[str, str]]:
         """Per fault and discretization, one sentence: where it stops converging."""
@@ -166,6 +195,7 @@ class RobustnessReport:
             "wall_time_s": self.wall_time,
             "limits": self.limits(),
             "cases": [c.to_dict() for c in self.cases],
+            "monte_carlo": self.monte_carlo,
         }
 
     def to_markdown(self) -> str:
@@ -200,6 +230,8 @@ class RobustnessReport:
             if not cases:
                 continue
             lines += ["", f"## {title}", "", *_table(cases)]
+        if self.monte_carlo:
+            lines += ["", "## Monte Carlo of combined uncertainties", "", *_mc_table(self)]
         return "\n".join(lines) + "\n"
 
 
@@ -239,6 +271,38 @@ def _table(cases: Sequence[Case]) -> list[str]:
             f"| {clamp} | {limit_hits} |"
         )
     return rows
+
+
+def _mc_table(report: RobustnessReport) -> list[str]:
+    first = report.monte_carlo[0]
+    lines = [
+        f"{first['duration']:g} s per run at {report.rate:g} Hz, one sample of computation "
+        "delay with the controller's delay compensation, and per run: "
+        + "; ".join(f"{k} {_dist_text(v)}" for k, v in first["vary"].items())
+        + f" (seed {first['seed']}). Success: completed with every joint within "
+        f"{CONVERGED_BOUND:g} rad of the reference from {STEADY_AFTER:g} s on; 95 % "
+        "confidence interval: Wilson score.",
+        "",
+        "| case | discretization | runs | success | 95 % CI | RMS e after 1 s, median [rad] "
+        "| p95 [rad] | statuses |",
+        "|" + "|".join(["---"] * 8) + "|",
+    ]
+    for m in report.monte_carlo:
+        lo, hi = m["ci95"]
+        lines.append(
+            f"| {m['case']} | {m['discretization']} | {m['n']} | {m['rate']:.1%} "
+            f"| {lo:.1%} to {hi:.1%} | {_fmt(m['rms_median'], '.2e')} "
+            f"| {_fmt(m['rms_p95'], '.2e')} "
+            f"| {', '.join(f'{k} {v}' for k, v in m['counts'].items())} |"
+        )
+    return lines
+
+
+def _dist_text(spec: dict[str, Any]) -> str:
+    kind = next(k for k in spec if k != "per_joint")
+    lo, hi = spec[kind]
+    per = "" if spec.get("per_joint", True) else " (all joints alike)"
+    return f"{kind} [{lo:g}, {hi:g}]{per}"
 
 
 def _limit_sentence(fault: str, cases: Sequence[Case], report: RobustnessReport) -> str:
@@ -284,7 +348,12 @@ def verdict(result: Result, metrics: dict[str, Any] | None = None) -> str:
     """
     if result.status != "completed":
         return "diverged" if result.status == "diverged" else result.status
-    m = compute_metrics(result) if metrics is None else metrics
+    return _verdict(result.status, compute_metrics(result) if metrics is None else metrics)
+
+
+def _verdict(status: str, m: dict[str, Any]) -> str:
+    if status != "completed":
+        return "diverged" if status == "diverged" else status
     settle = _worst(m["settle_time"][f"{CONVERGED_BOUND:g}"])
     if settle is None or settle > STEADY_AFTER + 1e-9:
         return "bounded"
@@ -294,6 +363,38 @@ def verdict(result: Result, metrics: dict[str, Any] | None = None) -> str:
         for c, p in zip(chatter, scale, strict=True)
     )
     return "converged" if smooth else "chattering"
+
+
+def case_changes(
+    discretization: str,
+    *,
+    mass_scale: float = 1.0,
+    delay: int = 0,
+    delay_compensation: bool = False,
+    sigma_q: float = 0.0,
+    torque_limit: Sequence[float] | None = None,
+    seed: int = NOISE_SEED,
+) -> dict[str, Any]:
+    """The configuration keys (dotted) that one run of the study sets on the paper's case.
+
+    Arguments as :func:`run_case`.
+    """
+    changes: dict[str, Any] = {
+        "controller.discretization": discretization,
+        "plant.mass_scale": float(mass_scale),
+        "faults.delay": delay,
+        "controller.delay_compensation": delay_compensation,
+        "faults.sigma_q": float(sigma_q),
+        "faults.sigma_v": float(sigma_q) * RATE,
+        "faults.noise_seed": seed,
+    }
+    if torque_limit is not None:
+        changes["simulation.torque_limit"] = [float(x) for x in torque_limit]
+    return changes
+
+
+def _case_tables(duration: float) -> dict[str, Any]:
+    return paper_case_config("bf-sta", RATE, None, duration)
 
 
 def run_case(
@@ -320,45 +421,109 @@ def run_case(
         seed: Seed of the noise.
 
     Raises:
-        ConfigError: An invalid discretization, duration or mass scale.
-        ParameterError: An invalid fault level.
+        ConfigError: An invalid argument (named by its configuration key).
     """
-    config = paper_case_config("bf-sta", RATE, discretization, duration, mass_scale)
-    if torque_limit is not None:
-        config["simulation"]["torque_limit"] = [float(x) for x in torque_limit]
-    experiment = Experiment.from_dict(config)
-    dt = 1.0 / RATE
-    controller: Controller = make_controller(
-        "bf-sta",
-        experiment.robot,
-        dt,
-        discretization=discretization,
+    changes = case_changes(
+        discretization,
+        mass_scale=mass_scale,
+        delay=delay,
         delay_compensation=delay_compensation,
+        sigma_q=sigma_q,
+        torque_limit=torque_limit,
+        seed=seed,
     )
-    if sigma_q > 0.0:
-        controller = MeasurementNoise(controller, sigma_q, sigma_q / dt, seed=seed)
-    if delay > 0:
-        controller = ComputationDelay(controller, delay)
-    sim = experiment.config["simulation"]
-    limit = sim["torque_limit"]
-    return simulate(
-        controller,
-        experiment.reference,
-        duration=sim["duration"],
-        plant=experiment.plant,
-        disturbance=experiment.disturbance,
-        substeps=sim["substeps"],
-        q0=sim["initial_q"],
-        v0=sim["initial_v"],
-        torque_limit=None if limit == "none" else limit,
-        v_max=sim["v_max"],
-        progress=False,
-    )
+    tables = _case_tables(duration)
+    for key, value in changes.items():
+        tables = set_key(tables, key, value)
+    return Experiment.from_dict(tables).run(progress=False)
+
+
+def monte_carlo_sweep(
+    case: str,
+    *,
+    samples: int = MONTE_CARLO_SAMPLES,
+    duration: float = FULL_DURATION,
+    seed: int = MONTE_CARLO_SEED,
+) -> Sweep:
+    """The Monte Carlo of combined uncertainties on one case, as a sweep.
+
+    Args:
+        case: ``"paper"`` (the paper's 2-link case) or ``"ur5"`` (the UR5
+            example on the default sine about home).
+        samples: Draws per discretization.
+        duration: Simulated time per run [s].
+        seed: Seed of the draws.
+
+    Raises:
+        ParameterError: An unknown case.
+    """
+    if case not in MONTE_CARLO_CASES:
+        raise ParameterError(f"case: '{case}' unknown; accepted: {', '.join(MONTE_CARLO_CASES)}")
+    if case == "paper":
+        tables: dict[str, Any] = _case_tables(duration)
+    else:
+        tables = {"robot": {"example": "ur5"}, "simulation": {"duration": duration, "rate": RATE}}
+    tables["controller"] = {**tables.get("controller", {}), "delay_compensation": True}
+    tables["faults"] = {"delay": 1}
+    vary = {
+        "controller.discretization": {"grid": list(MONTE_CARLO_DISCRETIZATIONS)},
+        **MONTE_CARLO_VARY,
+    }
+    sweep_table = {"samples": samples, "seed": seed, "success_bound": CONVERGED_BOUND, "vary": vary}
+    return Sweep.from_dict({**tables, "sweep": sweep_table})
+
+
+def monte_carlo_summary(
+    case: str, sweep: Sweep, rows: dict[int, dict[str, str]]
+) -> list[dict[str, Any]]:
+    """Per discretization: runs, success count and rate, its Wilson 95 % interval, RMS quantiles."""
+    from stsmc_pin.sweep.report import succeeded
+
+    out = []
+    for disc in MONTE_CARLO_DISCRETIZATIONS:
+        group = [r for r in rows.values() if r["controller.discretization"] == disc]
+        n = len(group)
+        k = sum(succeeded(r, sweep.success_bound) for r in group)
+        rms = [
+            float(r["rms_error_max"])
+            for r in group
+            if r["status"] == "completed" and r["rms_error_max"]
+        ]
+        counts: dict[str, int] = {}
+        for r in group:
+            counts[r["status"]] = counts.get(r["status"], 0) + 1
+        out.append(
+            {
+                "case": case,
+                "discretization": disc,
+                "n": n,
+                "successes": k,
+                "rate": k / n if n else 0.0,
+                "ci95": list(wilson_interval(k, n)),
+                "rms_median": float(np.median(rms)) if rms else None,
+                "rms_p95": float(np.percentile(rms, 95)) if rms else None,
+                "counts": dict(sorted(counts.items())),
+                "duration": float(sweep.tables["simulation"]["duration"]),
+                "seed": sweep.seed,
+                "vary": MONTE_CARLO_VARY,
+            }
+        )
+    return out
 
 
 def _sci(x: float) -> str:
     mantissa, exponent = f"{x:.0e}".split("e")
     return f"{mantissa}e{int(exponent)}"
+
+
+@dataclass(frozen=True)
+class _Planned:
+    fault: str
+    level: str
+    discretization: str
+    value: float
+    changes: dict[str, Any]
+    settings: dict[str, Any]
 
 
 def robustness_study(
@@ -367,6 +532,12 @@ def robustness_study(
     discretizations: Sequence[str] = ("implicit", "implicit-dc", "explicit"),
     duration: float | None = None,
     on_case: Callable[[Case], None] | None = None,
+    executor: Any = None,
+    workers: int | None = 1,
+    monte_carlo: bool = False,
+    samples: int | None = None,
+    mc_dir: str | os.PathLike[str] | None = None,
+    progress: bool | None = False,
 ) -> RobustnessReport:
     """Run the study (see the module docstring).
 
@@ -377,6 +548,14 @@ def robustness_study(
         duration: Simulated time per run [s]; None: 5 s, or 2 s when quick.
             At least 1.5 s, so that the error after 1 s is measured.
         on_case: Called with each case as soon as it is run (progress).
+        executor: As :func:`~stsmc_pin.sweep.run_sweep`.
+        workers: As :func:`~stsmc_pin.sweep.run_sweep` (1: this process).
+        monte_carlo: Also run the Monte Carlo of combined uncertainties.
+        samples: Monte Carlo draws per case and discretization; None: 100,
+            or 3 when quick.
+        mc_dir: Folder of the Monte Carlo sweeps (``monte-carlo-<case>/``,
+            resumable); None: in memory.
+        progress: Progress bars of the sweeps (None: on a terminal).
 
     Raises:
         ParameterError: An unknown discretization or a duration below 1.5 s.
@@ -391,70 +570,127 @@ def robustness_study(
     dur = (QUICK_DURATION if quick else FULL_DURATION) if duration is None else float(duration)
     if not (math.isfinite(dur) and dur >= STEADY_AFTER + 0.5):
         raise ParameterError(f"duration: expected a time >= {STEADY_AFTER + 0.5:g} s, got {dur}")
+    pool = None
+    if executor is None and workers != 1:
+        pool = LocalPool(workers)  # one pool for every phase: its workers start once
+        executor = pool
+    engine = {"executor": executor, "workers": workers, "progress": progress}
+    try:
+        return _study(quick, discretizations, dur, on_case, engine, monte_carlo, samples, mc_dir)
+    finally:
+        if pool is not None:
+            pool.stop()
+
+
+def _study(
+    quick: bool,
+    discretizations: Sequence[str],
+    dur: float,
+    on_case: Callable[[Case], None] | None,
+    engine: dict[str, Any],
+    monte_carlo: bool,
+    samples: int | None,
+    mc_dir: str | os.PathLike[str] | None,
+) -> RobustnessReport:
+    wall0 = time.perf_counter()
     inertia = QUICK_INERTIA if quick else INERTIA_FACTORS
     noise = QUICK_NOISE if quick else NOISE_LEVELS
     fractions = QUICK_TORQUE if quick else TORQUE_FRACTIONS
-    wall0 = time.perf_counter()
     cases: list[Case] = []
 
-    def add(
-        fault: str, level: str, disc: str, value: float, result: Result, **settings: Any
-    ) -> None:
-        if result.status == "interrupted":  # simulate caught Ctrl-C: stop the study too
-            raise KeyboardInterrupt
-        metrics = compute_metrics(result)
-        case = Case(fault, level, disc, value, verdict(result, metrics), metrics, settings)
-        cases.append(case)
-        if on_case is not None:
-            on_case(case)
+    def run(planned: Sequence[_Planned]) -> list[Case]:
+        sweep = Sweep.from_cases(_case_tables(dur), [p.changes for p in planned])
+        by_index: dict[int, Case] = {}
+
+        def finished(rec: RunRecord) -> None:
+            p = planned[rec.index]
+            if rec.metrics is None:  # the run raised: the study's own cases never should
+                raise ParameterError(f"{p.fault} {p.level} {p.discretization}: {rec.message}")
+            case = Case(
+                p.fault,
+                p.level,
+                p.discretization,
+                p.value,
+                _verdict(rec.status, rec.metrics),
+                rec.metrics,
+                p.settings,
+            )
+            by_index[rec.index] = case
+            if on_case is not None:
+                on_case(case)
+
+        run_sweep(sweep, keep_metrics=True, on_record=finished, **engine)
+        return [by_index[i] for i in range(len(planned))]
+
+    def plan(fault: str, level: str, disc: str, value: float, **settings: Any) -> _Planned:
+        keys = {"mass_scale", "delay", "delay_compensation", "sigma_q", "torque_limit", "seed"}
+        fault_args = {k: v for k, v in settings.items() if k in keys}
+        if "delay_samples" in settings:
+            fault_args["delay"] = settings["delay_samples"]
+        shown = {k: v for k, v in settings.items() if k != "delay"}
+        return _Planned(fault, level, disc, value, case_changes(disc, **fault_args), shown)
 
     # The nominal runs come first: the torque limits are fractions of the peak
     # torque of the implicit one (else of the first that completed).
-    peaks: dict[str, list[float]] = {}
-    for disc in discretizations:
-        result = run_case(disc, duration=dur)
-        add("nominal", "none", disc, 0.0, result)
-        if result.completed:
-            peaks[disc] = [float(x) for x in abs(result.tau).max(axis=0)]
+    nominal = run([plan("nominal", "none", d, 0.0) for d in discretizations])
+    cases += nominal
+    peaks = {
+        c.discretization: list(c.metrics["peak_torque"]) for c in nominal if c.verdict != "diverged"
+    }
     peak = peaks.get("implicit", next(iter(peaks.values()), None))
+    planned: list[_Planned] = []
     for factor in inertia:
         for disc in discretizations:
-            result = run_case(disc, duration=dur, mass_scale=factor)
-            add("inertia", f"{factor:g}x", disc, factor, result, mass_scale=factor)
-    for index, (label, samples, compensation) in enumerate(DELAY_CASES):
+            planned.append(plan("inertia", f"{factor:g}x", disc, factor, mass_scale=factor))
+    for index, (label, samples_, compensation) in enumerate(DELAY_CASES):
         for disc in discretizations:
-            result = run_case(disc, duration=dur, delay=samples, delay_compensation=compensation)
-            add(
-                "delay",
-                label,
-                disc,
-                float(index),
-                result,
-                delay_samples=samples,
-                delay_compensation=compensation,
+            planned.append(
+                plan(
+                    "delay",
+                    label,
+                    disc,
+                    float(index),
+                    delay_samples=samples_,
+                    delay_compensation=compensation,
+                )
             )
     for sigma in noise:
         for disc in discretizations:
-            result = run_case(disc, duration=dur, sigma_q=sigma)
             level = f"{_sci(sigma)} rad, {_sci(sigma * RATE)} rad/s"
-            add(
-                "noise",
-                level,
-                disc,
-                sigma,
-                result,
-                sigma_q=sigma,
-                sigma_v=sigma * RATE,
-                seed=NOISE_SEED,
+            planned.append(
+                plan(
+                    "noise",
+                    level,
+                    disc,
+                    sigma,
+                    sigma_q=sigma,
+                    sigma_v=sigma * RATE,
+                    seed=NOISE_SEED,
+                )
             )
     if peak is not None:
         for fraction in fractions:
             limit = [fraction * p for p in peak]
             level = f"{fraction:g} ({', '.join(f'{x:.0f}' for x in limit)} N m)"
             for disc in discretizations:
-                result = run_case(disc, duration=dur, torque_limit=limit)
-                add("torque limit", level, disc, fraction, result, torque_limit=limit)
-    return RobustnessReport(cases, dur, RATE, quick, time.perf_counter() - wall0)
+                planned.append(plan("torque limit", level, disc, fraction, torque_limit=limit))
+    cases += run(planned)
+    report = RobustnessReport(cases, dur, RATE, quick, 0.0)
+    if monte_carlo:
+        n = (
+            (QUICK_MONTE_CARLO_SAMPLES if quick else MONTE_CARLO_SAMPLES)
+            if samples is None
+            else samples
+        )
+        for name in MONTE_CARLO_CASES:
+            sweep = monte_carlo_sweep(name, samples=n, duration=dur)
+            folder = None
+            if mc_dir is not None:
+                folder = Path(mc_dir) / f"monte-carlo-{name}{'-quick' if quick else ''}"
+            result = run_sweep(sweep, folder, **engine)
+            report.monte_carlo += monte_carlo_summary(name, sweep, result.rows)
+    report.wall_time = time.perf_counter() - wall0
+    return report
 
 
 def write_report(report: RobustnessReport, out_dir: str | os.PathLike[str]) -> list[Path]:

@@ -8,13 +8,15 @@
   interval) and the figures.
 """
 
-from stsmc_pin.sweep.engine import SweepError, SweepResult, default_workers, run_sweep
+from stsmc_pin.errors import SweepError
+from stsmc_pin.sweep.engine import LocalPool, SweepResult, default_workers, run_sweep
 from stsmc_pin.sweep.report import summarize, wilson_interval
 from stsmc_pin.sweep.runs import METRIC_COLUMNS, RunRecord, RunTask, execute
 from stsmc_pin.sweep.spec import DISTRIBUTIONS, Sweep, Vary
 
 __all__ = [
     "DISTRIBUTIONS",
+    "LocalPool",
     "METRIC_COLUMNS",
     "RunRecord",
     "RunTask",

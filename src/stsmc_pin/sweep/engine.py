@@ -5,8 +5,8 @@ appends each row as its run finishes, and writes the summary and figures at
 the end. Executors:
 
 * ``executor=None, workers=1``: every run in this process, one after another;
-* ``executor=None, workers=N``: a local pool of N processes
-  (:class:`concurrent.futures.ProcessPoolExecutor`) that the sweep owns:
+* ``executor=None, workers=N``, or a :class:`LocalPool`: a local pool of N
+  processes (:class:`concurrent.futures.ProcessPoolExecutor`) that the sweep manages:
   when a worker process dies (killed, out of memory) the runs it had in
   flight are run again, one at a time, in a new pool; a run whose worker
   dies twice is recorded with status ``"error"``;
@@ -106,23 +106,50 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-class _LocalPool:
-    """A process pool that the sweep owns and replaces when a worker dies."""
+class LocalPool:
+    """A pool of local worker processes that :func:`run_sweep` replaces when a worker dies.
 
-    def __init__(self, workers: int) -> None:
-        self.workers = workers
+    :func:`run_sweep` makes one for its call when given no executor; pass
+    one as ``executor`` to share it between sweeps (close it after, or use
+    it as a context manager). Workers ignore Ctrl-C: the sweep cancels the
+    runs not started and stops the workers.
+
+    Args:
+        workers: Worker processes; default one per core.
+    """
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = default_workers() if workers is None else int(workers)
+        if self.workers < 1:
+            raise ConfigError(f"workers: expected an integer >= 1, got {workers!r}")
         self.pool = self._new()
+        self._warm = False
 
     def _new(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(self.workers, initializer=_ignore_sigint)
 
+    def warm_up(self, sweep: Sweep) -> None:
+        """Compile the law and the plant in this process once, before the workers start.
+
+        Forked workers then inherit the compiled code instead of each loading it.
+        """
+        if self._warm:
+            return
+        self._warm = True
+        tables = sweep.run_tables(sweep.values(0))
+        sim = dict(tables.get("simulation", {}))
+        sim["duration"] = 0.01
+        execute(RunTask(0, {**tables, "simulation": sim}, str(sweep.base_dir)))  # never raises
+
     def renew(self) -> None:
+        """Stop the workers and start new ones (after a worker died)."""
         self.stop()
         self.pool = self._new()
 
     def stop(self) -> None:
-        # Terminate the workers: a run in flight is lost anyway, and waiting
-        # for it would make Ctrl-C take a whole run.
+        """Cancel what has not started and terminate the workers."""
+        # Terminate: a run in flight is lost anyway, and waiting for it would
+        # make Ctrl-C take a whole run.
         processes = dict(getattr(self.pool, "_processes", None) or {})
         self.pool.shutdown(wait=False, cancel_futures=True)
         for process in processes.values():
@@ -130,6 +157,12 @@ class _LocalPool:
                 process.terminate()
         for process in processes.values():
             process.join(timeout=5.0)
+
+    def __enter__(self) -> LocalPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
 
 
 class _Inline(Executor):
@@ -191,8 +224,8 @@ def run_sweep(
         out_dir: Output folder (runs.csv, summary.json, sweep.toml, figures,
             ``runs/<index>/run.npz`` with ``keep_runs``); None: nothing is
             written and every run is run.
-        executor: A :class:`concurrent.futures.Executor` or a Dask
-            ``Client``; None: ``workers`` local processes.
+        executor: A :class:`LocalPool`, a :class:`concurrent.futures.Executor`
+            or a Dask ``Client``; None: ``workers`` local processes.
         workers: Local worker processes when ``executor`` is None; default
             one per core; 1 runs in this process.
         keep_runs: Write each run's run.npz (needs ``out_dir``).
@@ -224,6 +257,8 @@ def run_sweep(
     runs_file: RunsFile | None = None
     done: dict[int, dict[str, str]] = {}
     if out is not None:
+        if sweep.cases is not None:
+            raise ConfigError("out_dir: a sweep of listed cases runs in memory only")
         out.mkdir(parents=True, exist_ok=True)
         _prepare(out, sweep)
         runs_file = RunsFile(out / "runs.csv", columns)
@@ -233,15 +268,21 @@ def run_sweep(
     records: dict[int, RunRecord] = {}
     base_dir = str(sweep.base_dir)
 
-    local: _LocalPool | None = None
-    if executor is None:
+    local: LocalPool | None = None
+    pool: Executor
+    owned = False
+    if isinstance(executor, LocalPool):
+        local = executor
+    elif executor is None:
         n = default_workers() if workers is None else workers
-        if n == 1 or len(todo) <= 1:
-            pool: Executor = _Inline()
-            window = 1
-        else:
-            local = _LocalPool(min(n, len(todo)))
-            pool, window = local.pool, local.workers
+        if n > 1 and len(todo) > 1:
+            local, owned = LocalPool(min(n, len(todo))), True
+    if local is not None:
+        if todo:
+            local.warm_up(sweep)
+        pool, window = local.pool, local.workers
+    elif executor is None:
+        pool, window = _Inline(), 1
     else:
         pool, window = _as_executor(executor)
 
@@ -328,10 +369,12 @@ def run_sweep(
     except BaseException:
         for future in pending:
             future.cancel()
+        if local is not None:
+            local.renew() if not owned else local.stop()
         raise
     finally:
         bar.close()
-        if local is not None:
+        if owned and local is not None:
             local.stop()
         if runs_file is not None:
             runs_file.close()

@@ -250,6 +250,8 @@ class Sweep:
         nv: Joints of the robot.
         draw_noise_seed: Whether each run draws ``faults.noise_seed``.
         path: The sweep file, when read from one.
+        cases: For a sweep of listed runs (:meth:`from_cases`), each run's
+            values by dotted key; None for a sweep file.
     """
 
     tables: dict[str, Any]
@@ -261,6 +263,7 @@ class Sweep:
     nv: int
     draw_noise_seed: bool
     path: Path | None = None
+    cases: tuple[dict[str, Any], ...] | None = None
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Sweep:
@@ -340,6 +343,35 @@ class Sweep:
             draw_noise_seed=noisy and not fixed_seed,
         )
 
+    @classmethod
+    def from_cases(
+        cls,
+        tables: Mapping[str, Any],
+        cases: Sequence[Mapping[str, Any]],
+        base_dir: str | Path | None = None,
+        success_bound: float | None = None,
+    ) -> Sweep:
+        """A sweep of listed runs: run i is ``tables`` with ``cases[i]`` (dotted keys) set.
+
+        Each run is built before the first one runs, so a bad case fails here.
+
+        Raises:
+            ConfigError: A case the configuration refuses (the run named).
+        """
+        base = Path.cwd() if base_dir is None else Path(base_dir)
+        tables = dict(tables)
+        nv = Experiment.from_dict(tables, base).robot.nv
+        listed = tuple(dict(c) for c in cases)
+        for i, case in enumerate(listed):
+            run_tables: dict[str, Any] = tables
+            for key, value in case.items():
+                run_tables = set_key(run_tables, key, value)
+            try:
+                Experiment.from_dict(run_tables, base)
+            except ConfigError as exc:
+                raise ConfigError(f"cases[{i}]: {exc}") from None
+        return cls(tables, base, 1, 0, (), success_bound, nv, False, None, listed)
+
     @property
     def grid(self) -> tuple[Vary, ...]:
         """The grid keys, in file order."""
@@ -352,12 +384,16 @@ class Sweep:
 
     @property
     def n_runs(self) -> int:
-        """Runs of the sweep: grid points x samples."""
+        """Runs of the sweep: grid points x samples (or the listed cases)."""
+        if self.cases is not None:
+            return len(self.cases)
         return self.grid_points * self.samples
 
     @property
     def columns(self) -> list[str]:
         """The varied-value columns of runs.csv, in file order."""
+        if self.cases is not None:
+            return list(dict.fromkeys(k for c in self.cases for k in c))
         cols = [c for v in self.vary for c in v.columns]
         return [*cols, NOISE_SEED_KEY] if self.draw_noise_seed else cols
 
@@ -369,6 +405,8 @@ class Sweep:
         """
         if not 0 <= index < self.n_runs:
             raise ConfigError(f"run: expected an index in [0, {self.n_runs}), got {index}")
+        if self.cases is not None:
+            return dict(self.cases[index])
         # Grid point index // samples in mixed radix, the first grid key slowest.
         p = index // self.samples
         by_key: dict[str, Any] = {}
@@ -385,6 +423,8 @@ class Sweep:
 
     def cells(self, values: Mapping[str, Any]) -> list[Any]:
         """The varied-value cells of a run's row, in :attr:`columns` order."""
+        if self.cases is not None:
+            return [values.get(c) for c in self.columns]
         cells = [c for v in self.vary for c in v.cells(values[v.key])]
         return [*cells, values[NOISE_SEED_KEY]] if self.draw_noise_seed else cells
 
@@ -397,6 +437,8 @@ class Sweep:
 
     def to_dict(self) -> dict[str, Any]:
         """The ``[sweep]`` table, every default spelled out."""
+        if self.cases is not None:
+            raise ConfigError("sweep: a sweep of listed cases has no sweep file")
         table: dict[str, Any] = {"samples": self.samples, "seed": self.seed}
         if self.success_bound is not None:
             table["success_bound"] = self.success_bound
