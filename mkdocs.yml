@@ -30,6 +30,7 @@ nav:
       - Model uncertainty and disturbances: tutorials/uncertainty.md
       - Replay in the browser: tutorials/replay.md
       - Reading the metrics: tutorials/metrics.md
+      - Monte Carlo on a cluster: tutorials/monte-carlo-cluster.md
   - API reference:
       - Overview: api/index.md
       - stsmc_pin.robot: api/robot.md
@@ -46,6 +47,7 @@ nav:
       - stsmc_pin.figures: api/figures.md
       - stsmc_pin.replay: api/replay.md
       - stsmc_pin.robustness: api/robustness.md
+      - stsmc_pin.sweep: api/sweep.md
       - stsmc_pin.config: api/config.md
       - stsmc_pin.cli: api/cli.md
       - stsmc_pin.errors: api/errors.md

@@ -53,7 +53,13 @@ PAGES = sorted(DOCS.rglob("*.md")) + [ROOT / "README.md"]
 KNOWN_LANGUAGES = {"python", "bash", "console", "text", "toml", "json", "xml", ""}
 _FENCE = re.compile(r"^(?P<indent>[ \t]*)(?P<fence>`{3,}|~{3,})\s*(?P<lang>[\w+-]*)")
 # Commands that run for more than a few seconds (the full demo) are marked slow.
-_SLOW_COMMANDS = ("stsmc-pin demo", "stsmc-pin run", "stsmc-pin compare", "stsmc-pin robustness")
+_SLOW_COMMANDS = (
+    "stsmc-pin demo",
+    "stsmc-pin run",
+    "stsmc-pin compare",
+    "stsmc-pin robustness",
+    "stsmc-pin sweep",
+)
 
 
 @dataclass(frozen=True)
@@ -189,8 +195,10 @@ def _run_commands(snippet: Snippet, cwd: Path) -> None:
 
 
 def _check_toml(snippet: Snippet, cwd: Path) -> None:
-    # A config fragment is a whole config (every key is optional): it must validate.
+    # A config fragment is a whole config (every key is optional): it must validate;
+    # with a [sweep] table it is a sweep file.
     from stsmc_pin.config import Experiment
+    from stsmc_pin.sweep import Sweep
 
     where = f"{_rel(snippet.page)}:{snippet.line}"
     try:
@@ -198,7 +206,10 @@ def _check_toml(snippet: Snippet, cwd: Path) -> None:
     except tomllib.TOMLDecodeError as exc:
         raise AssertionError(f"TOML block at {where} does not parse: {exc}") from exc
     try:
-        Experiment.from_dict(data, base_dir=cwd)
+        if "sweep" in data:
+            Sweep.from_dict(data, base_dir=cwd)
+        else:
+            Experiment.from_dict(data, base_dir=cwd)
     except StsmcError as exc:
         raise AssertionError(f"TOML block at {where} is not a valid configuration: {exc}") from exc
 
