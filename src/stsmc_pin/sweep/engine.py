@@ -102,8 +102,10 @@ def _prepare(out: Path, sweep: Sweep) -> None:
 
 
 def _ignore_sigint() -> None:
-    # Local workers leave Ctrl-C to the parent, which cancels and stops them.
+    # Local workers leave Ctrl-C to the parent, which cancels and stops them;
+    # SIGTERM (how the parent stops them) ends them, whatever handler they forked with.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 class LocalPool:
