@@ -346,8 +346,15 @@ def run_sweep(
                 except CancelledError:
                     lost.append(i)
                     continue
-                except Exception as exc:  # e.g. Dask's KilledWorker: the run is the cause
-                    record(RunRecord(i, ERROR, dict.fromkeys(METRIC_COLUMNS), _one_line(exc), 0.0))
+                except Exception as exc:
+                    # execute() never raises: this is the executor. Dask's KilledWorker
+                    # means the run killed its workers; anything else (a closed
+                    # connection) loses the run, which a rerun runs again.
+                    if type(exc).__name__ == "KilledWorker":
+                        message = f"its worker processes died ({_one_line(exc)})"
+                        record(RunRecord(i, ERROR, dict.fromkeys(METRIC_COLUMNS), message, 0.0))
+                    else:
+                        lost.append(i)
                     continue
                 if rec.status == "interrupted":  # a worker saw Ctrl-C: stop here
                     raise KeyboardInterrupt
