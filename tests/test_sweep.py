@@ -338,11 +338,18 @@ def test_an_interrupted_sweep_resumes(tmp_path: Path) -> None:
     assert b"rerun the same command" in err
     first = _rows(out / "runs.csv")
     assert 2 <= len(first) < 8
+    # SIGTERM (a scheduler's stop) to the command alone: it stops its workers itself.
+    proc = _start(path, out, "--workers", "2", "--no-figures")
+    _wait_rows(out / "runs.csv", len(first) + 1, proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    second = _rows(out / "runs.csv")
     proc = _start(path, out, "--workers", "2", "--no-figures")
     _, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err
     rows = _each_once(out / "runs.csv", 8)
-    assert rows[: len(first)] == first  # the rows written stay as they were
+    assert rows[: len(second)] == second  # the rows written stay as they were
 
 
 def test_runs_file_drops_a_cut_row(tmp_path: Path) -> None:

@@ -586,7 +586,7 @@ def _add_sweep(subparsers: Any, common: argparse.ArgumentParser) -> None:
             "(counts, metric quantiles, success rate with a 95 %% confidence interval), the "
             "resolved sweep.toml and figures. Rerunning with the same --out continues where "
             "it stopped. Exit status 0 when every run is recorded, 1 if runs were lost (rerun "
-            "to continue), 2 on a bad sweep file, 130 if interrupted with Ctrl-C."
+            "to continue), 2 on a bad sweep file, 130 after Ctrl-C and 143 after SIGTERM."
         ),
     )
     p.add_argument("sweep", type=Path, help="sweep file (TOML)")
@@ -643,16 +643,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             figures=not args.no_figures,
         )
     except SweepError as exc:
-        print(f"{PROG} sweep: {exc}", file=sys.stderr)
+        print(f"{PROG} sweep: {one_line(str(exc))}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM
         done = _count_rows(out / "runs.csv")
         print(
             f"{PROG} sweep: interrupted with {done} of {sweep.n_runs} runs recorded in "
             f"{out / 'runs.csv'}; rerun the same command to continue",
             file=sys.stderr,
         )
-        return EXIT_INTERRUPTED
+        return interrupts.exit_status(exc)
     finally:
         if client is not None:
             client.close()
