@@ -153,6 +153,8 @@ def _draw(sweep: Sweep, rows: Sequence[Mapping[str, str]], out: Path) -> dict[st
         ax = fig.subplots()
         if all(v is not None for v in values):
             x = np.array(values, dtype=float)
+            if np.all(x > 0) and x.max() > 100 * x.min():  # e.g. a log-uniform draw
+                ax.set_xscale("log")
         else:  # strings or vectors: one position per distinct value
             labels = sorted(set(texts))
             x = np.array([labels.index(t) for t in texts], dtype=float)
