@@ -26,7 +26,7 @@ import numpy as np
 
 from stsmc_pin.config import Experiment
 from stsmc_pin.errors import ConfigError, StsmcError
-from stsmc_pin.metrics import STEADY_AFTER, compute_metrics
+from stsmc_pin.metrics import compute_metrics
 from stsmc_pin.result import Result
 
 #: Metric columns of runs.csv: worst joint of each metric [rad, rad, N m, N m].
@@ -85,14 +85,11 @@ def _worst(values: Sequence[float | None] | None) -> float | None:
     return max(finite) if finite else None
 
 
-def row_values(result: Result, metrics: Mapping[str, Any]) -> dict[str, float | None]:
+def row_values(metrics: Mapping[str, Any]) -> dict[str, float | None]:
     """The worst joint of each metric of :data:`METRIC_COLUMNS`."""
-    t_steady = float(metrics.get("t_steady", STEADY_AFTER))
-    steady = result.t >= t_steady
-    max_error = float(np.max(np.abs(result.e[steady]))) if np.any(steady) else None
     return {
         "rms_error_max": _worst(metrics.get("rms_error")),
-        "max_error_max": max_error if max_error is None or math.isfinite(max_error) else None,
+        "max_error_max": _worst(metrics.get("max_error")),
         "peak_torque_max": _worst(metrics.get("peak_torque")),
         "chattering_max": _worst(metrics.get("chattering")),
     }
@@ -105,7 +102,7 @@ def execute(task: RunTask) -> RunRecord:
         experiment = Experiment.from_dict(task.tables, task.base_dir)
         result = experiment.run(progress=False)
         metrics = compute_metrics(result)
-        values = row_values(result, metrics)
+        values = row_values(metrics)
     except Exception as exc:  # one bad run is a row, not the end of the sweep
         text = str(exc) if isinstance(exc, StsmcError) else f"{type(exc).__name__}: {exc}"
         return RunRecord(
