@@ -10,8 +10,10 @@ interleaved so the machine's load hits them alike:
   clarity) with its own computed-torque PD;
 - ``package``: :func:`stsmc_pin.simulate.simulate` with the package's
   computed-torque PD (same gains) or its default BF-STA, logging everything it
-  logs; ``python rk4`` is its pure-Python plant step, ``compiled rk4`` the
-  optional extension (``python -m stsmc_pin._build_rk4``), when built;
+  logs; ``rk4`` is its plant with one classic RK4 step per sample (as the
+  other loops), ``dp54 1e-8`` its error-controlled plant at the
+  configuration's default tolerance (Dormand-Prince 5(4), 7 ABA calls per
+  sample where one step meets the tolerance);
 - ``mujoco rk4``: MuJoCo stepping the same URDF with its RK4 integrator
   (``mj_step``), driven by the same package controller and reference,
   logging q, v, tau (needs the ``bench`` extra; skipped without it).
@@ -26,7 +28,6 @@ with the same law (the package's CT-PD rows must be at round-off level).
 from __future__ import annotations
 
 import argparse
-import importlib
 import statistics
 from collections.abc import Callable
 
@@ -34,12 +35,10 @@ import numpy as np
 from _common import ROBOT_NAMES, load_robot, print_table, sine_reference, timed
 from reference_loop import ReferenceComputedTorque, reference_closed_loop
 
+from stsmc_pin.config import DEFAULT_PLANT_TOLERANCE
 from stsmc_pin.control import make_controller
 from stsmc_pin.reference import SineReference
 from stsmc_pin.simulate import simulate
-
-# The module, not the function stsmc_pin.simulate that the package exports.
-simulate_module = importlib.import_module("stsmc_pin.simulate")
 
 try:
     import mujoco
@@ -49,17 +48,11 @@ except ImportError:  # the bench extra is optional
 
 KP, KD = 100.0, 20.0
 AMPLITUDE, FREQUENCY = 0.3, 0.5
-COMPILED = getattr(simulate_module, "_RK4", None)
 
 
-def _package(controller: object, kernel: object, **kwargs: object) -> Callable[[], np.ndarray]:
+def _package(controller: object, **kwargs: object) -> Callable[[], np.ndarray]:
     def run() -> np.ndarray:
-        saved = getattr(simulate_module, "_RK4", None)
-        simulate_module._RK4 = kernel  # type: ignore[attr-defined]
-        try:
-            return simulate(controller, **kwargs).q  # type: ignore[arg-type]
-        finally:
-            simulate_module._RK4 = saved  # type: ignore[attr-defined]
+        return simulate(controller, **kwargs).q  # type: ignore[arg-type]
 
     return run
 
@@ -113,9 +106,10 @@ def main() -> None:
         }
         mj_model = mujoco_model(robot, dt) if mujoco is not None else None
         for law, controller in laws.items():
-            runs[f"{law} package, python rk4"] = _package(controller, None, **common)
-            if COMPILED is not None:
-                runs[f"{law} package, compiled rk4"] = _package(controller, COMPILED, **common)
+            runs[f"{law} package, rk4"] = _package(controller, substeps=1, **common)
+            runs[f"{law} package, dp54 {DEFAULT_PLANT_TOLERANCE:g}"] = _package(
+                controller, plant_tolerance=DEFAULT_PLANT_TOLERANCE, **common
+            )
             if mj_model is not None:
                 runs[f"{law} mujoco rk4"] = (
                     lambda m=mj_model, c=controller, r=reference, q0=q0, v0=v0: mujoco_closed_loop(
@@ -154,7 +148,8 @@ def main() -> None:
                 ]
             )
     print(
-        f"1 kHz control, RK4 one step per sample, {T:g} s simulated, medians of {args.repeat} runs"
+        f"1 kHz control, RK4 one step per sample unless named, {T:g} s simulated, "
+        f"medians of {args.repeat} runs"
     )
     for note in notes:
         print(note)

@@ -2,8 +2,8 @@
 
 This is what a user would write first: each sample computes a computed-torque
 law from ``crba`` and ``nonLinearEffects``, holds the torque (zero-order
-hold) and advances the plant by one classic RK4 step whose four stages each
-call ``aba``. It is the yardstick of the benchmarks and the reference that
+hold) and advances the plant by classic RK4 steps (one per sample unless
+asked) whose four stages each call ``aba``. It is the yardstick of the benchmarks and the reference that
 ``tests/test_fast_loop.py`` compares the package's loop against. It lives in
 ``benchmarks/`` only: the package never imports it.
 """
@@ -59,18 +59,25 @@ class ReferenceComputedTorque:
 
 
 def rk4_step(
-    plant: RobotModel, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float
+    plant: RobotModel,
+    q: np.ndarray,
+    v: np.ndarray,
+    tau: np.ndarray,
+    h: float,
+    t: float = 0.0,
+    disturbance: Callable[[float], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One classic RK4 step of ``dq/dt = v, dv/dt = aba(q, v, tau)`` with tau held [s]."""
+    """One classic RK4 step of ``dq/dt = v, dv/dt = aba(q, v, tau + d(t))``, tau held, from time t [s]."""
     model, data = plant.model, plant.data
 
-    def f(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return v, pin.aba(model, data, q, v, tau).copy()
+    def f(s: float, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        u = tau if disturbance is None else tau + disturbance(t + s)
+        return v, pin.aba(model, data, q, v, u).copy()
 
-    k1q, k1v = f(q, v)
-    k2q, k2v = f(q + 0.5 * h * k1q, v + 0.5 * h * k1v)
-    k3q, k3v = f(q + 0.5 * h * k2q, v + 0.5 * h * k2v)
-    k4q, k4v = f(q + h * k3q, v + h * k3v)
+    k1q, k1v = f(0.0, q, v)
+    k2q, k2v = f(0.5 * h, q + 0.5 * h * k1q, v + 0.5 * h * k1v)
+    k3q, k3v = f(0.5 * h, q + 0.5 * h * k2q, v + 0.5 * h * k2v)
+    k4q, k4v = f(h, q + h * k3q, v + h * k3v)
     q_next = q + h / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
     v_next = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
     return q_next, v_next
@@ -94,8 +101,10 @@ def reference_closed_loop(
     v0: np.ndarray,
     dt: float,
     duration: float,
+    substeps: int = 1,
+    disturbance: Callable[[float], np.ndarray] | None = None,
 ) -> ReferenceRun:
-    """Simulate the sampled closed loop: ZOH torque, one RK4 step per sample.
+    """Simulate the sampled closed loop: ZOH torque, ``substeps`` RK4 steps per sample.
 
     Args:
         plant: The simulated robot (may differ from the controller's model).
@@ -105,6 +114,8 @@ def reference_closed_loop(
         v0: Initial velocities [rad/s].
         dt: Sample period [s].
         duration: Simulated time [s].
+        substeps: RK4 steps per sample (of ``dt / substeps``).
+        disturbance: ``t -> tau_d`` added to the torque at each stage's time.
 
     Returns:
         The state at each sample time (before the sample's step) and the
@@ -121,5 +132,7 @@ def reference_closed_loop(
         q_log.append(q)
         v_log.append(v)
         tau_log.append(np.array(tau))  # a controller may return its own buffer
-        q, v = rk4_step(plant, q, v, tau, dt)
+        h = dt / substeps
+        for j in range(substeps):
+            q, v = rk4_step(plant, q, v, tau, h, t + j * h, disturbance)
     return ReferenceRun(np.array(t_log), np.array(q_log), np.array(v_log), np.array(tau_log))

@@ -3,21 +3,17 @@
 ``benchmarks/reference_loop.py`` is the straightforward loop the benchmarks
 measure the package against (written for clarity: allocating numpy, one
 classic RK4 step per sample, ``pin.aba`` per stage). The package's simulator
-is written for speed (stacked state, preallocated stage buffers, optionally
-the compiled RK4 plant step ``stsmc_pin._rk4``): these tests prove the
-speed-ups change nothing, to 1e-12 on a short run, with the same controller
-and the same plant, and that the compiled and the Python plant steps
-agree, divergence handling included.
-
-The compiled step is optional (``python -m stsmc_pin._build_rk4``); its tests
-skip without it, except in CI (``CI=true``), which builds it, where a missing
-extension is a failure.
+is written for speed (stacked state, preallocated stage buffers, compiled
+stage arithmetic): these tests prove the speed-ups change nothing, to 1e-12
+on a short run, with the same controller and the same plant, and check every
+plant integrator the package runs (fixed RK4 steps, Dormand-Prince 5(4) and
+Bogacki-Shampine 3(2) adapted to a tolerance) against the plain loop's RK4,
+divergence handling included.
 """
 
 from __future__ import annotations
 
 import importlib.util
-import os
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -29,6 +25,7 @@ import pytest
 from stsmc_pin import RobotModel
 from stsmc_pin.control import make_controller
 from stsmc_pin.disturbance import make_disturbance
+from stsmc_pin.integrators import BOGACKI_SHAMPINE_32, AdaptiveRK, FixedStepRK, RungeKutta
 from stsmc_pin.reference import SineReference, make_reference
 from stsmc_pin.result import Result
 from stsmc_pin.simulate import simulate
@@ -129,17 +126,28 @@ def test_bf_sta_package_loop_equals_reference_loop(ur5: RobotModel) -> None:
     _assert_same_run(result, run)
 
 
-def test_two_link_paper_arm_equals_reference_loop() -> None:
+def _integrated(
+    integrator: RungeKutta | None, plant: RobotModel, disturbance: Any = None
+) -> Result:
+    """The paper's arm under CT-PD with ``integrator``, from ``q0 = [0.3, -0.2]``, ``v0 = [0, 0.5]``."""
     robot = RobotModel.default()
-    q0, v0 = np.array([0.3, -0.2]), np.array([0.0, 0.5])
-    result = simulate(
+    return simulate(
         make_controller("ct-pd", robot, DT, kp=100.0, kd=20.0),
         _sine(robot),
         duration=DURATION,
-        q0=q0,
-        v0=v0,
+        plant=plant,
+        disturbance=disturbance,
+        integrator=integrator,
+        q0=[0.3, -0.2],
+        v0=[0.0, 0.5],
         progress=False,
     )
+
+
+def test_two_link_paper_arm_equals_reference_loop() -> None:
+    robot = RobotModel.default()
+    q0, v0 = np.array([0.3, -0.2]), np.array([0.0, 0.5])
+    result = _integrated(None, robot.copy())  # simulate's default plant step
     run = ref.reference_closed_loop(
         robot.copy(),
         ref.ReferenceComputedTorque(robot, 100.0, 20.0),
@@ -152,98 +160,39 @@ def test_two_link_paper_arm_equals_reference_loop() -> None:
     _assert_same_run(result, run)
 
 
-# ------------------------------------------------------------ compiled plant step
-COMPILED = getattr(simulate_module, "_RK4", None)
-
-
-@pytest.fixture
-def compiled() -> Any:
-    """The compiled plant step; missing is a skip, or a failure in CI."""
-    if COMPILED is None:
-        if os.environ.get("CI") == "true":
-            pytest.fail("stsmc_pin._rk4 is not built: CI must run python -m stsmc_pin._build_rk4")
-        pytest.skip("stsmc_pin._rk4 not built (python -m stsmc_pin._build_rk4)")
-    return COMPILED
-
-
-def _run(kernel: Any, monkeypatch: pytest.MonkeyPatch, *args: Any, **kwargs: Any) -> Result:
-    with monkeypatch.context() as patch:
-        patch.setattr(simulate_module, "_RK4", kernel)
-        return simulate(*args, progress=False, **kwargs)
-
-
-def _assert_close(a: Result, b: Result) -> None:
-    """Same trajectory to 1e-12; the torque to 1e-9 relative.
-
-    The two plant steps sum the RK4 increment in a different order (BLAS
-    ``dot`` against a plain loop), so states differ at round-off, about 1e-15.
-    The BF-STA's torque amplifies round-off in ``s`` (``sqrt|s|`` near
-    ``s = 0``, gains up to ~1e3): it agrees to about 1e-12 relative, so it is
-    held to 1e-9.
-    """
-    assert (a.status, a.t.shape) == (b.status, b.t.shape)
-    np.testing.assert_array_equal(a.t, b.t)
-    for name in ("q", "v", "q_ref", "v_ref", "s"):
-        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=TOL)
-    for name in ("tau", "k1", "k2"):
-        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-9, atol=TOL)
-    assert a.meta["torque_limit_hits"] == b.meta["torque_limit_hits"]
-    assert a.meta["barrier_clamp_hits"] == b.meta["barrier_clamp_hits"]
-
-
+# ------------------------------------------------------------ every plant step
 @pytest.mark.parametrize(
-    ("disturbance", "substeps", "torque_limit"),
-    [(None, 1, None), ("paper", 1, None), ("paper", 3, None), ("sine", 2, 40.0)],
+    ("integrator", "substeps", "atol"),
+    [
+        (FixedStepRK(3), 3, TOL),  # the same RK4 steps: round-off
+        (AdaptiveRK(1e-12), 40, 1e-11),  # Dormand-Prince 5(4) vs fine RK4 steps
+        (AdaptiveRK(1e-12, BOGACKI_SHAMPINE_32), 40, 1e-10),
+    ],
+    ids=["rk4 x3", "dp54", "bs32"],
 )
-def test_compiled_plant_step_equals_python(
-    compiled: Any,
-    monkeypatch: pytest.MonkeyPatch,
-    disturbance: str | None,
-    substeps: int,
-    torque_limit: float | None,
+def test_every_plant_step_equals_reference_loop(
+    integrator: RungeKutta, substeps: int, atol: float
 ) -> None:
-    """The paper's case (BF-STA, heavier plant) through both plant steps."""
+    """Every integrator the package runs, against the plain loop's RK4 (disturbed, heavier plant)."""
     robot = RobotModel.default()
-    kwargs: dict[str, Any] = dict(
-        duration=0.3,
-        plant=robot.perturbed(1.2),
-        disturbance=None if disturbance is None else make_disturbance(disturbance, 2),
+    plant = robot.perturbed(1.2)
+    disturbance = make_disturbance("sine", 2, amplitude=5.0, frequency=3.0)
+    result = _integrated(integrator, plant, disturbance)
+    run = ref.reference_closed_loop(
+        plant,
+        ref.ReferenceComputedTorque(robot, 100.0, 20.0),
+        _plain_sine(robot),
+        np.array([0.3, -0.2]),
+        np.array([0.0, 0.5]),
+        DT,
+        DURATION,
         substeps=substeps,
-        torque_limit=torque_limit,
+        disturbance=lambda t: disturbance(t).copy(),
     )
-    runs = [
-        _run(
-            kernel,
-            monkeypatch,
-            make_controller("bf-sta", robot, DT),
-            make_reference("paper", 2),
-            **kwargs,
-        )
-        for kernel in (None, compiled)
-    ]
-    assert runs[0].meta["plant_step"] == "python"
-    assert runs[1].meta["plant_step"] == "compiled"
-    _assert_close(*runs)
-    if torque_limit is not None:
-        assert sum(runs[0].meta["torque_limit_hits"]) > 0  # the limit path ran
-
-
-def test_compiled_plant_step_on_panda(compiled: Any, monkeypatch: pytest.MonkeyPatch) -> None:
-    robot = RobotModel.from_example(
-        "panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"]
-    )
-    runs = [
-        _run(
-            kernel,
-            monkeypatch,
-            make_controller("bf-sta", robot, DT),
-            _sine(robot),
-            duration=DURATION,
-            plant=robot.perturbed(1.2),
-        )
-        for kernel in (None, compiled)
-    ]
-    _assert_close(*runs)
+    n = run.q.shape[0]
+    assert result.completed and np.max(np.abs(run.q[-1] - run.q[0])) > 1e-2
+    np.testing.assert_allclose(result.q[:n], run.q, rtol=0, atol=atol)
+    np.testing.assert_allclose(result.v[:n], run.v, rtol=0, atol=100 * atol)
 
 
 class _NanAfter:
@@ -262,30 +211,44 @@ class _NanAfter:
 
 
 @pytest.mark.parametrize("torque_limit", [None, 100.0])
-def test_divergence_reported_alike(
-    compiled: Any, monkeypatch: pytest.MonkeyPatch, torque_limit: float | None
-) -> None:
-    """A non-finite torque and a runaway plant stop both paths at the same sample."""
+def test_divergence_reported_alike(torque_limit: float | None) -> None:
+    """A non-finite torque and a runaway plant stop the fixed and adaptive plants at the same sample."""
     robot = RobotModel.default()
     for make, v_max in (
         (lambda: _NanAfter(make_controller("ct-pd", robot, DT), 0.05), 1e3),
         (lambda: make_controller("ct-pd", robot, DT), 0.5),  # the motion exceeds 0.5 rad/s
     ):
         runs = [
-            _run(
-                kernel,
-                monkeypatch,
+            simulate(
                 make(),
                 make_reference("paper", 2),
                 duration=0.3,
                 v_max=v_max,
                 torque_limit=torque_limit,
+                progress=False,
+                **kwargs,
             )
-            for kernel in (None, compiled)
+            for kwargs in ({"substeps": 10}, {"plant_tolerance": 1e-10})
         ]
-        assert runs[0].status == "diverged"
-        assert runs[0].message == runs[1].message
-        _assert_close(*runs)
+        assert runs[0].status == runs[1].status == "diverged"
+        assert runs[0].t.shape == runs[1].t.shape
+        np.testing.assert_allclose(runs[0].q, runs[1].q, rtol=0, atol=1e-9)
+
+
+def _assert_close(a: Result, b: Result) -> None:
+    """Same trajectory to 1e-12; the torque to 1e-9 relative.
+
+    The BF-STA's torque amplifies round-off in ``s`` (``sqrt|s|`` near
+    ``s = 0``, gains up to ~1e3), so it is held to 1e-9 relative.
+    """
+    assert (a.status, a.t.shape) == (b.status, b.t.shape)
+    np.testing.assert_array_equal(a.t, b.t)
+    for name in ("q", "v", "q_ref", "v_ref", "s"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=TOL)
+    for name in ("tau", "k1", "k2"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-9, atol=TOL)
+    assert a.meta["torque_limit_hits"] == b.meta["torque_limit_hits"]
+    assert a.meta["barrier_clamp_hits"] == b.meta["barrier_clamp_hits"]
 
 
 # ------------------------------------------------------------ reference on the grid
@@ -326,12 +289,3 @@ def test_grid_reference_gives_the_same_run(ur5: RobotModel) -> None:
     ]
     _assert_close(*runs)
     np.testing.assert_array_equal(runs[0].q_ref, runs[1].q_ref)
-
-
-def test_stale_compiled_step_is_not_used(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A build made for another Pinocchio release falls back to Python, with a warning."""
-    stale = ModuleType("stsmc_pin._rk4")
-    stale.PINOCCHIO_VERSION = "0.0.0"  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "stsmc_pin._rk4", stale)
-    with pytest.warns(RuntimeWarning, match="built for pinocchio 0.0.0"):
-        assert simulate_module._load_rk4() is None

@@ -7,7 +7,8 @@ A configuration has seven tables, every key optional::
     [trajectory]   kind = "paper" | "sine" | "quintic" | "waypoints" and its parameters
     [controller]   kind = "bf-sta" | "fixed-sta" | "ct-pd"; discretization; preset; overrides
     [disturbance]  kind = "paper" | "sine" | "none" and its parameters
-    [simulation]   duration, rate, substeps, initial_q, initial_v, torque_limit, v_max
+    [simulation]   duration, rate, plant_tolerance | substeps, initial_q, initial_v,
+                   torque_limit, v_max
     [faults]       delay, sigma_q, sigma_v, noise_seed (faults of the control loop)
 
 Per-joint parameters take one number (every joint) or one number per moving
@@ -50,9 +51,11 @@ joint's range):
 - ``[disturbance]``: ``kind`` ("paper" for the 2-link arm, else "none");
   "paper": ``amplitude`` [N m] (1); "sine": ``amplitude`` [N m] (1),
   ``frequency`` [Hz] (10), ``phase`` [rad] (0).
-- ``[simulation]``: ``duration`` [s] (5), ``rate`` [Hz] (1000), ``substeps``
-  (RK4 steps per control period; default: plant steps of at most 0.1 ms, 10
-  at 1 kHz), ``initial_q`` [rad] (home; [0, 0] on the 2-link arm),
+- ``[simulation]``: ``duration`` [s] (5), ``rate`` [Hz] (1000),
+  ``plant_tolerance`` [rad and rad/s] (1e-8: the plant integrated by
+  Dormand-Prince 5(4) steps whose estimated local error is at most this on
+  every q and v) or instead ``substeps`` (that many classic RK4 steps per
+  control period, for comparison), ``initial_q`` [rad] (home; [0, 0] on the 2-link arm),
   ``initial_v`` [rad/s] (0), ``torque_limit`` ("none", "urdf" for the URDF
   effort limits, or a bound [N m]), ``v_max`` [rad/s] (1000: divergence bound).
 - ``[faults]``: ``delay`` (0: computation delay in control samples,
@@ -157,9 +160,9 @@ DEFAULT_SINE_FREQUENCY = 0.5
 #: Default duration [s] and control rate [Hz].
 DEFAULT_DURATION = 5.0
 DEFAULT_RATE = 1000.0
-#: Largest plant integration step the default ``substeps`` gives [s] (RK4 sub-steps
-#: of the control period; 10 at 1 kHz), whatever the rate, so rates compare on one plant.
-DEFAULT_PLANT_STEP = 1e-4
+#: Default local error bound of the plant's adaptive integration [rad and rad/s]
+#: (``[simulation] plant_tolerance``; docs/performance.md shows what it costs).
+DEFAULT_PLANT_TOLERANCE = 1e-8
 #: Slack allowed on joint limits when checking a trajectory [rad or m].
 LIMIT_TOLERANCE = 1e-9
 #: Default seed of the measurement noise of ``[faults]``.
@@ -508,17 +511,23 @@ def _is_paper_arm(robot: RobotModel) -> bool:
 class _Simulation:
     duration: float
     rate: float
-    substeps: int
+    substeps: int | None
+    plant_tolerance: float | None
     initial_q: list[float]
     initial_v: list[float]
     torque_limit: str | list[float]
     v_max: float
 
     def to_dict(self) -> dict[str, Any]:
+        plant = (
+            {"substeps": self.substeps}
+            if self.substeps is not None
+            else {"plant_tolerance": self.plant_tolerance}
+        )
         return {
             "duration": self.duration,
             "rate": self.rate,
-            "substeps": self.substeps,
+            **plant,
             "initial_q": self.initial_q,
             "initial_v": self.initial_v,
             "torque_limit": self.torque_limit,
@@ -539,9 +548,17 @@ def _resolve_simulation(table: _Table, robot: RobotModel) -> _Simulation:
             f"simulation.duration: duration x rate must be at most {MAX_SAMPLES:.0e} control samples "
             f"(the run is logged in memory), got {duration:g} s x {rate:g} Hz"
         )
-    substeps = table.integer(
-        "substeps", max(1, math.ceil(1.0 / (rate * DEFAULT_PLANT_STEP) - 1e-9)), low=1
-    )
+    substeps: int | None = None
+    tolerance: float | None = None
+    if table.has("substeps") and table.has("plant_tolerance"):
+        raise ConfigError(
+            "simulation.substeps: give substeps (fixed RK4 steps) or plant_tolerance "
+            "(an error-controlled step), not both"
+        )
+    if table.has("substeps"):
+        substeps = table.integer("substeps", 1, low=1)
+    else:
+        tolerance = table.number("plant_tolerance", DEFAULT_PLANT_TOLERANCE, low=0.0, low_open=True)
     q0 = table.vector("initial_q", robot.home())
     v0 = table.vector("initial_v", 0.0)
     _check_limits("simulation.initial_q", np.array(q0), robot)
@@ -560,7 +577,7 @@ def _resolve_simulation(table: _Table, robot: RobotModel) -> _Simulation:
         limit = table.vector("torque_limit", None, low=0.0, low_open=True)
     v_max = table.number("v_max", DEFAULT_V_MAX, low=0.0, low_open=True)
     table.finish()
-    return _Simulation(duration, rate, substeps, q0, v0, limit, v_max)
+    return _Simulation(duration, rate, substeps, tolerance, q0, v0, limit, v_max)
 
 
 def _check_limits(name: str, q: np.ndarray, robot: RobotModel, t: np.ndarray | None = None) -> None:
@@ -909,6 +926,7 @@ class Experiment:
             plant=self.plant,
             disturbance=self.disturbance,
             substeps=sim.substeps,
+            plant_tolerance=sim.plant_tolerance,
             q0=sim.initial_q,
             v0=sim.initial_v,
             torque_limit=None if sim.torque_limit == "none" else sim.torque_limit,
@@ -1021,9 +1039,9 @@ def paper_case_config(
 
     The default arm, ``q_d = [sin(pi t), cos(pi t)]``, the paper's disturbance,
     ``q(0) = [0, 0]``, ``v(0) = 0``, the ``"paper"`` preset, the plant
-    integrated by RK4 with steps of at most 0.1 ms whatever the control rate
-    (the configuration's default, so rates are compared on the same plant)
-    and :data:`PAPER_CASE_V_MAX` as divergence bound.
+    integrated to the configuration's default ``plant_tolerance`` whatever
+    the control rate (so rates are compared on the same plant) and
+    :data:`PAPER_CASE_V_MAX` as divergence bound.
 
     Args:
         kind: Controller kind (``"bf-sta"``, ``"fixed-sta"``, ``"ct-pd"``).

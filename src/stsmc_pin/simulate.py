@@ -1,20 +1,14 @@
-"""The closed loop: a sampled controller driving a plant integrated by RK4.
+"""The closed loop: a sampled controller driving the integrated plant.
 
 At each control sample ``t_k = k dt`` the simulator reads the plant state,
 samples the reference, asks the controller for a torque and holds it (zero-order
-hold) while it integrates the plant over ``[t_k, t_k + dt]`` with ``substeps``
-classical RK4 steps. Forward dynamics is ``pin.aba`` on the plant (world
-convention), called once per RK4 stage, with ``tau + tau_d(t)`` where the disturbance is evaluated at
-each stage's time. The plant may differ from the controller's model (e.g.
-``robot.perturbed(1.2)``).
-
-The plant step is the optional C++ extension ``stsmc_pin._rk4`` when it is
-built (``python -m stsmc_pin._build_rk4``, see docs/performance.md), and
-otherwise Pinocchio's ABA called from Python with the RK4 arithmetic between
-the stages compiled by Numba: the same RK4 around the same ABA, agreeing to
-round-off; ``result.meta["plant_step"]`` says which ran (``"compiled"`` or
-``"python"``). The controller, the reference and the disturbance are always
-the package's own.
+hold) while a :mod:`~stsmc_pin.integrators` integrator advances the plant over
+``[t_k, t_k + dt]``: ``substeps`` classic RK4 steps, or Dormand-Prince 5(4)
+steps adapted to ``plant_tolerance`` (the configuration's default). Forward
+dynamics is ``pin.aba`` on the plant (world convention), called once per
+stage, with ``tau + tau_d(t)`` where the disturbance is evaluated at each
+stage's time; ``result.meta["aba_calls"]`` counts the calls. The plant may
+differ from the controller's model (e.g. ``robot.perturbed(1.2)``).
 
 Everything is logged on the control sample grid into arrays preallocated for
 the whole run, ``8 (8 nv + 1)`` bytes per sample, and returned as a
@@ -28,12 +22,10 @@ giving the time and the state.
 
 from __future__ import annotations
 
-import importlib
 import math
 import sys
 import time
-import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any, TextIO
 
 import numpy as np
@@ -43,6 +35,7 @@ from stsmc_pin._jit import jit
 from stsmc_pin.control.base import Controller
 from stsmc_pin.disturbance import Disturbance
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.integrators import AdaptiveRK, FixedStepRK, ForwardDynamics, RungeKutta
 from stsmc_pin.reference import Reference
 from stsmc_pin.result import Result
 from stsmc_pin.robot import RobotModel, _as_joint_vector
@@ -128,68 +121,6 @@ class _Progress:
             self.stream.flush()
 
 
-def _load_rk4() -> Any:
-    """The optional compiled plant step, or None if not built (``python -m stsmc_pin._build_rk4``).
-
-    A build made for another Pinocchio release (e.g. before an upgrade) is not
-    used: the Python step runs, with a warning.
-    """
-    try:
-        module = importlib.import_module("stsmc_pin._rk4")
-    except ImportError:
-        return None
-    built_for = getattr(module, "PINOCCHIO_VERSION", None)
-    if built_for != pin.__version__:
-        warnings.warn(
-            f"stsmc_pin._rk4 was built for pinocchio {built_for}, this is {pin.__version__}: "
-            "using the Python plant step (rebuild: python -m stsmc_pin._build_rk4)",
-            RuntimeWarning,
-            stacklevel=2,
-        )
-        return None
-    return module
-
-
-#: The compiled RK4 plant step when built, else None (the Python step runs).
-_RK4: Any = _load_rk4()
-
-
-@jit
-def _rk4_stage(stages: np.ndarray, i: int, a: np.ndarray, coef: float) -> None:
-    """Store stage ``i``'s acceleration ``a`` and set stage ``i + 1`` to ``x + coef d_i``.
-
-    ``stages`` rows are ``[q_i, v_i, a_i]`` (row 0 the plant state), so the
-    derivative ``d_i = [v_i, a_i]`` is ``stages[i, nv:]``.
-    """
-    nv = a.shape[0]
-    for k in range(nv):
-        stages[i, 2 * nv + k] = a[k]
-    for k in range(2 * nv):
-        stages[i + 1, k] = stages[0, k] + coef * stages[i, nv + k]
-
-
-@jit
-def _rk4_finish(stages: np.ndarray, a: np.ndarray, h6: float, v_max2: float) -> int:
-    """Store stage 4's ``a``, then ``x += h/6 (d1 + 2 d2 + 2 d3 + d4)``.
-
-    Returns:
-        2 if the cheap divergence test fires on the new state (``v.v >
-        v_max2`` or ``x.x`` not finite), else 0.
-    """
-    nv = a.shape[0]
-    for k in range(nv):
-        stages[3, 2 * nv + k] = a[k]
-    xx, vv = 0.0, 0.0
-    for k in range(2 * nv):
-        d = stages[0, nv + k] + 2.0 * stages[1, nv + k] + 2.0 * stages[2, nv + k]
-        x = stages[0, k] + h6 * (d + stages[3, nv + k])
-        stages[0, k] = x
-        xx += x * x
-        if k >= nv:
-            vv += x * x
-    return 0 if (vv <= v_max2 and math.isfinite(xx)) else 2
-
-
 @jit
 def _log_sample(
     log: np.ndarray,
@@ -230,105 +161,50 @@ def _output_error(nv: int, **arrays: np.ndarray) -> ParameterError:
     )
 
 
-class _StageDisturbance:
-    """The disturbance at every RK4 stage time of each control period, in blocks.
+def _forward_dynamics(plant: RobotModel) -> ForwardDynamics:
+    """The plant's ``a = fd(q, v, tau)``: ABA in the world convention (the same
+    accelerations as the default local one to round-off, 5-10 % faster on 6-7
+    joint arms)."""
+    model, data, aba, world = plant.model, plant.data, pin.aba, pin.Convention.WORLD
 
-    Stage times of period ``k`` are ``ts + (0, h/2, h)`` with
-    ``ts = k dt + j h`` for substeps ``j``, computed as the loop would compute
-    them; a block of periods is evaluated with one ``sample_many`` call when
-    the disturbance offers it, else stage by stage.
-    """
+    def fd(q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        return aba(model, data, q, v, tau, world)
 
-    def __init__(self, dist: Disturbance, dt: float, h: float, substeps: int, n: int) -> None:
-        self.dist, self.dt, self.h, self.n = dist, dt, h, n
-        self.offsets = np.arange(substeps) * h  # j h, as the loop's j * h
-        self.block = max(1, min(_BLOCK, 65536 // (3 * substeps)))  # periods per block
-        self.b0, self.b1 = 0, 0
-        self.values = np.empty((0, substeps, 3, dist.nv))
-
-    def period(self, k: int) -> np.ndarray:
-        """``(substeps, 3, nv)``: the disturbance at period ``k``'s stage times [N m]."""
-        if not self.b0 <= k < self.b1:
-            self.b0, self.b1 = k, min(k + self.block, self.n)
-            ts = (np.arange(self.b0, self.b1) * self.dt)[:, None] + self.offsets
-            times = np.stack([ts, ts + 0.5 * self.h, ts + self.h], axis=-1).ravel()
-            sample_many = getattr(self.dist, "sample_many", None)
-            if sample_many is not None:
-                flat = sample_many(times)
-            else:  # each call returns the disturbance's own buffer: copy it out
-                flat = np.empty((times.shape[0], self.dist.nv))
-                for i, t in enumerate(times.tolist()):
-                    flat[i] = self.dist(t)
-            self.values = flat.reshape(self.b1 - self.b0, *self.values.shape[1:])
-        return self.values[k - self.b0]
+    return fd
 
 
-PlantStep = Callable[[float, np.ndarray, "np.ndarray | None"], int]
+def _integrator_meta(stepper: RungeKutta, dt: float) -> dict[str, Any]:
+    """What the plant integration was and what it cost (``aba_calls``: forward-dynamics calls)."""
+    substeps = stepper.substeps if isinstance(stepper, FixedStepRK) else None
+    return {
+        "substeps": substeps,
+        "plant_dt": None if substeps is None else dt / substeps,
+        "plant_tolerance": stepper.tolerance if isinstance(stepper, AdaptiveRK) else None,
+        "integrator": stepper.tableau.name,
+        "plant_steps": stepper.steps,
+        "aba_calls": stepper.aba_calls,
+    }
 
 
-def _plant_step(
-    plant: RobotModel, x0: np.ndarray, h: float, substeps: int, v_max2: float
-) -> tuple[PlantStep, np.ndarray, bool]:
-    """The plant over one control period: ``advance(t, tau, d) -> code``.
-
-    ``advance`` integrates the plant state ``x = [q, v]`` (initially ``x0``)
-    in place over ``[t, t + substeps h]`` with ``substeps`` classic RK4 steps
-    of ``h`` and ``tau`` held, plus ``d[j, i]`` at stage ``i`` (times
-    ``ts``, ``ts + h/2``, ``ts + h``) of substep ``j`` when ``d`` (shape
-    ``(substeps, 3, nv)``) is given. It returns 0, 1 if ``tau`` is not finite
-    (``x`` untouched), or 2 if the cheap divergence test fires on the new
-    state (``v.v > v_max2`` or ``x.x`` not finite; the caller decides with
-    the exact test). It is the compiled step ``_rk4.step`` when built, else
-    ABA called from Python with the arithmetic between the stages compiled:
-    the same RK4 and the same numbers to round-off.
-
-    Returns:
-        ``advance``, the state ``x`` it moves, and whether it is compiled.
-    """
-    nv = plant.nv
-    half_h = 0.5 * h
-    if _RK4 is not None:
-        step, handle = _RK4.step, _RK4.create(plant.model.saveToString().encode())
-        x = x0.copy()
-
-        def advance_compiled(t: float, tau: np.ndarray, d: np.ndarray | None) -> int:
-            return step(handle, x, tau, d, h, substeps, v_max2)
-
-        return advance_compiled, x, True
-
-    # RK4 stages in one buffer, row i = [q_i, v_i, a_i]: the stage state is
-    # row[:2nv] and its derivative [v_i, a_i] is row[nv:]. Row 0 holds the
-    # plant state x itself. ABA runs from Python; the arithmetic between the
-    # stages is compiled (_rk4_stage, _rk4_finish).
-    stages = np.zeros((4, 3 * nv))
-    x = stages[0, : 2 * nv]
-    x[:] = x0
-    (q1, v1), (q2, v2), (q3, v3), (q4, v4) = (
-        (stages[i, :nv], stages[i, nv : 2 * nv]) for i in range(4)
-    )
-    tau_in = np.empty(nv)
-    h6 = h / 6.0
-    model, data, aba = plant.model, plant.data, pin.aba
-    # The world convention: the same accelerations as the default (local) one
-    # to round-off, 5-10 % faster on 6-7 joint arms; the compiled step uses it too.
-    world = pin.Convention.WORLD
-    add, isfinite = np.add, math.isfinite
-
-    def advance_python(t: float, tau: np.ndarray, d: np.ndarray | None) -> int:
-        if not isfinite(tau @ tau):
-            return 1
-        code = 0
-        for j in range(substeps):
-            u = tau if d is None else add(tau, d[j, 0], out=tau_in)
-            _rk4_stage(stages, 0, aba(model, data, q1, v1, u, world), half_h)
-            u = tau if d is None else add(tau, d[j, 1], out=tau_in)
-            _rk4_stage(stages, 1, aba(model, data, q2, v2, u, world), half_h)
-            _rk4_stage(stages, 2, aba(model, data, q3, v3, u, world), h)  # same time and input
-            u = tau if d is None else add(tau, d[j, 2], out=tau_in)
-            code = _rk4_finish(stages, aba(model, data, q4, v4, u, world), h6, v_max2)
-        return code
-
-    return advance_python, x, False
+def _integrator(
+    integrator: RungeKutta | None, substeps: int | None, plant_tolerance: float | None
+) -> RungeKutta:
+    """The plant integrator the arguments of :func:`simulate` ask for."""
+    if integrator is not None:
+        if substeps is not None or plant_tolerance is not None:
+            raise ParameterError("integrator: give it alone, without substeps or plant_tolerance")
+        if not isinstance(integrator, RungeKutta):
+            raise ParameterError(
+                f"integrator: expected a FixedStepRK or AdaptiveRK, got {type(integrator).__name__}"
+            )
+        return integrator
+    if plant_tolerance is not None:
+        if substeps is not None:
+            raise ParameterError(
+                "substeps, plant_tolerance: give one (fixed RK4 steps or an error-controlled step)"
+            )
+        return AdaptiveRK(plant_tolerance)
+    return FixedStepRK(1 if substeps is None else substeps)
 
 
 def simulate(
@@ -338,7 +214,9 @@ def simulate(
     duration: float,
     plant: RobotModel | None = None,
     disturbance: Disturbance | None = None,
-    substeps: int = 1,
+    substeps: int | None = None,
+    plant_tolerance: float | None = None,
+    integrator: RungeKutta | None = None,
     q0: Sequence[float] | np.ndarray | None = None,
     v0: Sequence[float] | np.ndarray | None = None,
     torque_limit: str | float | Sequence[float] | np.ndarray | None = None,
@@ -362,7 +240,15 @@ def simulate(
             ``controller.robot`` (a perfect model). Give
             ``controller.robot.perturbed(1.2)`` for a plant 20 % heavier.
         disturbance: External torque added to the plant input; default none.
-        substeps: RK4 steps per control period (plant step ``dt / substeps``).
+        substeps: Classic RK4 steps per control period (plant step ``dt /
+            substeps``); default 1 when ``plant_tolerance`` is not given.
+        plant_tolerance: Integrate the plant with Dormand-Prince 5(4) steps
+            adapted so that each step's estimated local error is at most
+            this, on every ``q`` [rad] and ``v`` [rad/s]
+            (:class:`~stsmc_pin.integrators.AdaptiveRK`); exclusive with
+            ``substeps``.
+        integrator: Any :class:`~stsmc_pin.integrators.RungeKutta` (another
+            tableau or step rule); exclusive with the two above.
         q0: Initial positions [rad or m]; default ``plant.home()`` (the middle
             of the joint ranges: ``[0, 0]`` on the paper's arm, its initial
             state in the paper's case).
@@ -402,8 +288,7 @@ def simulate(
         raise ParameterError(
             f"duration: must be a finite time >= the control period {dt} s, got {duration}"
         )
-    if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
-        raise ParameterError(f"substeps: expected an integer >= 1, got {substeps!r}")
+    stepper = _integrator(integrator, substeps, plant_tolerance)
     if not (v_max > 0.0):
         raise ParameterError(f"v_max: must be > 0 [rad/s], got {v_max}")
     q_init = plant.home() if q0 is None else _as_joint_vector(q0, nv, "q0")
@@ -412,18 +297,14 @@ def simulate(
     dist = None if disturbance is None or disturbance.is_zero else disturbance
 
     n_samples = int(round(duration / dt)) + 1
-    h = dt / int(substeps)
     t_grid = np.arange(n_samples) * dt
     # One log, array-major: log[i] is the (N, nv) array of [q, v, q_ref,
     # v_ref, tau, s, k1, k2][i], so the result takes views of it without a
     # copy and a run's memory stays at one log (8 nv + 1 floats per sample).
     log = np.empty((8, n_samples, nv))
     log_q, log_qd, log_vd = log[0], log[2], log[3]
-    advance, x, kernel = _plant_step(
-        plant, np.concatenate([q_init, v_init]), h, int(substeps), v_max * v_max
-    )
-    # n_samples - 1 periods are integrated (none after the last sample).
-    stage_d = None if dist is None else _StageDisturbance(dist, dt, h, int(substeps), n_samples - 1)
+    stepper.reset(_forward_dynamics(plant), np.concatenate([q_init, v_init]), dist, v_max)
+    advance, x = stepper.period, stepper.x
     q, v = x[:nv], x[nv:]  # views: the plant step moves them
     tau_sat = np.zeros(nv)
     limit_hits = np.zeros(nv, dtype=np.int64)
@@ -470,7 +351,7 @@ def simulate(
                 n_done = k + 1
                 if last:
                     break
-                code = advance(t, tau, None if stage_d is None else stage_d.period(k))
+                code = advance(t, (k + 1) * dt, tau)
             if code == 1:
                 n_done = k
                 status = "diverged"
@@ -518,10 +399,7 @@ def simulate(
         "controller_params": _controller_params(controller),
         "rate_hz": 1.0 / dt,
         "dt": dt,
-        "substeps": int(substeps),
-        "plant_dt": h,
-        "integrator": "rk4",
-        "plant_step": "compiled" if kernel else "python",
+        **_integrator_meta(stepper, dt),
         "duration": float(duration),
         "t_end": float(t_grid[n - 1]) if n else 0.0,
         "samples": n,

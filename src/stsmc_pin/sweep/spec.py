@@ -23,7 +23,7 @@ come from ``numpy.random.SeedSequence(seed, spawn_key=(i,))`` (the ``i``-th
 child of ``SeedSequence(seed).spawn``), drawn key by key in file order. The
 drawn values are set into the experiment tables as written in the file, as if
 the user had typed them there, so defaults that follow other keys (e.g.
-``substeps`` from ``rate``) follow the drawn values too.
+a quintic trajectory's ``q0`` from ``initial_q``) follow the drawn values too.
 """
 
 from __future__ import annotations
