@@ -1,0 +1,271 @@
+"""The plant's integrators against an independent model: point masses, scipy's solve_ivp.
+
+The paper's arm is two point masses at the tips of massless links; here its
+equations of motion are written afresh from the masses' positions
+(``M = sum m J^T J``, bias ``sum m J^T (dJ/dt v) + gravity``), not from the
+package or its URDF, and integrated by ``scipy.integrate.solve_ivp`` at a
+tight tolerance with the torque held over each control period.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from stsmc_pin.cli import DEMO_VARIANTS
+from stsmc_pin.config import DEFAULT_PLANT_TOLERANCE, Experiment, paper_case_config
+from stsmc_pin.control import make_controller
+from stsmc_pin.disturbance import make_disturbance
+from stsmc_pin.errors import ConfigError, ParameterError
+from stsmc_pin.integrators import (
+    BOGACKI_SHAMPINE_32,
+    DORMAND_PRINCE_54,
+    RK4,
+    AdaptiveRK,
+    FixedStepRK,
+    RungeKutta,
+)
+from stsmc_pin.metrics import comparison_table, compute_metrics
+from stsmc_pin.reference import SineReference
+from stsmc_pin.robot import RobotModel
+from stsmc_pin.simulate import simulate
+
+M1, M2, R1, R2, G = 10.0, 1.0, 1.0, 1.0, 9.8  # the paper's arm [kg, m, m/s^2]
+DT = 1e-3
+TIGHT = dict(method="DOP853", rtol=1e-13, atol=1e-13)
+
+
+def point_mass_acceleration(q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``a = M^-1 (u - bias)`` of two point masses in the vertical x-z plane.
+
+    Mass 1 at ``R1 (cos q1, sin q1)``, mass 2 ``R2 (cos(q1 + q2), sin(q1 + q2))``
+    further; gravity along -z.
+    """
+    c1, s1 = math.cos(q[0]), math.sin(q[0])
+    c12, s12 = math.cos(q[0] + q[1]), math.sin(q[0] + q[1])
+    J1 = np.array([[-R1 * s1, 0.0], [R1 * c1, 0.0]])
+    J2 = J1 + np.array([[-R2 * s12, -R2 * s12], [R2 * c12, R2 * c12]])
+    # dJ/dt v: the centripetal accelerations of the masses.
+    w1, w12 = v[0], v[0] + v[1]
+    d1 = -R1 * w1**2 * np.array([c1, s1])
+    d2 = d1 - R2 * w12**2 * np.array([c12, s12])
+    M = M1 * J1.T @ J1 + M2 * J2.T @ J2
+    bias = M1 * J1.T @ d1 + M2 * J2.T @ d2 + G * (M1 * J1[1] + M2 * J2[1])
+    return np.linalg.solve(M, u - bias)
+
+
+def _solve_period(
+    x: np.ndarray, t0: float, t1: float, tau: np.ndarray, disturbance: Any = None
+) -> np.ndarray:
+    """The closed form over one period with ``tau`` held (plus ``disturbance(t)``), by solve_ivp."""
+
+    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        u = tau if disturbance is None else tau + disturbance(t)
+        return np.concatenate([y[2:], point_mass_acceleration(y[:2], y[2:], u)])
+
+    sol = solve_ivp(rhs, (t0, t1), x, **TIGHT)
+    assert sol.success
+    return sol.y[:, -1]
+
+
+def _pinocchio_fd(robot: RobotModel) -> Any:
+    return lambda q, v, u: robot.aba(q, v, u).copy()
+
+
+def test_the_point_masses_are_the_packaged_arm(two_link: RobotModel) -> None:
+    """The written-afresh model is the arm the package simulates (to its 1e-12 tip inertias)."""
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, v, u = rng.uniform(-2, 2, 2), rng.uniform(-3, 3, 2), rng.uniform(-50, 50, 2)
+        np.testing.assert_allclose(
+            two_link.aba(q, v, u), point_mass_acceleration(q, v, u), rtol=1e-9, atol=1e-9
+        )
+
+
+def test_adaptive_plant_equals_solve_ivp_on_the_closed_form(two_link: RobotModel) -> None:
+    """A closed-loop run at the default tolerance, its torques replayed held into solve_ivp."""
+    disturbance = make_disturbance("sine", 2, amplitude=[3.0, 1.0], frequency=7.0)
+    result = simulate(
+        make_controller("bf-sta", two_link, DT),
+        SineReference(0.5, 1.0, phase=[0.0, math.pi / 2]),
+        duration=0.5,
+        disturbance=disturbance,
+        plant_tolerance=DEFAULT_PLANT_TOLERANCE,
+        progress=False,
+    )
+    assert result.completed and result.meta["integrator"] == "dp54"
+    x = np.concatenate([result.q[0], result.v[0]])
+    worst = 0.0
+    for k in range(result.t.shape[0] - 1):
+        x = _solve_period(x, k * DT, (k + 1) * DT, result.tau[k], lambda t: disturbance(t).copy())
+        worst = max(worst, float(np.max(np.abs(x[:2] - result.q[k + 1]))))
+    assert np.ptp(result.q[:, 1]) > 0.5  # the arm moved
+    assert worst < 1e-9
+
+
+def _stiff_torques(n: int) -> np.ndarray:
+    """Large torques of alternating sign each sample, as a high-gain law's chattering gives."""
+    rng = np.random.default_rng(7)
+    return rng.uniform(300.0, 600.0, (n, 2)) * np.where(np.arange(n) % 2, 1.0, -1.0)[:, None]
+
+
+@pytest.mark.parametrize("tableau", [DORMAND_PRINCE_54, BOGACKI_SHAMPINE_32], ids=["dp54", "bs32"])
+def test_tolerance_honoured_on_a_stiff_case(two_link: RobotModel, tableau: Any) -> None:
+    """Each period's error is within the tolerance per step taken; fixed RK4 misses it by far."""
+    tol = 1e-8
+    disturbance = make_disturbance("sine", 2, amplitude=40.0, frequency=150.0)
+    x0 = np.array([0.3, -0.4, 12.0, -15.0])  # fast: the Coriolis terms turn quickly
+    torques = _stiff_torques(20)
+    integrators: dict[str, RungeKutta] = {
+        "adaptive": AdaptiveRK(tol, tableau),
+        "rk4": FixedStepRK(),
+    }
+    errors: dict[str, list[float]] = {name: [] for name in integrators}
+    steps = []
+    for name, integrator in integrators.items():
+        integrator.reset(_pinocchio_fd(two_link), x0, disturbance)
+        for k, tau in enumerate(torques):
+            start, before = integrator.x.copy(), integrator.steps
+            assert integrator.period(k * DT, (k + 1) * DT, tau) == 0
+            exact = _solve_period(start, k * DT, (k + 1) * DT, tau, lambda t: disturbance(t).copy())
+            errors[name].append(float(np.max(np.abs(integrator.x - exact))))
+            if name == "adaptive":
+                steps.append(integrator.steps - before)
+    assert min(steps) >= 2  # the case is stiff enough to need several steps per period
+    assert all(e <= tol * n for e, n in zip(errors["adaptive"], steps, strict=True))
+    assert min(errors["rk4"]) > 100 * tol
+    assert integrators["adaptive"].aba_calls > 20 * tableau.stages
+
+
+def test_fixed_rk4_counts_four_aba_calls_per_step(two_link: RobotModel) -> None:
+    result = simulate(
+        make_controller("ct-pd", two_link, DT),
+        SineReference(0.3, 0.5, nv=2),
+        duration=0.1,
+        substeps=3,
+        progress=False,
+    )
+    periods = result.t.shape[0] - 1
+    assert result.meta["aba_calls"] == 4 * 3 * periods
+    assert result.meta["plant_steps"] == 3 * periods
+    assert result.meta["integrator"] == "rk4" and result.meta["plant_tolerance"] is None
+
+
+def test_adaptive_counts_its_aba_calls(two_link: RobotModel) -> None:
+    """One ABA per stage evaluated: counted by wrapping the forward dynamics."""
+    calls = []
+    fd = _pinocchio_fd(two_link)
+
+    def counted(q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+        calls.append(1)
+        return fd(q, v, u)
+
+    integrator = AdaptiveRK(1e-12)
+    integrator.reset(counted, np.array([0.1, 0.2, 12.0, -15.0]))
+    for k, tau in enumerate(_stiff_torques(10)):
+        integrator.period(k * DT, (k + 1) * DT, tau)
+    assert integrator.aba_calls == len(calls) > 2 * 10 * 7  # several steps per period
+
+
+def test_step_shortened_to_end_on_the_sample(two_link: RobotModel) -> None:
+    """Periods end on the samples whatever the step size carried over."""
+    integrator = AdaptiveRK(1e-6)
+    integrator.reset(_pinocchio_fd(two_link), np.array([0.3, -0.2, 0.0, 0.0]))
+    tau = np.array([120.0, 20.0])
+    x = integrator.x.copy()
+    for k in range(5):
+        integrator.period(k * DT, (k + 1) * DT, tau)
+        x = _solve_period(x, k * DT, (k + 1) * DT, tau)
+        np.testing.assert_allclose(integrator.x, x, rtol=0, atol=1e-8)
+
+
+def test_non_finite_torque_leaves_the_state(two_link: RobotModel) -> None:
+    for integrator in (FixedStepRK(2), AdaptiveRK(1e-8)):
+        integrator.reset(_pinocchio_fd(two_link), np.array([0.3, -0.2, 0.0, 0.0]))
+        assert integrator.period(0.0, DT, np.array([np.nan, 0.0])) == 1
+        np.testing.assert_array_equal(integrator.x, [0.3, -0.2, 0.0, 0.0])
+        assert integrator.period(0.0, DT, np.array([1.0, 0.0])) == 0
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: AdaptiveRK(0.0), "plant_tolerance: expected a finite number > 0"),
+        (lambda: AdaptiveRK(math.nan), "plant_tolerance"),
+        (lambda: AdaptiveRK(1e-8, RK4), "'rk4' has no error estimate"),
+        (lambda: FixedStepRK(0), "substeps: expected an integer >= 1"),
+    ],
+)
+def test_bad_integrator_parameters(make: Any, match: str) -> None:
+    with pytest.raises(ParameterError, match=match):
+        make()
+
+
+def test_simulate_refuses_two_plant_steps(two_link: RobotModel) -> None:
+    ctrl = make_controller("ct-pd", two_link, DT)
+    with pytest.raises(ParameterError, match="substeps, plant_tolerance: give one"):
+        simulate(
+            ctrl, SineReference(0.3, 0.5, nv=2), duration=0.01, substeps=2, plant_tolerance=1e-8
+        )
+
+
+def test_config_plant_tolerance_and_substeps(tmp_path: Path) -> None:
+    base = paper_case_config(duration=0.05)
+    adaptive = Experiment.from_dict(base).run(progress=False)
+    assert adaptive.meta["plant_tolerance"] == DEFAULT_PLANT_TOLERANCE
+    assert adaptive.meta["substeps"] is None and adaptive.meta["aba_calls"] >= 7 * 50
+    base["simulation"]["plant_tolerance"] = 1e-6
+    assert Experiment.from_dict(base).run(progress=False).meta["plant_tolerance"] == 1e-6
+    del base["simulation"]["plant_tolerance"]
+    base["simulation"]["substeps"] = 4
+    exp = Experiment.from_dict(base)
+    assert "plant_tolerance" not in exp.config["simulation"]
+    fixed = exp.run(progress=False)
+    assert fixed.meta["integrator"] == "rk4" and fixed.meta["aba_calls"] == 16 * 50
+    # The resolved configuration loads back to the same plant step.
+    path = tmp_path / "config.toml"
+    path.write_text(exp.to_toml())
+    assert Experiment.from_toml(path).config["simulation"]["substeps"] == 4
+
+
+@pytest.mark.parametrize(
+    ("simulation", "message"),
+    [
+        ({"plant_tolerance": 0.0}, "simulation.plant_tolerance: "),
+        ({"plant_tolerance": "tight"}, "simulation.plant_tolerance: "),
+        ({"plant_tolerance": 1e-8, "substeps": 2}, "simulation.substeps: give substeps"),
+    ],
+)
+def test_config_refuses_bad_plant_keys(simulation: dict[str, Any], message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        Experiment.from_dict({"simulation": simulation})
+
+
+@pytest.mark.slow
+def test_paper_case_table_unchanged_by_the_adaptive_plant() -> None:
+    """The demo's comparison rows at 1 kHz print the same digits as with 0.1 ms RK4 steps.
+
+    0.1 ms RK4 steps (10 per sample) were the default before the adaptive
+    plant. The 10 kHz explicit row is left out: its chattering has several
+    nearby limit cycles, and which one the run reaches depends on the first
+    milliseconds, where the paper's disturbance ``sin(20 / (pi t))`` turns
+    faster than any of these integrators resolves (RK4 with 0.05 ms steps
+    moves its q2 RMS by 3 %; docs/performance.md).
+    """
+    rows: dict[str, list[tuple[str, dict[str, Any]]]] = {"rk4": [], "adaptive": []}
+    for label, kind, discretization, rate in DEMO_VARIANTS:
+        if rate != 1000.0:
+            continue
+        for name in rows:
+            config = paper_case_config(kind, rate, discretization)
+            if name == "rk4":
+                config["simulation"]["substeps"] = 10
+            result = Experiment.from_dict(config).run(progress=False)
+            rows[name].append((label, compute_metrics(result)))
+    assert len(rows["rk4"]) == 5
+    assert comparison_table(rows["adaptive"]) == comparison_table(rows["rk4"])
