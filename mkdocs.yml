@@ -40,6 +40,7 @@ nav:
       - stsmc_pin.reference: api/reference.md
       - stsmc_pin.disturbance: api/disturbance.md
       - stsmc_pin.simulate: api/simulate.md
+      - stsmc_pin.integrators: api/integrators.md
       - stsmc_pin.faults: api/faults.md
       - stsmc_pin.result: api/result.md
       - stsmc_pin.run_file: api/run_file.md

@@ -1,28 +1,29 @@
-"""One RK4 plant step alone: the package's two plant steps against MuJoCo's.
+"""One control period of the plant alone: the package's integrators against MuJoCo's RK4.
 
 Usage: ``python benchmarks/plant_step.py [--repeat N] [--number N]``
 
-The closed loop spends most of its time in the plant: four ABA calls per
-RK4 step. This isolates that part, one 1 ms RK4 step with the torque held:
-the package's pure-Python step, its compiled step (when built), MuJoCo's
-``mj_step`` with its RK4 integrator on the same URDF (when installed), and
-the floor of four ``pin.aba`` calls from Python (world convention, as the
-package's plant uses). CPU time, medians.
+The closed loop spends most of its time in the plant: one ABA call per
+stage. This isolates one 1 ms period with the torque held, from rest: the
+package's fixed RK4 step (``substeps = 1``, 4 ABA calls), its adaptive
+Dormand-Prince 5(4) at the default tolerance (one step of 7 ABA calls when
+it meets the tolerance, as here), MuJoCo's ``mj_step`` with its RK4
+integrator on the same URDF (when installed), and the floors of 4 and 7
+``pin.aba`` calls from Python (world convention, as the package's plant
+uses). CPU time, medians.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
-import math
 from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
 from _common import ROBOT_NAMES, benchmark_state, load_robot, per_call_us_many, print_table
 
-# The module, not the function stsmc_pin.simulate that the package exports.
-simulate_module = importlib.import_module("stsmc_pin.simulate")
+from stsmc_pin.config import DEFAULT_PLANT_TOLERANCE
+from stsmc_pin.integrators import AdaptiveRK, FixedStepRK, RungeKutta
+from stsmc_pin.simulate import _forward_dynamics
 
 try:
     import mujoco
@@ -37,57 +38,68 @@ def main() -> None:
     parser.add_argument("--number", type=int, default=5000, help="steps per batch")
     args = parser.parse_args()
     h = 1e-3
-    compiled = simulate_module._RK4
     rows = []
     for name in ROBOT_NAMES:
         robot = load_robot(name)
         model, data = robot.model, robot.data
         q, v, tau = benchmark_state(robot)
-        x0 = np.concatenate([q, v * 0.0])  # at rest, so repeated steps stay bounded
+        x0 = np.concatenate([q, v * 0.0])  # at rest, so repeated periods stay bounded
         tau = tau * 0.0
+
+        def aba(m: object = model, d: object = data, q: object = q, u: object = tau) -> object:
+            return pin.aba(m, d, q, u, u, pin.Convention.WORLD)  # at rest: v = tau = 0
+
         fns: dict[str, Callable[[], object]] = {
-            "aba": lambda m=model, d=data, q=q, v=v, u=tau: pin.aba(
-                m, d, q, v, u, pin.Convention.WORLD
-            )
+            "4 aba": lambda f=aba: [f() for _ in range(4)],
+            "7 aba": lambda f=aba: [f() for _ in range(7)],
         }
-        for label, kernel in (("python", None), ("compiled", compiled)):
-            if label == "compiled" and compiled is None:
-                continue
-            simulate_module._RK4 = kernel
-            try:
-                advance, _, _ = simulate_module._plant_step(robot, x0, h, 1, math.inf)
-            finally:
-                simulate_module._RK4 = compiled
-            fns[label] = lambda a=advance, u=tau: a(0.0, u, None)
+        for label, integrator in (
+            ("rk4", FixedStepRK(1)),
+            ("dp54", AdaptiveRK(DEFAULT_PLANT_TOLERANCE)),
+        ):
+            integrator.reset(_forward_dynamics(robot), x0)
+            fns[label] = lambda i=integrator, u=tau: _period(i, u, h)
         if mujoco is not None:
             mj_model = mujoco_model(robot, h)
             mj_data = mujoco.MjData(mj_model)
             mj_data.qpos[:] = q
             fns["mujoco"] = lambda m=mj_model, d=mj_data: mujoco.mj_step(m, d)
         us = per_call_us_many(fns, args.number, args.repeat)
-        row = [
-            name,
-            robot.nv,
-            4 * us["aba"],
-            us["python"],
-            us.get("compiled", "not built"),
-            us.get("mujoco", "not installed"),
-        ]
-        rows.append(row)
+        mj = us.get("mujoco")
+        rows.append(
+            [
+                name,
+                robot.nv,
+                us["4 aba"],
+                us["rk4"],
+                "not installed" if mj is None else mj,
+                "n/a" if mj is None else f"{us['rk4'] / mj:.2f}",
+                us["7 aba"],
+                us["dp54"],
+            ]
+        )
     print(
-        f"one RK4 step of 1 ms, torque held; CPU time, medians of {args.repeat} batches of {args.number}"
+        f"one 1 ms period, torque held; CPU time, medians of {args.repeat} batches of {args.number}"
     )
     print_table(
         [
             "robot",
             "nv",
-            "4 pin.aba (world) from Python [us]",
-            "package python rk4 [us]",
-            "package compiled rk4 [us]",
+            "4 pin.aba [us]",
+            "package rk4 [us]",
             "mujoco mj_step rk4 [us]",
+            "rk4 / mujoco",
+            "7 pin.aba [us]",
+            f"package dp54 {DEFAULT_PLANT_TOLERANCE:g} [us]",
         ],
         rows,
     )
+
+
+def _period(integrator: RungeKutta, tau: np.ndarray, h: float) -> None:
+    """One period of ``integrator`` (its clock only moves forward)."""
+    t = integrator.steps * h
+    integrator.period(t, t + h, tau)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ Every equation of the control law is written once, as a Numba function on
 one joint's scalars (control/surface.py, gains.py, sta.py); a controller's
 step is one compiled loop over its joints that calls them (control/bfsta.py,
 baselines.py), and the array functions the tests and users call loop over
-the same scalar functions. The plant's RK4 arithmetic around Pinocchio's ABA
+the same scalar functions. The plant's Runge-Kutta stage arithmetic around Pinocchio's ABA
 is compiled the same way (simulate.py). With ``NUMBA_DISABLE_JIT=1`` the
 same code runs as plain Python.
 

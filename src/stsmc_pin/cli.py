@@ -136,7 +136,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     table = comparison_table(rows, paper_case=True)
     header = (
         f"# The paper's 2-link case, {args.duration:g} s\n\n"
-        "Same arm, reference, disturbance and plant (RK4, 0.1 ms step) for every row; "
+        "Same arm, reference, disturbance and plant (adaptive steps, the default tolerance) "
+        "for every row; "
         "per-joint values are (q1, q2); a settle time is the time after which |e| stays "
         "below the bound. The paper claims q1 tracks within 0.12 s and q2 within 0.21 s.\n\n"
     )

@@ -4,9 +4,9 @@ Every disturbance has ``nv``, ``is_zero`` (the simulator skips a zero one),
 ``__call__(t)`` returning ``tau_d`` in an array it owns (overwritten by the
 next call: copy it to keep it) and ``describe()``. The package's own also
 have ``sample_many(t)``, ``tau_d`` at many times at once (the same numbers:
-both evaluate one compiled formula), which the simulator uses to evaluate a
-block of RK4 stage times in one call; a disturbance without it is called
-once per stage.
+both evaluate one compiled formula). The simulator's integrators call
+``__call__`` at each Runge-Kutta stage's time, which an adaptive step
+only knows when it takes it.
 
 - :class:`PaperDisturbance` (``"paper"``): ``[sin(20 / (pi t)), cos(20 / (pi t))]``,
   the paper's printed disturbance, singular at t = 0: its argument is held at
@@ -38,8 +38,8 @@ class Disturbance(Protocol):
     """An external joint torque as a function of time.
 
     A disturbance may also offer ``sample_many(t) -> (len(t), nv)`` with the
-    same numbers as ``__call__`` at each time; the simulator then evaluates
-    it for many RK4 stage times in one call.
+    same numbers as ``__call__`` at each time, to evaluate many times in
+    one call.
 
     Attributes:
         nv: Number of joints.

@@ -1,8 +1,8 @@
 """How far the BF-STA-TSMC can be pushed: the paper's case under faults.
 
 :func:`robustness_study` runs the paper's 2-link case (:func:`~stsmc_pin.config.paper_case_config`: the
-default arm, ``q_d = [sin(pi t), cos(pi t)]``, the paper's disturbance, RK4
-plant with 0.1 ms steps) at 1 kHz with each STA discretization, under one
+default arm, ``q_d = [sin(pi t), cos(pi t)]``, the paper's disturbance, the
+plant integrated to the default tolerance) at 1 kHz with each STA discretization, under one
 fault at a time:
 
 * ``inertia``: the plant's masses and inertias ``f`` times the model's
