@@ -104,7 +104,12 @@ def track_sine(
     reference = SineReference(amplitude, 0.5, phase=0.5 * math.pi, offset=home)
     controller = make_controller("bf-sta", robot, 1e-3)
     result = simulate(
-        controller, reference, duration=duration, plant=plant, substeps=10, q0=home + amplitude
+        controller,
+        reference,
+        duration=duration,
+        plant=plant,
+        plant_tolerance=1e-8,
+        q0=home + amplitude,
     )
     steady = result.t >= 1.0
     rms = (
