@@ -4,7 +4,8 @@ A configuration has seven tables, every key optional::
 
     [robot]        urdf = "arm.urdf" | example = "ur5"; locked_joints; package_dirs; gravity
     [plant]        mass_scale (the simulated plant's masses relative to the model)
-    [trajectory]   kind = "paper" | "sine" | "quintic" | "waypoints" and its parameters
+    [trajectory]   kind = "paper" | "sine" | "quintic" | "waypoints" | "cartesian" | "circle"
+                   and its parameters
     [controller]   kind = "bf-sta" | "fixed-sta" | "ct-pd"; discretization; preset; overrides
     [disturbance]  kind = "paper" | "sine" | "none" and its parameters
     [simulation]   duration, rate, plant_tolerance | substeps, initial_q, initial_v,
@@ -38,6 +39,21 @@ joint's range):
   (required, at least 2, increasing), ``positions`` (required, one row per
   time), ``bc_type`` ("clamped": zero velocity at both ends, or "natural":
   zero acceleration); the end waypoints are held before and after.
+  Task-space kinds (a path of a frame of the model, solved into a joint
+  reference by inverse kinematics with pink from ``initial_q`` at the
+  control rate; :mod:`stsmc_pin.cartesian`; needs ``pip install
+  "stsmc_pin[task]"``): "cartesian": ``frame`` (required, e.g. "tool0"),
+  ``times`` [s] (required, at least 2, increasing), ``positions`` [m]
+  (required, one ``[x, y, z]`` in the world frame per time), optional
+  ``orientations`` (one quaternion ``[x, y, z, w]`` per time) or ``rpy``
+  (one ``[roll, pitch, yaw]`` [rad] per time; without either the frame keeps
+  its initial orientation), at rest at the first and last time; "circle":
+  ``frame`` (required), ``center`` [m] (required), ``radius`` [m]
+  (required), ``normal`` ([0, 0, 1]), ``frequency`` [Hz] (0.5), from the
+  point of the circle nearest to the frame's initial position, keeping its
+  initial orientation. Both: ``tolerance`` [m and rad] (1e-6): a pose the
+  IK does not reach within it, or only outside the joint position or
+  velocity limits, is refused with its time.
 - ``[controller]``: ``kind`` ("bf-sta", "fixed-sta" or "ct-pd"),
   ``discretization`` (the controller package's default; "explicit",
   "implicit", "implicit-dc"; none for "ct-pd"), ``preset`` ("paper" or
@@ -111,6 +127,7 @@ from typing import Any
 
 import numpy as np
 
+from stsmc_pin.cartesian import DEFAULT_TOLERANCE
 from stsmc_pin.control import (
     CONTROLLER_KINDS,
     DEFAULT_DISCRETIZATION,
@@ -125,13 +142,19 @@ from stsmc_pin.control import (
     preset_params,
 )
 from stsmc_pin.disturbance import Disturbance, make_disturbance
-from stsmc_pin.errors import ConfigError, ParameterError, RobotModelError
+from stsmc_pin.errors import ConfigError, MissingDependencyError, ParameterError, RobotModelError
 from stsmc_pin.faults import ComputationDelay, MeasurementNoise
 from stsmc_pin.metrics import compute_metrics, write_metrics
-from stsmc_pin.reference import WAYPOINT_BOUNDARY_CONDITIONS, Reference, make_reference
+from stsmc_pin.reference import (
+    TASK_KINDS,
+    WAYPOINT_BOUNDARY_CONDITIONS,
+    Reference,
+    make_reference,
+)
 from stsmc_pin.result import Result, write_text_atomic
 from stsmc_pin.robot import STANDARD_GRAVITY, RobotModel, RobotSource
 from stsmc_pin.simulate import DEFAULT_V_MAX, simulate
+from stsmc_pin.task_space import frame_names
 from stsmc_pin.two_link import PAPER_GRAVITY
 
 if sys.version_info >= (3, 11):
@@ -147,6 +170,8 @@ TRAJECTORY_KEYS: dict[str, tuple[str, ...]] = {
     "sine": ("amplitude", "frequency", "phase", "offset"),
     "quintic": ("q0", "q1", "t0", "t1"),
     "waypoints": ("times", "positions", "bc_type"),
+    "cartesian": ("frame", "times", "positions", "orientations", "rpy", "tolerance"),
+    "circle": ("frame", "center", "radius", "normal", "frequency", "tolerance"),
 }
 #: Disturbance kinds and the keys each accepts (besides ``kind``).
 DISTURBANCE_KEYS: dict[str, tuple[str, ...]] = {
@@ -641,11 +666,21 @@ def _resolve_trajectory(
             )
     elif kind == "waypoints":
         params.update(_waypoints(table, nv))
+    elif kind in TASK_KINDS:
+        params.update(_task_path(table, kind, robot))
     table.finish()
+    # A task-space path is solved from the run's initial state, at its rate, for its duration.
+    timing: dict[str, Any] = {}
+    if kind in TASK_KINDS:
+        timing = {"q0": sim.initial_q, "rate": sim.rate}
+        if kind == "circle":
+            timing["duration"] = sim.duration
     try:
-        reference = make_reference(kind, nv, **params)
+        reference = make_reference(kind, robot, **params, **timing)
     except ParameterError as exc:
         raise _wrap("trajectory", exc) from None
+    except MissingDependencyError as exc:
+        raise ConfigError(f"trajectory.kind: '{kind}': {exc}") from None
     t = np.arange(int(round(sim.duration * sim.rate)) + 1) / sim.rate
     q_d = np.array([reference.sample(float(tk))[0].copy() for tk in t])
     _check_limits("trajectory", q_d, robot, t)
@@ -675,6 +710,76 @@ def _waypoints(table: _Table, nv: int) -> dict[str, Any]:
     rows = [_vector(f"trajectory.positions[{i}]", row, nv) for i, row in enumerate(positions)]
     bc_type = table.string("bc_type", "clamped", WAYPOINT_BOUNDARY_CONDITIONS)
     return {"times": t, "positions": rows, "bc_type": bc_type}
+
+
+def _rows_of(table: _Table, key: str, n: int | None, width: int, what: str) -> list[list[float]]:
+    """``n`` rows (any number >= 1 when None) of ``width`` numbers each."""
+    rows = table.raw(key)
+    name = table.key(key)
+    if not isinstance(rows, list) or not rows or (n is not None and len(rows) != n):
+        count = f"{n} rows" if n is not None else "a list of rows"
+        raise ConfigError(
+            f"{name}: expected {count} of {width} numbers ({what}), got {_describe(rows)}"
+        )
+    out = []
+    for i, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != width:
+            raise ConfigError(
+                f"{name}[{i}]: expected {width} numbers ({what}), got {_describe(row)}"
+            )
+        out.append([_number(f"{name}[{i}][{j}]", x) for j, x in enumerate(row)])
+    return out
+
+
+def _point_of(table: _Table, key: str, default: list[float] | None) -> list[float]:
+    """Three numbers ``[x, y, z]``."""
+    if not table.has(key):
+        if default is None:
+            raise ConfigError(f"{table.key(key)}: required for kind 'circle' ([x, y, z] [m])")
+        return default
+    value = table.data[key]
+    if not isinstance(value, list) or len(value) != 3:
+        raise ConfigError(f"{table.key(key)}: expected 3 numbers [x, y, z], got {_describe(value)}")
+    return [_number(f"{table.key(key)}[{i}]", x) for i, x in enumerate(value)]
+
+
+def _task_path(table: _Table, kind: str, robot: RobotModel) -> dict[str, Any]:
+    """The keys of a task-space trajectory (``cartesian`` or ``circle``), checked for type."""
+    frame = table.raw("frame")
+    if frame is None:
+        raise ConfigError(
+            f"trajectory.frame: required for kind '{kind}'; frames: {', '.join(frame_names(robot.model))}"
+        )
+    params: dict[str, Any] = {"frame": table.string("frame", "")}
+    if kind == "cartesian":
+        times = table.raw("times")
+        if not isinstance(times, list) or len(times) < 2:
+            raise ConfigError(
+                f"trajectory.times: required for kind 'cartesian', a list of at least 2 times [s], "
+                f"got {_describe(times)}"
+            )
+        params["times"] = [
+            _number(f"trajectory.times[{i}]", x, low=0.0) for i, x in enumerate(times)
+        ]
+        n = len(times)
+        if table.raw("positions") is None:
+            raise ConfigError(
+                "trajectory.positions: required for kind 'cartesian' (one [x, y, z] [m] per time)"
+            )
+        params["positions"] = _rows_of(table, "positions", n, 3, "x, y, z [m] in the world frame")
+        if table.has("orientations"):
+            params["orientations"] = _rows_of(table, "orientations", n, 4, "quaternion x, y, z, w")
+        if table.has("rpy"):
+            params["rpy"] = _rows_of(table, "rpy", n, 3, "roll, pitch, yaw [rad]")
+    else:
+        params["center"] = _point_of(table, "center", None)
+        if not table.has("radius"):
+            raise ConfigError("trajectory.radius: required for kind 'circle' (a number > 0 [m])")
+        params["radius"] = table.number("radius", 0.0, low=0.0, low_open=True)
+        params["normal"] = _point_of(table, "normal", [0.0, 0.0, 1.0])
+        params["frequency"] = table.number("frequency", DEFAULT_SINE_FREQUENCY, low=0.0)
+    params["tolerance"] = table.number("tolerance", DEFAULT_TOLERANCE, low=0.0, low_open=True)
+    return params
 
 
 def _resolve_disturbance(table: _Table, robot: RobotModel) -> tuple[dict[str, Any], Disturbance]:

@@ -61,3 +61,7 @@ def one_line(text: str) -> str:
 
 class SweepError(StsmcError):
     """A sweep could not finish: its executor broke or lost runs (rerunning continues)."""
+
+
+class MissingDependencyError(StsmcError, ImportError):
+    """A feature needs an optional dependency that is not installed; the message says which extra."""

@@ -13,21 +13,33 @@ keep them past the next call.
   ``[t0, t1]``, at rest before and after.
 - :class:`WaypointsReference`: joint-space waypoints at given times, through
   a cubic spline (SciPy's ``CubicSpline``), at rest before and after.
+
+Task-space kinds (``"cartesian"``, ``"circle"``: a path of a frame, turned
+into a joint reference by inverse kinematics) live in
+:mod:`stsmc_pin.cartesian`; :func:`make_reference` builds them too, given the
+robot instead of its number of joints.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import _as_joint_vector as _joint_vector
 
+if TYPE_CHECKING:
+    from stsmc_pin.robot import RobotModel
+
+#: Joint-space reference kinds.
+JOINT_KINDS = ("paper", "sine", "quintic", "waypoints")
+#: Task-space reference kinds (:mod:`stsmc_pin.cartesian`): they need the robot.
+TASK_KINDS = ("cartesian", "circle")
 #: Reference kinds accepted by :func:`make_reference`.
-REFERENCE_KINDS = ("paper", "sine", "quintic", "waypoints")
+REFERENCE_KINDS = JOINT_KINDS + TASK_KINDS
 #: Spline end conditions accepted by :class:`WaypointsReference`.
 WAYPOINT_BOUNDARY_CONDITIONS = ("clamped", "natural")
 
@@ -335,20 +347,44 @@ class WaypointsReference:
         }
 
 
-def make_reference(kind: str, nv: int, **params: Any) -> Reference:
+def make_reference(kind: str, nv: int | RobotModel, **params: Any) -> Reference:
     """Build a reference by name, e.g. from a configuration file.
 
     Args:
         kind: ``"paper"`` (no parameters, nv = 2), ``"sine"`` (parameters of
-            :class:`SineReference`), ``"quintic"`` (of :class:`QuinticReference`)
-            or ``"waypoints"`` (of :class:`WaypointsReference`).
-        nv: Number of joints of the robot.
+            :class:`SineReference`), ``"quintic"`` (of :class:`QuinticReference`),
+            ``"waypoints"`` (of :class:`WaypointsReference`), or a task-space
+            kind: ``"cartesian"`` (parameters of
+            :func:`~stsmc_pin.cartesian.cartesian_reference`) or ``"circle"``
+            (of :func:`~stsmc_pin.cartesian.circle_reference`).
+        nv: Number of joints of the robot, or the robot itself
+            (:class:`~stsmc_pin.robot.RobotModel`), which the task-space
+            kinds need, e.g. ``make_reference("cartesian", robot, frame="tool0", ...)``.
         **params: The parameters of the chosen class.
 
     Raises:
-        ParameterError: Unknown kind, unknown or invalid parameter, or a size
-            that does not match ``nv``.
+        ParameterError: Unknown kind, unknown or invalid parameter, a size
+            that does not match ``nv``, a task-space kind given a number of
+            joints, or an unreachable pose.
+        MissingDependencyError: A task-space kind without pink installed.
     """
+    robot = None if isinstance(nv, int | np.integer) else nv
+    if robot is not None:
+        nv = robot.nv
+    if kind in TASK_KINDS:
+        if robot is None:
+            raise ParameterError(
+                f"reference '{kind}': needs the robot (make_reference('{kind}', robot, ...)), "
+                "not its number of joints"
+            )
+        from stsmc_pin.cartesian import cartesian_reference, circle_reference
+
+        build = cartesian_reference if kind == "cartesian" else circle_reference
+        try:
+            return build(robot, **params)
+        except TypeError as exc:
+            raise ParameterError(f"reference '{kind}': {exc}") from None
+    assert isinstance(nv, int | np.integer)
     try:
         if kind == "paper":
             if nv != 2:
