@@ -7,6 +7,10 @@ legends, so each file reads on its own. Figures are drawn on the Agg canvas
 directly (no pyplot state, no display) and written atomically. A line is
 drawn from at most a few samples per pixel column, the minimum and maximum
 of each (:func:`decimate_for_drawing`), so peaks and chattering bands stay.
+
+A run with a task-space reference (:mod:`stsmc_pin.cartesian`) also gets
+``task_errors.png``: its frame's position error (x, y, z and distance) [m]
+and orientation error [rad].
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from matplotlib.lines import Line2D
 
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.result import Result, write_with
+from stsmc_pin.task_space import TaskErrors, result_task_errors
 
 #: Resolution of the PNGs [dots per inch] and width of every figure [in].
 DPI = 110
@@ -37,6 +42,8 @@ FIGURES: dict[str, tuple[str, str, str, str | None]] = {
     "torques": ("Applied joint torques", "tau [N m]", "tau", None),
     "sliding_surfaces": ("Sliding variables s", "s [rad/s]", "s", None),
 }
+#: The task-space figure, for a run whose reference moves a frame.
+TASK_FIGURE = "task_errors"
 
 
 def _subtitle(result: Result) -> str:
@@ -171,6 +178,46 @@ def draw_figure(result: Result, name: str) -> Figure:
     return _Figures(result).draw(name)
 
 
+def draw_task_errors(result: Result, errors: TaskErrors | None = None) -> Figure:
+    """The task-space error figure: the frame's position error and orientation error.
+
+    Args:
+        result: A run whose reference is task-space.
+        errors: Its errors, if already computed (default: from ``result``).
+
+    Raises:
+        ParameterError: The run's reference is joint-space (no frame).
+    """
+    if errors is None:
+        errors = result_task_errors(result)
+    if errors is None:
+        raise ParameterError(
+            f"{TASK_FIGURE}: the run's reference is joint-space; only a task-space one "
+            "(kind 'cartesian' or 'circle') has a frame to plot"
+        )
+    fig = Figure(figsize=(FIG_WIDTH, 5.4), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    columns = int(FIG_WIDTH * DPI)
+    t = result.t
+    for i, axis in enumerate("xyz"):
+        top.plot(*decimate_for_drawing(t, errors.position[:, i], columns), lw=1.0, label=axis)
+    top.plot(*decimate_for_drawing(t, errors.position_norm, columns), "k", lw=1.2, label="distance")
+    top.set_ylabel("position error [m]")
+    top.set_title(f"frame {errors.frame}: p - p_ref (world frame)", fontsize="medium")
+    bottom.plot(
+        *decimate_for_drawing(t, errors.orientation, columns), lw=1.2, label="angle of R_ref^T R"
+    )
+    bottom.set_ylabel("orientation error [rad]")
+    bottom.set_xlabel("time [s]")
+    for ax in (top, bottom):
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize="small")
+    fig.suptitle(f"Task-space tracking error\n({_subtitle(result)})")
+    return fig
+
+
 def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = DPI) -> Path:
     """Render ``fig`` as PNG and write it to ``path`` atomically."""
     buffer = io.BytesIO()
@@ -187,16 +234,32 @@ def write_figures(
 ) -> list[Path]:
     """Write the paper's six figures (or ``names`` among :data:`FIGURES`) into ``out_dir``.
 
+    With ``names`` None, a run with a task-space reference also gets
+    :data:`TASK_FIGURE`; ``names`` may list it too.
+
     Returns:
-        The PNG paths, in :data:`FIGURES` order.
+        The PNG paths, in :data:`FIGURES` order, then the task figure.
 
     Raises:
-        ParameterError: A name not in :data:`FIGURES`.
+        ParameterError: A name not in :data:`FIGURES` (nor the task figure),
+            or the task figure asked of a joint-space run.
     """
     out = Path(out_dir)
+    known = [*FIGURES, TASK_FIGURE]
     chosen = list(FIGURES) if names is None else list(names)
-    unknown = [n for n in chosen if n not in FIGURES]
+    unknown = [n for n in chosen if n not in known]
     if unknown:
-        raise ParameterError(f"names: unknown {unknown}; known: {', '.join(FIGURES)}")
-    figures = _Figures(result)
-    return [save_figure(figures.draw(name), out / f"{name}.png") for name in chosen]
+        raise ParameterError(f"names: unknown {unknown}; known: {', '.join(known)}")
+    errors = result_task_errors(result) if names is None or TASK_FIGURE in chosen else None
+    if names is None and errors is not None:
+        chosen.append(TASK_FIGURE)
+    joint = [n for n in chosen if n != TASK_FIGURE]
+    figures = _Figures(result) if joint else None
+    paths = []
+    for name in chosen:
+        if name == TASK_FIGURE:
+            paths.append(save_figure(draw_task_errors(result, errors), out / f"{name}.png"))
+        else:
+            assert figures is not None
+            paths.append(save_figure(figures.draw(name), out / f"{name}.png"))
+    return paths

@@ -22,6 +22,11 @@ All metrics are per joint (lists in joint order) unless said otherwise:
   sample's torque counts for one period) [N^2 m^2 s].
 - ``peak_k1``, ``peak_k2``: largest STA gains.
 - ``barrier_clamp_hits``, ``torque_limit_hits``: from the run's meta.
+- ``ee_frame``, ``ee_position_rms`` [m], ``ee_orientation_rms`` [rad]: for a
+  task-space reference (:mod:`stsmc_pin.cartesian`), the frame it moves and
+  the RMS of its position error (distance) and orientation error (angle)
+  for ``t >= t_steady``, the desired pose being the forward kinematics of
+  ``q_ref`` (:mod:`stsmc_pin.task_space`); None for a joint-space reference.
 
 ``t_steady`` is 1 s by default. Metrics over an empty window are None.
 """
@@ -40,6 +45,7 @@ from scipy.signal import butter, sosfiltfilt
 
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.result import Result, write_text_atomic
+from stsmc_pin.task_space import result_task_errors
 
 #: Settling thresholds on |e| [rad].
 SETTLE_THRESHOLDS = (0.01, 0.001)
@@ -208,6 +214,10 @@ def compute_metrics(
     energy = [_opt(x) for x in np.sum(tau[:-1] ** 2, axis=0) * dt] if n > 1 else [0.0] * nv
 
     meta = result.meta
+    ee = result_task_errors(result)
+    ee_rms: list[float | None] = [None, None]
+    if ee is not None:
+        ee_rms = _rms(np.column_stack([ee.position_norm, ee.orientation])[steady])
     return {
         "status": result.status,
         "message": result.message,
@@ -231,6 +241,9 @@ def compute_metrics(
         "peak_k2": _peak(result.k2),
         "barrier_clamp_hits": meta.get("barrier_clamp_hits"),
         "torque_limit_hits": meta.get("torque_limit_hits"),
+        "ee_frame": None if ee is None else ee.frame,
+        "ee_position_rms": ee_rms[0],
+        "ee_orientation_rms": ee_rms[1],
     }
 
 

@@ -7,7 +7,8 @@ resampled at ``fps`` frames per second of playback and recorded as one
 meshcat animation (a position and quaternion track per visual geometry).
 
 The reference is shown in task space: a line for the reference path of the
-end effector, a line for the path it actually took, and a translucent marker
+end effector (of the frame a task-space reference moves, e.g. ``tool0``:
+its desired Cartesian path), a line for the path it actually took, and a translucent marker
 that moves along the reference with the animation. A ghost copy of the robot
 would show joint errors too, but it hides inside the real robot whenever the
 tracking is good, it doubles the animation data (and the page size), and the
@@ -55,6 +56,7 @@ from stsmc_pin.interrupts import interrupt_on_signals
 from stsmc_pin.meshes import image_references, parse_xml
 from stsmc_pin.result import Result, write_text_atomic
 from stsmc_pin.robot import RobotModel
+from stsmc_pin.task_space import reference_frame
 
 #: Root of everything this module draws in the meshcat scene tree.
 ROOT = "stsmc_pin"
@@ -159,6 +161,22 @@ def tool_point(robot: RobotModel, visual_model: pin.GeometryModel) -> tuple[int,
     return joint, pin.SE3.Identity() if best is None else best
 
 
+def tracked_point(
+    robot: RobotModel, visual_model: pin.GeometryModel, result: Result
+) -> tuple[int, pin.SE3]:
+    """The point whose reference path is drawn: joint id and placement in it.
+
+    The frame of a task-space reference (``result.meta["reference"]["frame"]``,
+    e.g. ``tool0``): its desired path is then the Cartesian path, since
+    ``q_ref`` puts the frame on it. Otherwise :func:`tool_point`.
+    """
+    frame = reference_frame(result.meta)
+    if frame is not None and robot.model.existFrame(frame):
+        placement = robot.model.frames[robot.model.getFrameId(frame)]
+        return int(placement.parentJoint), placement.placement
+    return tool_point(robot, visual_model)
+
+
 def _camera_position(points: np.ndarray) -> np.ndarray:
     """Camera position [m] looking at the base (origin) so every point is in view.
 
@@ -228,7 +246,7 @@ def build_scene(
     # position/quaternion tracks leave untouched.
     viz.display(q[0])
 
-    joint, tip = tool_point(robot, visual_model)
+    joint, tip = tracked_point(robot, visual_model, result)
     anim = meshcat.animation.Animation(default_framerate=fps)
     names = [
         viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in visual_model.geometryObjects
@@ -441,9 +459,11 @@ def _legend(result: Result, show_reference: bool) -> str:
     if result.message:
         parts.append(_escape(result.message))
     if show_reference:
+        frame = reference_frame(result.meta)
+        what = "tool" if frame is None else _escape(frame)
         parts.append(
-            '<span style="color:#1b9e3a">&#9679; reference tool path and marker</span> '
-            '&middot; <span style="color:#e07b00">&#9679; actual tool path</span>'
+            f'<span style="color:#1b9e3a">&#9679; reference {what} path and marker</span> '
+            f'&middot; <span style="color:#e07b00">&#9679; actual {what} path</span>'
         )
     return "<br>".join(parts)
 

@@ -18,6 +18,8 @@ import numpy as np
 import pinocchio as pin
 
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.result import Result
+from stsmc_pin.robot import RobotModel
 
 
 def frame_names(model: pin.Model) -> list[str]:
@@ -129,3 +131,21 @@ def task_errors(model: pin.Model, frame: str, q: np.ndarray, q_ref: np.ndarray) 
     p, rot = frame_poses(model, frame, q)
     p_ref, rot_ref = frame_poses(model, frame, q_ref)
     return TaskErrors(frame, p_ref, p, p - p_ref, rotation_angles(rot_ref, rot))
+
+
+def result_task_errors(result: Result, robot: RobotModel | None = None) -> TaskErrors | None:
+    """Task-space errors of a run whose reference names a frame; None for a joint-space one.
+
+    Args:
+        result: A logged run.
+        robot: Its robot model; default: rebuilt from ``result.robot``.
+
+    Raises:
+        RobotModelError: The robot cannot be rebuilt.
+        ParameterError: The recorded frame is not in the model.
+    """
+    frame = reference_frame(result.meta)
+    if frame is None:
+        return None
+    model = (robot if robot is not None else RobotModel.from_source(result.robot)).model
+    return task_errors(model, frame, result.q, result.q_ref)
