@@ -91,10 +91,12 @@ class TaskPath(Protocol):
     """A time-parametrised pose of a frame in the world frame.
 
     Attributes:
+        t_start: Time before which the path is at rest [s] (its first pose held).
         t_end: Time after which the path is at rest [s] (its last pose held).
         at_rest_at_ends: Whether the path starts and ends at rest.
     """
 
+    t_start: float
     t_end: float
     at_rest_at_ends: bool
 
@@ -203,6 +205,7 @@ class WaypointPath:
         self.times = t
         self.positions = p
         self.rotations = np.asarray(rotations, dtype=float)
+        self.t_start = float(t[0])
         self.t_end = float(t[-1])
         self._record = dict(record or {})
         self._p = CubicSpline(t, p, axis=0, bc_type="clamped")
@@ -245,6 +248,7 @@ class CirclePath:
     """
 
     at_rest_at_ends = False
+    t_start = 0.0
 
     def __init__(
         self,
@@ -508,6 +512,7 @@ class TaskSpaceReference:
     ) -> None:
         from scipy.interpolate import CubicSpline
 
+        _import_pink()  # even when the cache holds the path: the same error either way
         self.nv = robot.nv
         self.frame = frame
         self.path = path
@@ -515,8 +520,10 @@ class TaskSpaceReference:
         record.update({"q0": q0.tolist(), "rate": rate, "tolerance": tolerance})
         self._record = record
         dt = 1.0 / rate
-        n = int(math.ceil(path.t_end * rate - 1e-9)) + 1
-        t = np.arange(max(n, 2)) * dt
+        # The control grid over the path's motion; before and after, the reference holds.
+        k0 = int(math.floor(path.t_start * rate + 1e-9))
+        k1 = max(int(math.ceil(path.t_end * rate - 1e-9)), k0 + 1)
+        t = np.arange(k0, k1 + 1) * dt
         key = _cache_key(robot, frame, record, [q0.tolist(), rate, tolerance, int(t.shape[0])])
         qs = _CACHE.get(key)
         if qs is None:
@@ -531,6 +538,7 @@ class TaskSpaceReference:
         self.t = t
         self.q = qs
         self._dt = dt
+        self._k0 = k0
         self._spline = CubicSpline(
             t, qs, axis=0, bc_type="clamped" if path.at_rest_at_ends else "not-a-knot"
         )
@@ -549,21 +557,21 @@ class TaskSpaceReference:
         """
         t = np.asarray(t, dtype=float)
         x = t / self._dt
-        k = np.rint(x).astype(np.int64)
+        k = np.rint(x).astype(np.int64) - self._k0
         last = self.t.shape[0] - 1
-        on_grid = (np.abs(x - k) < 1e-6) & (k >= 0) & (k <= last)
+        on_grid = (np.abs(x - np.rint(x)) < 1e-6) & (k >= 0) & (k <= last)
         idx = np.clip(k, 0, last)
         q = self.q[idx].copy()
         v = self._vq[idx].copy()
         a = self._aq[idx].copy()
-        inside = ~on_grid & (t > 0.0) & (t < self.t[-1])
+        inside = ~on_grid & (t > self.t[0]) & (t < self.t[-1])
         if np.any(inside):
             q[inside] = self._spline(t[inside])
             v[inside] = self._spline(t[inside], 1)
             a[inside] = self._spline(t[inside], 2)
         outside = ~on_grid & ~inside
         if np.any(outside):
-            q[outside] = self.q[np.where(t[outside] <= 0.0, 0, last)]
+            q[outside] = self.q[np.where(t[outside] <= self.t[0], 0, last)]
             v[outside] = 0.0
             a[outside] = 0.0
         return q, v, a
