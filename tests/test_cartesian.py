@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from replay_helpers import page_commands
+from replay_helpers import page_commands, synthetic_run
 from scipy.interpolate import CubicSpline
 
 from stsmc_pin import make_reference
@@ -416,21 +416,6 @@ def test_task_run_writes_the_task_figure_and_the_replay_draws_the_frame_path(
 
 
 def test_joint_space_runs_have_no_task_metrics(two_link: RobotModel) -> None:
-    n = 11
-    zero = np.zeros((n, 2))
-    result = Result(
-        t=np.linspace(0, 1, n),
-        q=zero,
-        v=zero,
-        q_ref=zero,
-        v_ref=zero,
-        tau=zero,
-        s=zero,
-        k1=zero,
-        k2=zero,
-        joint_names=two_link.joint_names,
-        meta={"reference": {"kind": "paper"}},
-    )
-    metrics = compute_metrics(result)
+    metrics = compute_metrics(synthetic_run(two_link, duration=1.5))
     assert metrics["ee_frame"] is None and metrics["ee_position_rms"] is None
     assert metrics["ee_orientation_rms"] is None
