@@ -31,6 +31,7 @@ nav:
       - Replay in the browser: tutorials/replay.md
       - Reading the metrics: tutorials/metrics.md
       - Monte Carlo on a cluster: tutorials/monte-carlo-cluster.md
+      - Cartesian paths: tutorials/cartesian.md
   - API reference:
       - Overview: api/index.md
       - stsmc_pin.robot: api/robot.md
@@ -38,6 +39,8 @@ nav:
       - stsmc_pin.two_link: api/two_link.md
       - stsmc_pin.control: api/control.md
       - stsmc_pin.reference: api/reference.md
+      - stsmc_pin.cartesian: api/cartesian.md
+      - stsmc_pin.task_space: api/task_space.md
       - stsmc_pin.disturbance: api/disturbance.md
       - stsmc_pin.simulate: api/simulate.md
       - stsmc_pin.integrators: api/integrators.md
