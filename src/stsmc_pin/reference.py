@@ -24,15 +24,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.robot import RobotModel
 from stsmc_pin.robot import _as_joint_vector as _joint_vector
-
-if TYPE_CHECKING:
-    from stsmc_pin.robot import RobotModel
 
 #: Joint-space reference kinds.
 JOINT_KINDS = ("paper", "sine", "quintic", "waypoints")
@@ -368,9 +366,9 @@ def make_reference(kind: str, nv: int | RobotModel, **params: Any) -> Reference:
             joints, or an unreachable pose.
         MissingDependencyError: A task-space kind without pink installed.
     """
-    robot = None if isinstance(nv, int | np.integer) else nv
-    if robot is not None:
-        nv = robot.nv
+    robot = nv if isinstance(nv, RobotModel) else None
+    if isinstance(nv, RobotModel):
+        nv = nv.nv
     if kind in TASK_KINDS:
         if robot is None:
             raise ParameterError(
@@ -384,7 +382,6 @@ def make_reference(kind: str, nv: int | RobotModel, **params: Any) -> Reference:
             return build(robot, **params)
         except TypeError as exc:
             raise ParameterError(f"reference '{kind}': {exc}") from None
-    assert isinstance(nv, int | np.integer)
     try:
         if kind == "paper":
             if nv != 2:
