@@ -26,7 +26,7 @@ from stsmc_pin.cli import main
 from stsmc_pin.config import Experiment, read_toml
 from stsmc_pin.errors import ConfigError, MissingDependencyError, ParameterError
 from stsmc_pin.figures import write_figures
-from stsmc_pin.metrics import compute_metrics
+from stsmc_pin.metrics import comparison_table, compute_metrics
 from stsmc_pin.replay import export_html
 from stsmc_pin.result import Result
 from stsmc_pin.robot import RobotModel
@@ -377,6 +377,13 @@ def test_panda_closed_loop_draws_the_circle_with_a_heavier_plant(
     # The metric's desired pose is FK(q_ref), on the path within the IK tolerance.
     assert abs(metrics["ee_position_rms"] - rms) < 2 * PATH_TOL
     assert 0.0 <= metrics["ee_orientation_rms"] < 1e-3
+    # The compare table gets one column per task-space metric, one number per run.
+    table = comparison_table([("bf-sta", metrics)]).splitlines()
+    header = [c.strip() for c in table[0].split("|")]
+    row = [c.strip() for c in table[2].split("|")]
+    cell = row[header.index("ee position RMS after 1 s [m]")]
+    assert cell == f"{metrics['ee_position_rms']:.2e}"
+    assert row[header.index("ee orientation RMS after 1 s [rad]")] != "n/a"
 
 
 @pytest.mark.slow
@@ -419,3 +426,4 @@ def test_joint_space_runs_have_no_task_metrics(two_link: RobotModel) -> None:
     metrics = compute_metrics(synthetic_run(two_link, duration=1.5))
     assert metrics["ee_frame"] is None and metrics["ee_position_rms"] is None
     assert metrics["ee_orientation_rms"] is None
+    assert "ee position" not in comparison_table([("run", metrics)])

@@ -295,14 +295,20 @@ _COLUMNS: tuple[tuple[str, str, str, str, bool], ...] = (
     ("peak abs(tau) [N m]", "peak_torque", ".4g", "n/a", False),
     ("peak tau / effort limit", "peak_torque_ratio", ".3g", "n/a", False),
     ("saturated samples", "saturation_fraction", ".1%", "n/a", False),
+    ("ee position RMS after {t} s [m]", "ee_position_rms", ".2e", "n/a", False),
+    ("ee orientation RMS after {t} s [rad]", "ee_orientation_rms", ".2e", "n/a", False),
 )
+#: Columns of one number per run (the frame of a task-space reference), not per joint.
+_SCALAR_KEYS = ("ee_position_rms", "ee_orientation_rms")
 #: Columns that a run which did not complete has no value for.
-_STEADY_KEYS = ("rms_error", "max_error", "chattering")
+_STEADY_KEYS = ("rms_error", "max_error", "chattering", *_SCALAR_KEYS)
 
 
 def _values(metrics: dict[str, Any], key: str) -> list[float | None] | None:
     head, _, tail = key.partition("/")
-    value = metrics.get(head)
+    value: Any = metrics.get(head)
+    if key in _SCALAR_KEYS:
+        return None if value is None else [float(value)]  # one number per run: a one-entry cell
     return value.get(tail) if tail and isinstance(value, dict) else value
 
 
@@ -321,15 +327,17 @@ def comparison_table(
     Returns:
         The table: status, settle times to 0.01 and 0.001 rad, RMS and max
         error and chattering after ``t_steady``, peak torque, and, where the
-        metrics have them, the peak torque over the URDF effort limit and the
-        share of saturated samples. A run that did not complete shows its
+        metrics have them, the peak torque over the URDF effort limit, the
+        share of saturated samples and, for a task-space reference, the RMS
+        of its frame's position and orientation errors. A run that did not complete shows its
         status and time instead of steady-state numbers it does not have.
     """
     present = [c for c in _COLUMNS if any(_values(m, c[1]) is not None for _, m in rows)]
     t_steady = rows[0][1].get("t_steady", STEADY_AFTER) if rows else STEADY_AFTER
-    titles = [c[0].format(t=f"{t_steady:g}") for c in present]
-    if not paper_case:
-        titles = [f"{title} (worst joint)" for title in titles]
+    titles = [
+        title if paper_case or key in _SCALAR_KEYS else f"{title} (worst joint)"
+        for title, key in ((c[0].format(t=f"{t_steady:g}"), c[1]) for c in present)
+    ]
     claims = [f"q{i + 1} within {bound:g} s" for i, bound in enumerate(PAPER_CLAIMS)]
     header = ["variant", "status", *titles, *(claims if paper_case else [])]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
