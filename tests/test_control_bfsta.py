@@ -213,6 +213,7 @@ def test_paper_preset_broadcasts_on_a_seven_joint_arm(panda: RobotModel) -> None
     assert params.surface.beta == (17.0, *([20.0] * 6))
     assert params.discretization == DEFAULT_DISCRETIZATION
     ctrl = BfStaController(panda, DT, params)
+    ctrl.reset(t0=0.0)  # the ramp runs on t - t0
     q = panda.home()
     ctrl.step(0.2, q, np.zeros(7), q + 0.05, np.zeros(7), np.zeros(7))
     np.testing.assert_allclose(ctrl.signals.k1, 7000.0 * 0.2 + 1.0)

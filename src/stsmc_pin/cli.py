@@ -177,6 +177,25 @@ def _worst_rms(metrics: dict[str, Any]) -> str:
     return f"worst RMS error after {t_steady:g} s {value:.2e} rad ({name})"
 
 
+def _effort_note(meta: dict[str, Any], metrics: dict[str, Any]) -> str:
+    """Where a run without torque limit used more torque than the URDF allows, say so."""
+    if meta.get("torque_limit") is not None or meta.get("tau_max") is not None:
+        return ""
+    ratios = metrics.get("peak_torque_ratio") or []
+    over = [
+        (r, name)
+        for r, name in zip(ratios, metrics["joint_names"], strict=False)
+        if r is not None and r > 1.0
+    ]
+    if not over:
+        return ""
+    r, name = max(over)
+    return (
+        f"torque above the URDF effort limits on {len(over)} joint(s) (up to {r:.2g}x on "
+        f'{name}; [simulation] torque_limit = "urdf" enforces them); '
+    )
+
+
 def _add_run(subparsers: Any, common: argparse.ArgumentParser) -> None:
     p = subparsers.add_parser(
         "run",
@@ -186,7 +205,8 @@ def _add_run(subparsers: Any, common: argparse.ArgumentParser) -> None:
             "Simulate the experiment a TOML configuration describes and write run.npz, "
             "metrics.json, the resolved config.toml (which repeats the run), the six "
             "figures and replay.html. Exit status 0 if the run completed, 1 if it "
-            "diverged (its outputs are written all the same), 2 on a bad configuration, "
+            "diverged or left the URDF position or velocity limits (its outputs are "
+            "written all the same), 2 on a bad configuration, "
             "130 if interrupted with Ctrl-C (the partial run is saved, status interrupted)."
         ),
     )
@@ -210,6 +230,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     result = outputs.result
     print(
         f"{PROG} run: {result.status}; {_worst_rms(outputs.metrics)}; "
+        f"{_effort_note(result.meta, outputs.metrics)}"
         f"wrote {len(outputs.files)} files to {out} in {time.perf_counter() - wall0:.1f} s",
         file=sys.stderr,
     )

@@ -73,7 +73,11 @@ joint's range):
   every q and v) or instead ``substeps`` (that many classic RK4 steps per
   control period, for comparison), ``initial_q`` [rad] (home; [0, 0] on the 2-link arm),
   ``initial_v`` [rad/s] (0), ``torque_limit`` ("none", "urdf" for the URDF
-  effort limits, or a bound [N m]), ``v_max`` [rad/s] (1000: divergence bound).
+  effort limits, or a bound [N m]: the controller knows it, returns torques
+  within it and conditions its STA while it binds), ``v_max`` [rad/s]
+  (divergence bound; twice the largest URDF velocity limit, 1000 if the URDF
+  has none). A run whose plant leaves its URDF position or velocity limits
+  stops with status "limit_exceeded".
 - ``[faults]``: ``delay`` (0: computation delay in control samples,
   :class:`~stsmc_pin.faults.ComputationDelay`), ``sigma_q`` [rad] and
   ``sigma_v`` [rad/s] (0: standard deviations of Gaussian noise on the
@@ -141,6 +145,7 @@ from stsmc_pin.control import (
     controller_params,
     preset_params,
 )
+from stsmc_pin.control.limits import torque_limits
 from stsmc_pin.disturbance import Disturbance, make_disturbance
 from stsmc_pin.errors import ConfigError, MissingDependencyError, ParameterError, RobotModelError
 from stsmc_pin.faults import ComputationDelay, MeasurementNoise
@@ -153,7 +158,7 @@ from stsmc_pin.reference import (
 )
 from stsmc_pin.result import Result, write_text_atomic
 from stsmc_pin.robot import STANDARD_GRAVITY, RobotModel, RobotSource
-from stsmc_pin.simulate import DEFAULT_V_MAX, simulate
+from stsmc_pin.simulate import default_v_max, simulate
 from stsmc_pin.task_space import frame_names
 from stsmc_pin.two_link import PAPER_GRAVITY
 
@@ -600,7 +605,11 @@ def _resolve_simulation(table: _Table, robot: RobotModel) -> _Simulation:
         )
     else:
         limit = table.vector("torque_limit", None, low=0.0, low_open=True)
-    v_max = table.number("v_max", DEFAULT_V_MAX, low=0.0, low_open=True)
+    try:
+        torque_limits(None if limit == "none" else limit, robot, table.key("torque_limit"))
+    except ParameterError as exc:
+        raise ConfigError(str(exc)) from None
+    v_max = table.number("v_max", default_v_max(robot), low=0.0, low_open=True)
     table.finish()
     return _Simulation(duration, rate, substeps, tolerance, q0, v0, limit, v_max)
 
@@ -834,7 +843,7 @@ def _flat_controller(params: Any) -> dict[str, Any]:
 
 
 def _resolve_controller(
-    table: _Table, robot: RobotModel, dt: float
+    table: _Table, robot: RobotModel, dt: float, tau_max: str | list[float] | None
 ) -> tuple[dict[str, Any], Controller]:
     kind = table.string("kind", "bf-sta", CONTROLLER_KINDS)
     preset = table.string("preset", "paper", PRESETS)
@@ -878,7 +887,7 @@ def _resolve_controller(
     table.finish()
     try:
         params = controller_params(kind, nv, preset=preset, **options, **overrides)
-        controller = build_controller(robot, dt, params)
+        controller = build_controller(robot, dt, params, tau_max)
     except ParameterError as exc:
         raise _wrap("controller", exc) from None
     flat = _flat_controller(params)
@@ -919,7 +928,10 @@ def _resolve_all(
         _Table("disturbance", data.get("disturbance", {}), nv), robot
     )
     ctrl_cfg, controller = _resolve_controller(
-        _Table("controller", data.get("controller", {}), nv), robot, 1.0 / sim.rate
+        _Table("controller", data.get("controller", {}), nv),
+        robot,
+        1.0 / sim.rate,
+        None if sim.torque_limit == "none" else sim.torque_limit,
     )
     faults = _resolve_faults(_Table("faults", data.get("faults", {}), nv))
     config = {

@@ -96,9 +96,12 @@ class _ControllerWrapper:
             raise AttributeError(name)
         return getattr(self.inner, name)
 
-    def reset(self) -> None:
-        """Reset the inner controller."""
-        self.inner.reset()
+    def reset(self, t0: float | None = None) -> None:
+        """Reset the inner controller (``t0``: its start time [s], None: its first step)."""
+        if t0 is None:  # any Controller, also one whose reset takes no argument
+            self.inner.reset()
+        else:
+            self.inner.reset(t0)
 
 
 class MeasurementNoise(_ControllerWrapper):
@@ -139,9 +142,9 @@ class MeasurementNoise(_ControllerWrapper):
         self._q = np.zeros(nv)
         self._v = np.zeros(nv)
 
-    def reset(self) -> None:
+    def reset(self, t0: float | None = None) -> None:
         """Reset the inner controller and re-seed the noise."""
-        super().reset()
+        super().reset(t0)
         self._rng = np.random.default_rng(self.seed)
 
     def step(
@@ -197,9 +200,9 @@ class ComputationDelay(_ControllerWrapper):
         """The delay [s]."""
         return self.samples * float(self.dt)
 
-    def reset(self) -> None:
+    def reset(self, t0: float | None = None) -> None:
         """Reset the inner controller and empty the queue (zero torque pending)."""
-        super().reset()
+        super().reset(t0)
         self._queue.fill(0.0)
         self._k = 0
 

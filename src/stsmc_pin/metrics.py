@@ -27,6 +27,13 @@ All metrics are per joint (lists in joint order) unless said otherwise:
   the RMS of its position error (distance) and orientation error (angle)
   for ``t >= t_steady``, the desired pose being the forward kinematics of
   ``q_ref`` (:mod:`stsmc_pin.task_space`); None for a joint-space reference.
+- ``saturation_fraction``: share of the samples whose torque sits at a torque
+  limit (the controller's ``tau_max`` or the simulator's ``torque_limit``,
+  the tighter), i.e. was clipped; 0 without limits.
+- ``peak_torque_ratio``: peak ``|tau|`` over the URDF effort limit (None
+  where the URDF gives none); above 1 the run used torque the arm lacks.
+- ``peak_velocity_ratio``: peak ``|v|`` over the URDF velocity limit (None
+  where the URDF gives none).
 
 ``t_steady`` is 1 s by default. Metrics over an empty window are None.
 """
@@ -198,7 +205,7 @@ def compute_metrics(
     n, nv = e.shape
     dt = float(result.meta.get("dt", t[1] - t[0] if n > 1 else 0.0))
     steady = t >= t_steady - 1e-12
-    diverged = result.status == "diverged"
+    diverged = result.status in ("diverged", "limit_exceeded")
 
     settle: dict[str, list[float | None]] = {}
     for thr in SETTLE_THRESHOLDS:
@@ -244,6 +251,39 @@ def compute_metrics(
         "ee_frame": None if ee is None else ee.frame,
         "ee_position_rms": ee_rms[0],
         "ee_orientation_rms": ee_rms[1],
+        **_limit_metrics(result),
+    }
+
+
+def _limits(meta: dict[str, Any], key: str, nv: int) -> np.ndarray:
+    """A per-joint limit list of the meta as an array, ``inf`` where missing or None."""
+    values = meta.get(key)
+    if not isinstance(values, list) or len(values) != nv:
+        return np.full(nv, np.inf)
+    return np.array([np.inf if x is None else float(x) for x in values])
+
+
+def _ratio(peak: np.ndarray, limit: np.ndarray) -> list[float | None]:
+    ok = np.isfinite(limit) & (limit > 0.0)
+    return [_opt(p / lim) if good else None for p, lim, good in zip(peak, limit, ok, strict=True)]
+
+
+def _limit_metrics(result: Result) -> dict[str, list[float | None]]:
+    """``saturation_fraction``, ``peak_torque_ratio``, ``peak_velocity_ratio`` per joint."""
+    meta, tau, v = result.meta, result.tau, result.v
+    n, nv = tau.shape
+    bound = np.minimum(_limits(meta, "torque_limit", nv), _limits(meta, "tau_max", nv))
+    # A clipped torque equals its bound exactly (a clip writes the bound).
+    at_bound = np.abs(tau) >= bound
+    saturation: list[float | None] = (
+        [_opt(f) for f in np.mean(at_bound, axis=0)] if n else [None] * nv
+    )
+    peak_tau = np.max(np.abs(tau), axis=0) if n else np.full(nv, np.nan)
+    peak_v = np.max(np.abs(v), axis=0) if n else np.full(nv, np.nan)
+    return {
+        "saturation_fraction": saturation,
+        "peak_torque_ratio": _ratio(peak_tau, _limits(meta, "effort_limit", nv)),
+        "peak_velocity_ratio": _ratio(peak_v, _limits(meta, "velocity_limit", nv)),
     }
 
 

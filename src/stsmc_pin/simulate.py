@@ -15,9 +15,10 @@ the whole run, ``8 (8 nv + 1)`` bytes per sample, and returned as a
 :class:`~stsmc_pin.result.Result` whose arrays are views of that log (no
 copy), so a run's memory is linear in its duration. A run that diverges (a
 non-finite state, ``|v| > v_max``, or a non-finite torque from the
-controller) or is interrupted with Ctrl-C stops there and returns what it
-computed, with ``status`` ``"diverged"`` or ``"interrupted"`` and a message
-giving the time and the state.
+controller), leaves the plant's URDF position or velocity limits, or is
+interrupted with Ctrl-C stops there and returns what it computed, with
+``status`` ``"diverged"``, ``"limit_exceeded"`` or ``"interrupted"`` and a
+message giving the time and the state.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import pinocchio as pin
 
 from stsmc_pin._jit import jit
 from stsmc_pin.control.base import Controller
+from stsmc_pin.control.limits import TorqueLimit, torque_limits
 from stsmc_pin.disturbance import Disturbance
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.integrators import AdaptiveRK, FixedStepRK, ForwardDynamics, RungeKutta
@@ -40,8 +42,10 @@ from stsmc_pin.reference import Reference
 from stsmc_pin.result import Result
 from stsmc_pin.robot import RobotModel, _as_joint_vector
 
-#: Default divergence bound on any joint velocity [rad/s or m/s].
+#: Divergence bound on any joint velocity for a model without URDF velocity limits [rad/s or m/s].
 DEFAULT_V_MAX = 1e3
+#: The default divergence bound is this many times the largest URDF velocity limit.
+V_MAX_FACTOR = 2.0
 #: Wall time after which an automatic progress bar appears [s].
 PROGRESS_AFTER = 2.0
 # How often (in control samples) the loop looks at the wall clock.
@@ -50,31 +54,66 @@ _CLOCK_EVERY = 512
 _BLOCK = 1024
 
 
-def _torque_limit(
-    torque_limit: str | float | Sequence[float] | np.ndarray | None, robot: RobotModel
-) -> np.ndarray | None:
+def _torque_limit(torque_limit: TorqueLimit, robot: RobotModel) -> np.ndarray | None:
     """The per-joint torque bound, or None for no bound."""
     if torque_limit is None:
         return None
-    if isinstance(torque_limit, str):
-        if torque_limit != "urdf":
-            raise ParameterError(
-                f"torque_limit: '{torque_limit}' not accepted; give None, 'urdf' or "
-                f"{robot.nv} positive values [N m]"
-            )
-        limit = robot.effort_limit
-        source = "the URDF effort limits"
+    return torque_limits(torque_limit, robot, "torque_limit")
+
+
+def default_v_max(robot: RobotModel) -> float:
+    """The default divergence bound [rad/s or m/s]: :data:`V_MAX_FACTOR` times the
+    largest URDF velocity limit, :data:`DEFAULT_V_MAX` when no joint has one."""
+    limits = robot.velocity_limit
+    limits = limits[np.isfinite(limits) & (limits > 0.0)]
+    return V_MAX_FACTOR * float(limits.max()) if limits.size else DEFAULT_V_MAX
+
+
+def _joint_limits(robot: RobotModel) -> np.ndarray:
+    """Rows lower, upper position and velocity limit; +-inf where a joint has none.
+
+    ``lower == upper`` (a URDF without limit values) counts as no position limit.
+    """
+    lo, hi = robot.lower_position_limit, robot.upper_position_limit
+    limited = hi > lo
+    vel = robot.velocity_limit
+    return np.stack(
+        [
+            np.where(limited, lo, -np.inf),
+            np.where(limited, hi, np.inf),
+            np.where(np.isfinite(vel) & (vel > 0.0), vel, np.inf),
+        ]
+    )
+
+
+@jit
+def _limit_violation(x: np.ndarray, limits: np.ndarray) -> int:
+    """0, ``j + 1`` if joint ``j`` is outside its position limits, ``-(j + 1)`` if
+    ``|v_j|`` is above its velocity limit (``x = [q, v]``; the first joint found)."""
+    nv = limits.shape[1]
+    for j in range(nv):
+        if x[j] < limits[0, j] or x[j] > limits[1, j]:
+            return j + 1
+        if abs(x[nv + j]) > limits[2, j]:
+            return -(j + 1)
+    return 0
+
+
+def _violation_message(
+    t: float, code: int, x: np.ndarray, limits: np.ndarray, names: list[str]
+) -> str:
+    nv = limits.shape[1]
+    j = abs(code) - 1
+    if code > 0:
+        q = x[j]
+        bound = limits[0, j] if q < limits[0, j] else limits[1, j]
+        what = f"position {q:.6g} beyond its URDF limit {bound:.6g} [rad or m]"
     else:
-        limit = np.asarray(torque_limit, dtype=float)
-        if limit.ndim == 0:
-            limit = np.full(robot.nv, float(limit))
-        source = "torque_limit"
-    if limit.shape != (robot.nv,) or np.any(np.isnan(limit)) or np.any(limit <= 0.0):
-        raise ParameterError(
-            f"torque_limit: {source} must be {robot.nv} values > 0 [N m] (inf for no limit), "
-            f"got {np.asarray(limit).tolist()}"
-        )
-    return limit
+        what = f"velocity {x[nv + j]:.6g} beyond its URDF limit +-{limits[2, j]:.6g} [rad/s or m/s]"
+    return (
+        f"limit_exceeded at t = {t:.6g} s: joint {names[j]} {what}; "
+        f"q = {_fmt(x[:nv])}, v = {_fmt(x[nv:])}"
+    )
 
 
 def _fmt(x: np.ndarray) -> str:
@@ -90,6 +129,14 @@ def _controller_params(controller: Controller) -> dict[str, Any] | None:
     """The controller's parameter record, if it has one (``params.to_dict()``)."""
     to_dict = getattr(getattr(controller, "params", None), "to_dict", None)
     return to_dict() if callable(to_dict) else None
+
+
+def _controller_tau_max(controller: Controller) -> list[float | None] | None:
+    """The controller's own torque limits, if it has any finite one."""
+    tau_max = getattr(controller, "tau_max", None)
+    if tau_max is None or not np.any(np.isfinite(tau_max)):
+        return None
+    return _plain(tau_max)
 
 
 class _Progress:
@@ -219,8 +266,9 @@ def simulate(
     integrator: RungeKutta | None = None,
     q0: Sequence[float] | np.ndarray | None = None,
     v0: Sequence[float] | np.ndarray | None = None,
-    torque_limit: str | float | Sequence[float] | np.ndarray | None = None,
-    v_max: float = DEFAULT_V_MAX,
+    torque_limit: TorqueLimit = None,
+    v_max: float | None = None,
+    check_limits: bool = True,
     progress: bool | None = None,
 ) -> Result:
     """Simulate the sampled closed loop and log it.
@@ -256,7 +304,13 @@ def simulate(
         torque_limit: None (no limit), ``"urdf"`` (the controller model's
             effort limits) or a bound per joint or for all [N m]; the applied
             torque is clipped to ``[-limit, limit]`` and the hits are counted.
-        v_max: Divergence bound on every ``|v|`` [rad/s or m/s].
+            This is the actuator; give the controller its limits too
+            (``tau_max``) so that its law accounts for them.
+        v_max: Divergence bound on every ``|v|`` [rad/s or m/s]; None:
+            :func:`default_v_max` of the plant (from its URDF velocity limits).
+        check_limits: Stop with status ``"limit_exceeded"`` at the first
+            sample whose state is outside the plant's URDF position or
+            velocity limits (the sample is logged).
         progress: None: a progress bar on stderr if it is a terminal and the
             run lasts more than a few seconds of wall time; True: always;
             False: never.
@@ -264,7 +318,9 @@ def simulate(
     Returns:
         The logged run. ``status`` is ``"completed"``, ``"diverged"`` (the
         logs stop at the last good sample; ``message`` gives the time and
-        state) or ``"interrupted"`` (Ctrl-C). ``meta`` records the
+        state), ``"limit_exceeded"`` (the logs end with the first sample
+        outside the limits; ``message`` gives the time, joint, value and
+        limit) or ``"interrupted"`` (Ctrl-C). ``meta`` records the
         controller, rates, plant mass scale, clamp and limit hits and the
         wall time.
 
@@ -289,11 +345,14 @@ def simulate(
             f"duration: must be a finite time >= the control period {dt} s, got {duration}"
         )
     stepper = _integrator(integrator, substeps, plant_tolerance)
+    if v_max is None:
+        v_max = default_v_max(plant)
     if not (v_max > 0.0):
         raise ParameterError(f"v_max: must be > 0 [rad/s], got {v_max}")
     q_init = plant.home() if q0 is None else _as_joint_vector(q0, nv, "q0")
     v_init = np.zeros(nv) if v0 is None else _as_joint_vector(v0, nv, "v0")
     limit = _torque_limit(torque_limit, robot)
+    joint_limits = _joint_limits(plant)
     dist = None if disturbance is None or disturbance.is_zero else disturbance
 
     n_samples = int(round(duration / dt)) + 1
@@ -349,6 +408,12 @@ def simulate(
                 if _log_sample(log, k, x, tau, signals.s, signals.k1, signals.k2):
                     raise _output_error(nv, tau=tau, s=signals.s, k1=signals.k1, k2=signals.k2)
                 n_done = k + 1
+                if check_limits:
+                    bad = _limit_violation(x, joint_limits)
+                    if bad:
+                        status = "limit_exceeded"
+                        message = _violation_message(t, bad, x, joint_limits, robot.joint_names)
+                        break
                 if last:
                     break
                 code = advance(t, (k + 1) * dt, tau)
@@ -409,6 +474,9 @@ def simulate(
         "q0": q_init.tolist(),
         "v0": v_init.tolist(),
         "torque_limit": None if limit is None else _plain(limit),
+        "tau_max": _controller_tau_max(controller),
+        "effort_limit": _plain(robot.effort_limit),
+        "velocity_limit": _plain(joint_limits[2]),
         "torque_limit_hits": limit_hits.tolist(),
         "barrier_clamp_hits": np.asarray(signals.clamp_count, dtype=np.int64).tolist(),
         "v_max": float(v_max),

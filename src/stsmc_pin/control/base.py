@@ -105,8 +105,11 @@ class ControllerSignals:
         clamp_hit: Per joint, whether the barrier clamp was active this step.
         clamp_count: Per joint, number of steps with the clamp active since reset.
         switched: Per joint, whether the gain schedule has switched to the barrier.
-        u: STA output per joint, the sliding rate ``ds/dt`` the step asks for
-            [unit of s / s].
+        u: STA output per joint, the sliding rate ``ds/dt`` the step applies
+            (with a torque limit binding: the rate the clipped torque gives on
+            the model) [unit of s / s].
+        saturated: Per joint, whether the torque was clipped to ``tau_max`` this step.
+        saturation_count: Per joint, number of steps with a clipped torque since reset.
     """
 
     s: np.ndarray
@@ -117,6 +120,8 @@ class ControllerSignals:
     clamp_count: np.ndarray
     switched: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     u: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    saturated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    saturation_count: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     @classmethod
     def zeros(cls, nv: int) -> ControllerSignals:
@@ -130,6 +135,8 @@ class ControllerSignals:
             clamp_count=np.zeros(nv, dtype=np.int64),
             switched=np.zeros(nv, dtype=bool),
             u=np.zeros(nv),
+            saturated=np.zeros(nv, dtype=bool),
+            saturation_count=np.zeros(nv, dtype=np.int64),
         )
 
 
@@ -146,8 +153,13 @@ class Controller(Protocol):
     dt: float
     signals: ControllerSignals
 
-    def reset(self) -> None:
-        """Return to the initial internal state (w = 0, gain schedules unswitched)."""
+    def reset(self, t0: float | None = None) -> None:
+        """Return to the initial internal state (w = 0, gain schedules unswitched).
+
+        Args:
+            t0: The controller's start [s]; its time-varying parts (the gain
+                ramp) run on ``t - t0``. None: the time of the first step.
+        """
 
     def step(
         self,
@@ -161,7 +173,8 @@ class Controller(Protocol):
         """One control sample.
 
         Args:
-            t: Time of the sample [s].
+            t: Time of the sample [s], on any clock (the controller uses the
+                time since its start, see :meth:`reset`).
             q: Measured positions [rad or m], shape (nv,).
             v: Measured velocities [rad/s or m/s], shape (nv,).
             q_d: Reference positions [rad or m], shape (nv,).
@@ -186,6 +199,14 @@ class CompiledController:
     Subclasses build the kernel's parameter and state arrays and call
     ``__init__``; :meth:`step` is shared. Each step calls
     ``robot.mass_matrix`` and ``robot.nle`` once and allocates no array.
+
+    Time: the kernel receives ``t - t0``, the time since the controller's
+    start, ``t0`` given to :meth:`reset` or else the time of the first step
+    after it; so ``t`` may be any clock (e.g. ``time.monotonic()``).
+
+    The returned torque is the controller's own buffer, the same array at
+    every step and overwritten by the next one: send or copy it before
+    calling :meth:`step` again.
 
     Args:
         robot: Nominal model (M0, C0, G0).
@@ -215,6 +236,27 @@ class CompiledController:
         self._kernel = kernel
         self._par, self._state, self._flags, self._ints = par, state, flags, ints
         self._tau = state[tau_row]
+        self._t0: float | None = None
+
+    def _start(self, t0: float | None) -> None:
+        """Set the controller's start time (None: the next step's time)."""
+        self._t0 = None if t0 is None else float(t0)
+
+    def warm_up(self) -> None:
+        """Compile (or load from Numba's cache) the step, then :meth:`reset`.
+
+        One step at ``robot.home()`` at rest, on a reference at rest there;
+        call it before a real-time loop so its first sample is not the one
+        that compiles (about 1-2 s without a cache).
+        """
+        q = self.robot.home()
+        zero = np.zeros(self.robot.nv)
+        self.step(0.0, q, zero, q, zero, zero)
+        self.reset()
+
+    def reset(self, t0: float | None = None) -> None:
+        """Back to the initial state; ``t0``: the controller's start [s] (None: first step)."""
+        self._start(t0)
 
     def step(
         self,
@@ -235,6 +277,9 @@ class CompiledController:
             ParameterError: An argument that is not numeric or not of size nv.
         """
         robot = self.robot
+        if self._t0 is None:
+            self._t0 = float(t)
+        t = float(t) - self._t0
         try:
             M, nle = robot.mass_matrix(q), robot.nle(q, v)
         except (TypeError, ValueError, RuntimeError):  # Pinocchio refused q or v
@@ -242,13 +287,13 @@ class CompiledController:
             M, nle = robot.mass_matrix(q), robot.nle(q, v)
         try:
             bad = self._kernel(
-                float(t), self.dt, q, v, q_d, v_d, a_d, M, nle, self._par, self._state,
+                t, self.dt, q, v, q_d, v_d, a_d, M, nle, self._par, self._state,
                 self._flags, self._ints,
             )  # fmt: skip
         except TypingError:  # not float arrays: convert, or say which argument is wrong
             q, v, q_d, v_d, a_d, M, nle = as_step_arrays(robot.nv, q, v, q_d, v_d, a_d, M, nle)
             bad = self._kernel(
-                float(t), self.dt, q, v, q_d, v_d, a_d, M, nle, self._par, self._state,
+                t, self.dt, q, v, q_d, v_d, a_d, M, nle, self._par, self._state,
                 self._flags, self._ints,
             )  # fmt: skip
         if bad:

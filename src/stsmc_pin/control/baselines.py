@@ -33,6 +33,7 @@ from stsmc_pin.control.bfsta import (
     check_dt,
 )
 from stsmc_pin.control.gains import FixedGainParams
+from stsmc_pin.control.limits import TorqueLimit, clip_torque, torque_limits
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import RobotModel
 
@@ -76,32 +77,50 @@ class ComputedTorquePD(CompiledController):
     """Computed torque with PD feedback: ``tau = M0 (a_d - Kd de - Kp e) + nle0``.
 
     The error dynamics on the nominal model are ``dde + Kd de + Kp e = 0``.
-    Its signals stay at zero (no surface, no STA).
+    With ``tau_max`` the torque is clipped to it (the law has no state to
+    condition). Its signals stay at zero (no surface, no STA) but for the
+    saturation flags and counts.
 
     Args:
         robot: Nominal model (M0, C0, G0).
         dt: Sample period [s].
         params: PD gains.
+        tau_max: Torque limits, as for
+            :class:`~stsmc_pin.control.bfsta.SlidingStaController`.
 
     Raises:
-        ParameterError: Invalid ``dt`` or gains of the wrong length.
+        ParameterError: Invalid ``dt``, gains of the wrong length or an
+            invalid ``tau_max``.
     """
 
     kind = "ct-pd"
 
-    def __init__(self, robot: RobotModel, dt: float, params: CtPdParams) -> None:
+    def __init__(
+        self, robot: RobotModel, dt: float, params: CtPdParams, tau_max: TorqueLimit = None
+    ) -> None:
         if not isinstance(params, CtPdParams):
             raise ParameterError(f"params: expected CtPdParams, got {params!r}")
         nv = robot.nv
         self.params = params
-        par = np.stack([joint_array(params.kp, nv, "kp"), joint_array(params.kd, nv, "kd")])
+        par = np.stack(
+            [
+                joint_array(params.kp, nv, "kp"),
+                joint_array(params.kd, nv, "kd"),
+                torque_limits(tau_max, robot),
+            ]
+        )
         state = np.zeros((2, nv))  # a, tau
-        flags, ints = np.zeros((0, nv), dtype=bool), np.zeros(0, dtype=np.int64)  # unused
+        flags, ints = np.zeros((1, nv), dtype=bool), np.zeros(nv, dtype=np.int64)  # saturation
         super().__init__(robot, check_dt(dt), _ct_pd_step, par, state, flags, ints, 1)
+        self.tau_max = par[2]
         self.signals = ControllerSignals.zeros(nv)
+        self.signals.saturated, self.signals.saturation_count = flags[0], ints
 
-    def reset(self) -> None:
-        """Stateless: nothing to reset."""
+    def reset(self, t0: float | None = None) -> None:
+        """No state but the saturation counts (zeroed) and the start time ``t0`` [s]."""
+        self._flags.fill(False)
+        self._ints.fill(0)
+        self._start(t0)
 
 
 @jit
@@ -120,7 +139,9 @@ def _ct_pd_step(
     flags: np.ndarray,
     ints: np.ndarray,
 ) -> int:
-    """``a = a_d - Kd de - Kp e``, ``tau = M a + nle`` into ``state[1]`` (``par``: kp, kd).
+    """``a = a_d - Kd de - Kp e``, ``tau = M a + nle`` into ``state[1]``, clipped to ``tau_max``.
+
+    ``par``: kp, kd, tau_max; ``flags[0]``: clipped this step; ``ints``: clip counts.
 
     Returns:
         0, or the 1-based position among ``q, v, q_d, v_d, a_d, M, nle`` of
@@ -133,6 +154,9 @@ def _ct_pd_step(
     for j in range(nv):
         state[0, j] = (-par[0, j] * (q[j] - q_d[j]) + -par[1, j] * (v[j] - v_d[j])) + a_d[j]
     computed_torque(M, state[0], nle, state[1])
+    if clip_torque(state[1], par[2], flags[0]):
+        for j in range(nv):
+            ints[j] += flags[0, j]
     return 0
 
 

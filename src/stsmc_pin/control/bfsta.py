@@ -69,6 +69,13 @@ from stsmc_pin.control.gains import (
     gains_joint,
     initial_gains,
 )
+from stsmc_pin.control.limits import (
+    TorqueLimit,
+    condition,
+    exceeds,
+    scale_into_limits,
+    torque_limits,
+)
 from stsmc_pin.control.sta import DISCRETIZATIONS, explicit_sta, implicit_sta
 from stsmc_pin.control.surface import (
     SurfaceParams,
@@ -214,10 +221,13 @@ class BfStaParams(StaParams[BarrierGainParams]):
     kind = "bf-sta"
 
 
-# Rows of the controller's parameters: surface, gain law, w0.
+# Rows of the controller's parameters: surface, gain law, w0, tau_max.
 _SURFACE, _GAINS, _W0 = slice(0, 3), slice(3, 3 + GAIN_ROWS), 3 + GAIN_ROWS
-# Rows of the controller's float state.
-_S, _K1, _K2, _W, _U, _U_PREV, _U_PREV2, _S_PREV, _D, _A, _TAU = range(11)
+_TMAX = _W0 + 1
+# Rows of the controller's float state; rows _WORK.. (nv of them) are the
+# Cholesky work array of the saturated samples.
+_S, _K1, _K2, _W, _U, _U_PREV, _U_PREV2, _S_PREV, _D, _A, _TAU, _BIN, _A_REQ = range(13)
+_WORK = 13
 _SCHEMES = {name: i for i, name in enumerate(DISCRETIZATIONS)}  # explicit 0, implicit 1, dc 2
 
 
@@ -239,10 +249,13 @@ def _sliding_sta_step(
 ) -> int:
     """One sample of :class:`SlidingStaController`, all joints (see the module docstring).
 
-    ``par``: parameters (rows ``_SURFACE``, ``_GAINS``, ``_W0``).
-    ``x``: float state (rows ``_S`` ... ``_TAU``); ``flags``: switched, clamp_hit;
-    ``ints``: clamp counts, then surface code, gain code, scheme, delay
-    compensation, and whether a previous sample exists.
+    ``t``: time since the controller's start [s].
+    ``par``: parameters (rows ``_SURFACE``, ``_GAINS``, ``_W0``, ``_TMAX``).
+    ``x``: float state (rows ``_S`` ... ``_A_SAT``, then the work array);
+    ``flags``: switched, clamp_hit, saturated; ``ints``: clamp counts,
+    saturation counts, held-schedule samples (nv each), then surface code,
+    gain code, scheme, delay compensation, whether a previous sample exists,
+    and whether the torque was limited at the last sample.
 
     Returns:
         0, or the 1-based position among ``q, v, q_d, v_d, a_d, M, nle`` of
@@ -252,20 +265,22 @@ def _sliding_sta_step(
     bad = check_sizes(nv, q, v, q_d, v_d, a_d, M, nle)
     if bad:
         return bad
-    surface, law, scheme = int(ints[nv]), int(ints[nv + 1]), int(ints[nv + 2])
-    delay_comp = ints[nv + 3] != 0
+    c0 = 3 * nv
+    surface, law, scheme = int(ints[c0]), int(ints[c0 + 1]), int(ints[c0 + 2])
+    delay_comp = ints[c0 + 3] != 0
     dc = scheme == 2
-    have_prev = ints[nv + 4] != 0
+    have_prev = ints[c0 + 4] != 0
     surf_par, gain_par = par[_SURFACE], par[_GAINS]
     for j in range(nv):
         s, a_eq, b_in = surface_terms(
             surface, surf_par[0, j], surf_par[1, j], surf_par[2, j], q[j] - q_d[j], v[j] - v_d[j]
         )
         x[_S, j] = s
+        x[_BIN, j] = b_in
         if delay_comp:
             x[_U_PREV2, j] = x[_U_PREV, j]
         if delay_comp or dc:
-            x[_U_PREV, j] = x[_U, j]  # u_(k-1)
+            x[_U_PREV, j] = x[_U, j]  # u_(k-1), as applied
         d = 0.0
         if dc:
             if have_prev:
@@ -278,9 +293,16 @@ def _sliding_sta_step(
             s0 = x[_U_PREV, j] * h + s
             if dc:
                 s0 = s0 + d * h
-        k1, k2, switched, clamp_hit = gains_joint(law, t, gain_par, j, abs(s0), flags[0, j])
-        x[_K1, j], x[_K2, j], flags[0, j], flags[1, j] = k1, k2, switched, clamp_hit
-        ints[j] += clamp_hit
+        if ints[c0 + 5]:  # torque limited at the last sample: hold the schedule
+            k1, k2 = x[_K1, j], x[_K2, j]
+            flags[1, j] = False
+            ints[2 * nv + j] += 1
+        else:  # the schedule's clock: elapsed time less the held samples
+            k1, k2, switched, clamp_hit = gains_joint(
+                law, t - h * ints[2 * nv + j], gain_par, j, abs(s0), flags[0, j]
+            )
+            x[_K1, j], x[_K2, j], flags[0, j], flags[1, j] = k1, k2, switched, clamp_hit
+            ints[j] += clamp_hit
         if scheme == 0:
             u, w = explicit_sta(s0, x[_W, j], h, k1, k2)
         else:
@@ -288,8 +310,21 @@ def _sliding_sta_step(
         x[_U, j], x[_W, j] = u, w
         x[_A, j] = command(a_d[j], a_eq, b_in, u)
     if dc:
-        ints[nv + 4] = 1
+        ints[c0 + 4] = 1
     computed_torque(M, x[_A], nle, x[_TAU])
+    held = exceeds(x[_TAU], par[_TMAX])
+    if held:  # feasible torque, the rates it gives, the integrals conditioned to them
+        x[_A_REQ] = x[_A]
+        scale_into_limits(M, nle, x[_A], x[_TAU], par[_TMAX], flags[2], x[_WORK : _WORK + nv])
+        for j in range(nv):
+            ints[nv + j] += flags[2, j]
+            u = x[_U, j]
+            u_sat = (x[_A, j] - x[_A_REQ, j]) / x[_BIN, j] + u
+            x[_W, j] = condition(x[_W, j], u, u_sat)
+            x[_U, j] = u_sat
+    elif ints[c0 + 5]:
+        flags[2] = False
+    ints[c0 + 5] = held
     return 0
 
 
@@ -306,20 +341,32 @@ class SlidingStaController(CompiledController):
         robot: Nominal model (M0, C0, G0).
         dt: Sample period [s].
         params: The controller's parameter record (:attr:`params_type`).
+        tau_max: Actuator torque limits (:func:`~stsmc_pin.control.limits.torque_limits`):
+            None (none), ``"urdf"`` (``robot.effort_limit``), one bound or one
+            per joint [N m]. The returned torque stays within them and the
+            STA is conditioned while they bind (module control/limits.py).
 
     Attributes:
         signals: Signals of the last step. Its arrays are the controller's own
             buffers, updated in place: copy them to keep them.
+        tau_max: The torque limits per joint [N m] (``inf``: none), read-only.
 
     Raises:
-        ParameterError: Invalid ``dt``, a record of the wrong type, or a
-            per-joint parameter whose length is not ``robot.nv``.
+        ParameterError: Invalid ``dt``, a record of the wrong type, a
+            per-joint parameter whose length is not ``robot.nv``, or an
+            invalid ``tau_max`` (named).
     """
 
     kind: ClassVar[str]
     params_type: ClassVar[type[StaParams[Any]]]
 
-    def __init__(self, robot: RobotModel, dt: float, params: StaParams[Any]) -> None:
+    def __init__(
+        self,
+        robot: RobotModel,
+        dt: float,
+        params: StaParams[Any],
+        tau_max: TorqueLimit = None,
+    ) -> None:
         if not isinstance(params, self.params_type):
             raise ParameterError(f"params: expected {self.params_type.__name__}, got {params!r}")
         nv = robot.nv
@@ -328,17 +375,25 @@ class SlidingStaController(CompiledController):
         self.delay_compensation = params.delay_compensation
         surface_code, surface = surface_rows(params.surface, nv)
         self._law, gains = gain_rows(params.gains, nv)
-        par = np.vstack([surface, gains, joint_array(params.w0, nv, "w0")[None]])
-        state = np.zeros((_TAU + 1, nv))
-        flags = np.zeros((2, nv), dtype=bool)
-        ints = np.zeros(nv + 5, dtype=np.int64)
-        ints[nv:-1] = (
+        par = np.vstack(
+            [
+                surface,
+                gains,
+                joint_array(params.w0, nv, "w0")[None],
+                torque_limits(tau_max, robot)[None],
+            ]
+        )
+        state = np.zeros((_WORK + nv, nv))
+        flags = np.zeros((3, nv), dtype=bool)
+        ints = np.zeros(3 * nv + 6, dtype=np.int64)
+        ints[3 * nv : -2] = (
             surface_code,
             self._law,
             _SCHEMES[self.discretization],
             self.delay_compensation,
         )
         super().__init__(robot, check_dt(dt), _sliding_sta_step, par, state, flags, ints, _TAU)
+        self.tau_max = par[_TMAX]
         self.signals = ControllerSignals(
             s=state[_S],
             k1=state[_K1],
@@ -348,19 +403,27 @@ class SlidingStaController(CompiledController):
             clamp_count=ints[:nv],
             switched=flags[0],
             u=state[_U],
+            saturated=flags[2],
+            saturation_count=ints[nv : 2 * nv],
         )
         self.reset()
 
-    def reset(self) -> None:
-        """Back to the initial state: ``w = w0``, no history, gains unswitched."""
+    def reset(self, t0: float | None = None) -> None:
+        """Back to the initial state: ``w = w0``, no history, gains unswitched.
+
+        Args:
+            t0: The controller's start [s]: the gain schedule runs on
+                ``t - t0``. None: the time of the first step after the reset.
+        """
         nv = self.robot.nv
         state, par = self._state, self._par
         state.fill(0.0)
         state[_W] = par[_W0]
         initial_gains(self._law, par[_GAINS], state[_K1], state[_K2])
         self._flags.fill(False)
-        self._ints[:nv] = 0
-        self._ints[-1] = 0
+        self._ints[: 3 * nv] = 0
+        self._ints[-2:] = 0
+        self._start(t0)
 
 
 class BfStaController(SlidingStaController):

@@ -40,6 +40,7 @@ from stsmc_pin.control.base import Controller
 from stsmc_pin.control.baselines import ComputedTorquePD, CtPdParams, FixedGainSta, FixedStaParams
 from stsmc_pin.control.bfsta import BfStaController, BfStaParams
 from stsmc_pin.control.gains import BarrierGainParams, FixedGainParams, GainSchedule
+from stsmc_pin.control.limits import TorqueLimit
 from stsmc_pin.control.surface import (
     NonsingularSurfaceParams,
     SurfaceParams,
@@ -192,20 +193,29 @@ def controller_params(
 
 
 def build_controller(
-    robot: RobotModel, dt: float, params: BfStaParams | FixedStaParams | CtPdParams
+    robot: RobotModel,
+    dt: float,
+    params: BfStaParams | FixedStaParams | CtPdParams,
+    tau_max: TorqueLimit = None,
 ) -> Controller:
     """The controller for a parameter record (its type selects the kind).
 
+    Args:
+        robot: Nominal model (M0, C0, G0).
+        dt: Sample period [s].
+        params: The parameter record.
+        tau_max: Torque limits (:func:`~stsmc_pin.control.limits.torque_limits`).
+
     Raises:
-        ParameterError: Invalid ``dt``, unknown record type, or a per-joint
-            parameter whose length is not ``robot.nv``.
+        ParameterError: Invalid ``dt``, unknown record type, a per-joint
+            parameter whose length is not ``robot.nv``, or invalid ``tau_max``.
     """
     if isinstance(params, BfStaParams):
-        return BfStaController(robot, dt, params)
+        return BfStaController(robot, dt, params, tau_max)
     if isinstance(params, FixedStaParams):
-        return FixedGainSta(robot, dt, params)
+        return FixedGainSta(robot, dt, params, tau_max)
     if isinstance(params, CtPdParams):
-        return ComputedTorquePD(robot, dt, params)
+        return ComputedTorquePD(robot, dt, params, tau_max)
     raise ParameterError(
         f"params: expected BfStaParams, FixedStaParams or CtPdParams; got {params!r}"
     )
@@ -218,6 +228,7 @@ def make_controller(
     *,
     discretization: str | None = None,
     preset: str = "paper",
+    tau_max: TorqueLimit = None,
     **overrides: Any,
 ) -> Controller:
     """Build a controller by name from a preset and keyword overrides.
@@ -230,6 +241,9 @@ def make_controller(
             ``"implicit-dc"``; None: ``DEFAULT_DISCRETIZATION``. Must be None
             for ``"ct-pd"``.
         preset: ``"paper"`` or ``"paper-set2-joint2"`` (module docstring).
+        tau_max: Actuator torque limits: None, ``"urdf"`` (the URDF effort
+            limits), one bound or one per joint [N m]; the controller returns
+            torques within them (control/limits.py).
         **overrides: Parameters replacing the preset's, per kind (see
             :data:`OVERRIDES`). Surface: ``surface`` (``"terminal"`` or
             ``"nonsingular"``), ``beta``, ``alpha``, ``e_min`` (terminal),
@@ -250,4 +264,4 @@ def make_controller(
     params = controller_params(
         kind, robot.nv, discretization=discretization, preset=preset, **overrides
     )
-    return build_controller(robot, dt, params)
+    return build_controller(robot, dt, params, tau_max)
