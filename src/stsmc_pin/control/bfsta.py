@@ -226,8 +226,8 @@ _SURFACE, _GAINS, _W0 = slice(0, 3), slice(3, 3 + GAIN_ROWS), 3 + GAIN_ROWS
 _TMAX = _W0 + 1
 # Rows of the controller's float state; rows _WORK.. (nv of them) are the
 # Cholesky work array of the saturated samples.
-_S, _K1, _K2, _W, _U, _U_PREV, _U_PREV2, _S_PREV, _D, _A, _TAU, _BIN, _A_REQ = range(13)
-_WORK = 13
+_S, _K1, _K2, _W, _U, _U_PREV, _U_PREV2, _S_PREV, _D, _A, _TAU, _BIN, _A_REQ, _W_PREV = range(14)
+_WORK = 14
 _SCHEMES = {name: i for i, name in enumerate(DISCRETIZATIONS)}  # explicit 0, implicit 1, dc 2
 
 
@@ -303,6 +303,7 @@ def _sliding_sta_step(
             )
             x[_K1, j], x[_K2, j], flags[0, j], flags[1, j] = k1, k2, switched, clamp_hit
             ints[j] += clamp_hit
+        x[_W_PREV, j] = x[_W, j]
         if scheme == 0:
             u, w = explicit_sta(s0, x[_W, j], h, k1, k2)
         else:
@@ -318,9 +319,8 @@ def _sliding_sta_step(
         scale_into_limits(M, nle, x[_A], x[_TAU], par[_TMAX], flags[2], x[_WORK : _WORK + nv])
         for j in range(nv):
             ints[nv + j] += flags[2, j]
-            u = x[_U, j]
-            u_sat = (x[_A, j] - x[_A_REQ, j]) / x[_BIN, j] + u
-            x[_W, j] = condition(x[_W, j], u, u_sat)
+            u_sat = (x[_A, j] - x[_A_REQ, j]) / x[_BIN, j] + x[_U, j]
+            x[_W, j] = condition(x[_W_PREV, j], u_sat, x[_K2, j] * h)
             x[_U, j] = u_sat
     elif ints[c0 + 5]:
         flags[2] = False

@@ -16,12 +16,13 @@ a polytope that moves with ``q``, ``v`` and the reference. Each sample:
    (:func:`scale_into_limits`): the arm keeps the direction of its request,
    and each joint gets ``u_sat_j = u_j + (a_sat_j - a_j) / b_in_j``, a point
    of ``U``;
-4. conditioning: the STA integral of every joint is moved by ``u_sat - u``,
-   so that the law, at the same ``s`` and gains, would have asked exactly
-   for the applied ``u_sat`` (the conditioning technique of Hanus, as the
+4. conditioning: the STA integral of every joint, instead of its own step,
+   moves from its value before the sample toward ``u_sat`` by at most its
+   usual step ``h k2``. This integrates the sign of the *realizable* sliding
+   variable, the ``s`` at which the law would have asked for ``u_sat``, as the
    conditioned super-twisting algorithm of Seeber & Reichhartinger (2020) and
    its implicit discretization by Seeber & Andritsch (Automatica 173, 2025)
-   apply it to the STA); the rate recorded as applied is ``u_sat``;
+   do; the rate recorded as applied is ``u_sat``;
 5. the gain schedule of every joint is held at the next sample: the gains
    keep their values and the ramp clock does not advance
    (the schedule's time is the controller's elapsed time minus ``h`` per held
@@ -205,11 +206,19 @@ def scale_into_limits(
 
 
 @jit
-def condition(w: float, u: float, u_sat: float) -> float:
-    """The STA integral after conditioning [unit of s / s]: moved by ``u_sat - u``.
+def condition(w: float, u_sat: float, step: float) -> float:
+    """The conditioned STA integral after a limited sample [unit of s / s].
 
-    At the same ``s`` and gains the law then asks for exactly ``u_sat``, the
-    rate the clipped torque produces (``u = w - k1 sig(s)^(1/2)`` in every
-    discretization, with ``w`` the integral the output uses).
+    Args:
+        w: The integral before the sample.
+        u_sat: The rate the limited torque gives.
+        step: The integral's largest step, ``h k2``.
+
+    Returns:
+        ``w`` moved toward ``u_sat`` by at most ``step``: the STA integrates
+        the sign of the realizable sliding variable (the ``s`` at which the
+        law would have asked for ``u_sat``, whose sign is that of
+        ``w - u_sat``), without overshooting it.
     """
-    return (u_sat - u) + w
+    d = u_sat - w
+    return w + (d if abs(d) <= step else math.copysign(step, d))
