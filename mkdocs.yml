@@ -22,6 +22,7 @@ nav:
   - Results: results.md
   - Performance: performance.md
   - Robustness: robustness.md
+  - Using the controller on your robot: robot-loop.md
   - Command line: cli.md
   - Configuration files: configuration.md
   - Tutorials:
@@ -44,6 +45,7 @@ nav:
       - stsmc_pin.disturbance: api/disturbance.md
       - stsmc_pin.simulate: api/simulate.md
       - stsmc_pin.integrators: api/integrators.md
+      - stsmc_pin.mujoco_plant: api/mujoco_plant.md
       - stsmc_pin.faults: api/faults.md
       - stsmc_pin.result: api/result.md
       - stsmc_pin.run_file: api/run_file.md

@@ -1,56 +1,20 @@
 """The same URDF in MuJoCo, for the peer comparison (needs the ``bench`` extra).
 
-MuJoCo loads URDF directly. Before handing it over, the benchmark removes what
-the Pinocchio plant does not model, so both integrate the same dynamics:
-visual and collision geometry (contacts are off: no geometry is needed, and
-MuJoCo cannot read the Collada meshes of the example robots), ``<dynamics>``
-damping and friction (Pinocchio's ABA ignores them), and the locked joints
-become fixed at 0 (where :class:`~stsmc_pin.RobotModel` locks them: their
-neutral position, inside their limits). Contacts, joint limits and every other
-constraint are disabled; the integrator is RK4 with one step per sample.
+The model is the package's :func:`stsmc_pin.mujoco_plant.mujoco_model`
+without damping or armature, so MuJoCo and the Pinocchio plant integrate the
+same dynamics (``<dynamics>`` removed, locked joints fixed, no geometry, no
+constraints); the integrator is RK4 with one step per sample.
 """
 
 from __future__ import annotations
-
-import xml.etree.ElementTree as ET
 
 import mujoco
 import numpy as np
 
 from stsmc_pin import RobotModel
 from stsmc_pin.control import Controller
+from stsmc_pin.mujoco_plant import mujoco_model as mujoco_model
 from stsmc_pin.reference import Reference
-
-
-def mujoco_model(robot: RobotModel, dt: float) -> mujoco.MjModel:
-    """An RK4, constraint-free MuJoCo model of ``robot``'s URDF with time step ``dt`` [s]."""
-    root = ET.fromstring(robot.urdf_path.read_bytes())
-    for link in root.findall("link"):
-        for tag in ("visual", "collision"):
-            for element in link.findall(tag):
-                link.remove(element)
-    locked = set(robot.source.locked_joints)
-    for joint in root.findall("joint"):
-        for element in joint.findall("dynamics"):
-            joint.remove(element)
-        if joint.get("name") in locked:
-            joint.set("type", "fixed")
-    extension = ET.SubElement(root, "mujoco")
-    ET.SubElement(
-        extension,
-        "compiler",
-        {"discardvisual": "true", "fusestatic": "true", "balanceinertia": "false"},
-    )
-    model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
-    model.opt.timestep = dt
-    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT) | int(
-        mujoco.mjtDisableBit.mjDSBL_CONTACT
-    )
-    model.opt.gravity[:] = robot.model.gravity.linear
-    if model.nv != robot.nv:
-        raise RuntimeError(f"MuJoCo model has nv = {model.nv}, Pinocchio {robot.nv}")
-    return model
 
 
 def max_acceleration_gap(robot: RobotModel, model: mujoco.MjModel, seed: int = 0) -> float:
