@@ -118,6 +118,9 @@ def test_bf_sta_package_loop_equals_reference_loop(ur5: RobotModel) -> None:
         plant=plant,
         q0=q0,
         v0=v0,
+        # The unlimited start exceeds the UR5's velocity limits (the run would stop
+        # there as limit_exceeded); the reference loop does not check them.
+        check_limits=False,
         progress=False,
     )
     run = ref.reference_closed_loop(

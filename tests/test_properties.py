@@ -237,6 +237,6 @@ def test_random_config_runs_or_gives_a_clean_error(config: dict[str, Any]) -> No
     # A config that loads also runs (diverging is an outcome, not an error)
     # and writes back to TOML that loads to the same configuration.
     result = experiment.run(progress=False)
-    assert result.status in ("completed", "diverged")
+    assert result.status in ("completed", "diverged", "limit_exceeded")
     assert result.t.shape[0] >= 1 and np.all(np.isfinite(result.q))
     assert Experiment.from_dict(experiment.config).config == experiment.config
