@@ -22,8 +22,10 @@ the full study): ``converged`` (completed, every joint stays within
 :data:`CONVERGED_BOUND` of the reference from ``t_steady`` = 1 s to the end,
 and its ``chattering`` is at most :data:`CHATTER_BOUND` of its peak steady
 torque), ``chattering`` (tracks that closely, but with a torque that
-chatters more), ``bounded`` (completed, but not that close) or ``diverged``
-(the simulator stopped it: a non-finite state or ``|v| > 50 rad/s``). The
+chatters more), ``bounded`` (completed, but not that close), ``diverged``
+(the simulator stopped it: a non-finite state or ``|v| > 50 rad/s``) or
+``limit_exceeded`` (stopped when the arm left its URDF limits). The torque
+limit is given to the controller (``tau_max``) as well as to the simulator. The
 report is a Markdown table per fault and a JSON record with every metric,
 and says, per fault and discretization, from which level on it stops
 converging.
@@ -208,7 +210,8 @@ class RobustnessReport:
             f"the reference from {STEADY_AFTER:g} s on, with a chattering of at most "
             f"{CHATTER_BOUND:g} of its peak torque after {STEADY_AFTER:g} s; chattering: that "
             "close, but with more chattering; bounded: completed but not that close; "
-            "diverged: stopped at |v| > 50 rad/s or a non-finite state. Worst joint shown; "
+            "diverged: stopped at |v| > 50 rad/s or a non-finite state; limit_exceeded: "
+            "stopped when the arm left its URDF position limits. Worst joint shown; "
             "settle: the time after which |e| stays below the bound; chattering: RMS of the "
             "torque above 1/20 of the control rate.",
             "",
@@ -344,7 +347,7 @@ def verdict(result: Result, metrics: dict[str, Any] | None = None) -> str:
 
     Returns:
         The verdict; a run stopped for another reason than divergence gets
-        its status (``"interrupted"``).
+        its status (``"limit_exceeded"``, ``"interrupted"``).
     """
     if result.status != "completed":
         return "diverged" if result.status == "diverged" else result.status
