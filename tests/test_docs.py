@@ -5,7 +5,8 @@
   one's names), in a fresh temporary folder, so snippets that write files
   write there.
 - Every ```bash block line that calls ``stsmc-pin`` runs as a subprocess in
-  the page's folder, in page order with the Python blocks, and must exit 0.
+  the page's folder (the ``stsmc-pin`` of the running interpreter's
+  environment, found without PATH), in page order with the Python blocks, and must exit 0.
   Other lines of a bash block (``pip install``, ``cd``) are not run: the
   test runs in an installed environment. Interactive commands (a live replay that serves until Ctrl-C)
   belong in ```console blocks, which are shown but not run.
@@ -33,6 +34,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import sysconfig
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
@@ -172,9 +174,21 @@ def _run_python(snippet: Snippet, namespace: dict[str, object]) -> None:
         raise AssertionError(f"snippet at {where} failed: {exc!r}\n{snippet.code}") from exc
 
 
+def _cli() -> list[str]:
+    """The ``stsmc-pin`` command of the running interpreter's environment, whatever PATH is.
+
+    The console script pip installed next to ``sys.executable`` (a venv's
+    ``bin``, which need not be activated), else ``python -m stsmc_pin.cli``.
+    """
+    for folder in (Path(sys.executable).parent, Path(sysconfig.get_path("scripts"))):
+        exe = folder / ("stsmc-pin.exe" if os.name == "nt" else "stsmc-pin")
+        if exe.is_file():
+            return [str(exe)]
+    return [sys.executable, "-m", "stsmc_pin.cli"]
+
+
 def _run_commands(snippet: Snippet, cwd: Path) -> None:
-    exe = shutil.which("stsmc-pin")
-    assert exe is not None, "the stsmc-pin command is not installed (pip install -e .)"
+    cli = _cli()
     env = {**os.environ, "MPLBACKEND": "Agg"}
     for command in _commands(snippet):
         if command in _RAN:
@@ -185,7 +199,7 @@ def _run_commands(snippet: Snippet, cwd: Path) -> None:
                     shutil.copy2(made, cwd / made.name)
             continue
         before = set(cwd.iterdir())
-        argv = [exe, *shlex.split(command)[1:]]
+        argv = [*cli, *shlex.split(command)[1:]]
         done = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, (
             f"{_rel(snippet.page)}:{snippet.line}: `{command}` exited {done.returncode}\n"
@@ -212,6 +226,16 @@ def _check_toml(snippet: Snippet, cwd: Path) -> None:
             Experiment.from_dict(data, base_dir=cwd)
     except StsmcError as exc:
         raise AssertionError(f"TOML block at {where} is not a valid configuration: {exc}") from exc
+
+
+def test_cli_found_without_path() -> None:
+    # A venv's tests run as /venv/bin/python -m pytest without activating it.
+    env = {**os.environ, "PATH": ""}
+    done = subprocess.run(
+        [*_cli(), "--version"], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("stsmc-pin ")
 
 
 @pytest.mark.parametrize("page", [_page_param(p) for p in RUN_PAGES])

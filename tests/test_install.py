@@ -1,7 +1,7 @@
 """A non-editable install works: the wheel ships the package and its default URDF.
 
-The wheel is built with this interpreter's hatchling when it has one (no build
-isolation, no index: offline), else in pip's isolated build environment. It is
+The wheel is built with this interpreter's hatchling (the dev extra installs
+it), with no build isolation and no index: offline. It is
 installed with ``--no-deps`` into a fresh venv whose dependencies (pin, numpy,
 ...) come from the running environment, and used from an unrelated folder.
 """
@@ -49,11 +49,12 @@ def _run(args: list[str], cwd: Path, env: dict[str, str]) -> str:
 @pytest.mark.slow
 def test_wheel_install_loads_default_arm_from_another_folder(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    build = [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q"]
-    if importlib.util.find_spec("hatchling") is not None:
-        # Offline: build with the hatchling already here and never ask an index.
-        build.append("--no-build-isolation")
-        env["PIP_NO_INDEX"] = "1"
+    # Offline: build with the hatchling the dev extra installed and never ask an index.
+    assert importlib.util.find_spec("hatchling") is not None, (
+        "hatchling is missing: pip install -e '.[dev]'"
+    )
+    build = [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "--no-build-isolation"]
+    env["PIP_NO_INDEX"] = "1"
     wheels = tmp_path / "wheels"
     _run([*build, "-w", str(wheels), str(ROOT)], tmp_path, env)
     (wheel,) = wheels.glob("stsmc_pin-*.whl")

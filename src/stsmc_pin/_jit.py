@@ -13,29 +13,130 @@ nan, as numpy does) instead of raising; no fastmath, so every operation is
 rounded as written. Compiled functions are cached on disk
 (``__pycache__``, or Numba's user cache when the package folder is not
 writable), so only the first run after an install compiles.
+
+Numba keys a cached function on its own file only, but its machine code
+includes every compiled function it calls, from other modules too: an edit to
+``gains.py`` would leave ``bfsta.py``'s cached kernel running the old gains.
+So each cache entry here is also keyed on the source of every file whose
+compiled functions the function calls (transitively) and on the values of the
+global constants they read, which Numba freezes into the machine code.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
-from collections.abc import Callable
+import os
+import types
+from collections.abc import Callable, Iterator
 from typing import Any, TypeVar, cast
 
 import numba
+import numpy as np
+from numba.core.caching import FunctionCache
+from numba.core.dispatcher import Dispatcher
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _codes(code: types.CodeType) -> Iterator[types.CodeType]:
+    """``code`` and the code objects nested in it (inner functions, comprehensions)."""
+    yield code
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            yield from _codes(const)
+
+
+def _callees(py_func: Callable[..., Any]) -> Iterator[tuple[str, object]]:
+    """``(name, value)`` of each global that ``py_func``'s code reads (``mod.name`` too)."""
+    names = {name for code in _codes(py_func.__code__) for name in code.co_names}
+    scope = py_func.__globals__
+    for name in sorted(names):
+        if name in scope:
+            value = scope[name]
+            yield name, value
+            if isinstance(value, types.ModuleType):
+                for attr in sorted(names):
+                    member = getattr(value, attr, None)
+                    if isinstance(member, Dispatcher):
+                        yield f"{name}.{attr}", member
+
+
+_FILE_HASHES: dict[tuple[str, int, int], str] = {}
+
+
+def _file_hash(path: str) -> str:
+    """sha256 of a source file, remembered while its mtime and size stay the same."""
+    st = os.stat(path)
+    key = (path, st.st_mtime_ns, st.st_size)
+    if key not in _FILE_HASHES:
+        with open(path, "rb") as f:
+            _FILE_HASHES[key] = hashlib.sha256(f.read()).hexdigest()
+    return _FILE_HASHES[key]
+
+
+def source_key(py_func: Callable[..., Any]) -> str:
+    """A hash of everything compiled into ``py_func``'s machine code besides its bytecode.
+
+    The source of ``py_func``'s file and of the file of every compiled
+    function it calls, transitively, and the values of the numeric, string,
+    tuple and array globals they read.
+    """
+    files: set[str] = set()
+    constants: list[str] = []
+    seen: set[int] = set()
+    todo = [py_func]
+    while todo:
+        fn = todo.pop()
+        if id(fn) in seen:
+            continue
+        seen.add(id(fn))
+        files.add(fn.__code__.co_filename)
+        for name, value in _callees(fn):
+            if isinstance(value, Dispatcher):
+                todo.append(value.py_func)
+            elif isinstance(value, np.ndarray):
+                digest = hashlib.sha256(np.ascontiguousarray(value).tobytes()).hexdigest()
+                constants.append(f"{fn.__module__}.{name}={value.dtype}{value.shape}{digest}")
+            elif isinstance(value, bool | int | float | complex | str | bytes | tuple):
+                constants.append(f"{fn.__module__}.{name}={value!r}")
+    hasher = hashlib.sha256()
+    for path in sorted(files):
+        hasher.update(f"{path}\0{_file_hash(path)}\0".encode())
+    for constant in sorted(constants):
+        hasher.update(f"{constant}\0".encode())
+    return hasher.hexdigest()
+
+
+class _SourceKeyedCache(FunctionCache):
+    """Numba's function cache, its index key extended by :func:`source_key`.
+
+    The key is computed when an entry is looked up or saved (at the first
+    call), by then every module the function calls is imported.
+    """
+
+    def _index_key(self, sig: Any, codegen: Any) -> tuple[Any, ...]:
+        return (*super()._index_key(sig, codegen), source_key(self._py_func))
 
 
 def jit(fn: F) -> F:
     """Compile ``fn`` in nopython mode (cached, IEEE arithmetic).
 
-    Where Numba finds no writable cache folder, ``fn`` is compiled in each
-    process instead (about 2 s at its first call).
+    The disk cache is keyed on the source of every compiled function ``fn``
+    calls (see the module docstring). Where Numba finds no writable cache
+    folder, ``fn`` is compiled in each process instead (about 2 s at its
+    first call).
     """
+    dispatcher = numba.njit(error_model="numpy")(fn)
+    if not isinstance(dispatcher, Dispatcher):  # NUMBA_DISABLE_JIT=1: fn itself
+        return cast(F, dispatcher)
     try:
-        return cast(F, numba.njit(cache=True, error_model="numpy")(fn))
+        cache = _SourceKeyedCache(dispatcher.py_func)
     except RuntimeError:  # "cannot cache function ...: no locator available"
-        return cast(F, numba.njit(error_model="numpy")(fn))
+        return cast(F, dispatcher)
+    # What Dispatcher.enable_caching() does, with this cache.
+    dispatcher._cache = cache  # type: ignore[attr-defined]
+    return cast(F, dispatcher)
 
 
 @jit
