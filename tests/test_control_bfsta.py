@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+import independent as ind
 import numpy as np
 import pytest
 
 from stsmc_pin.control import (
     DEFAULT_DISCRETIZATION,
     BfStaController,
-    implicit_sta_step,
     make_controller,
     preset_params,
 )
@@ -173,7 +173,7 @@ def test_implicit_dc_and_delay_compensation_start_the_step_as_specified(
         s = ctrl.signals.s.copy()
         d = zero if k == 0 else (s - s_hist[-1]) / DT - u_hist[-2]
         start = s + DT * (u_hist[-1] + d)
-        _, u, w, _ = implicit_sta_step(start, w, DT, k1, k2, d)
+        _, u, w, _ = ind.implicit_step(start, w, DT, k1, k2, d)  # written from docs/theory.md
         np.testing.assert_allclose(ctrl.signals.u, u, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(ctrl.signals.w, w, rtol=1e-12, atol=1e-12)
         s_hist.append(s)

@@ -1,0 +1,302 @@
+"""Mutation run over the control law, the gain schedule and the plant step.
+
+Each mutant is one small change (an operator, a comparison, a constant, a
+call) at one place of one target function, made in a scratch copy of the
+package; a fast subset of the suite then runs against that copy
+(``PYTHONPATH``), stopping at the first failure. A mutant the subset fails
+on is *killed*; one it passes is a *survivor*, to be killed by a new test or
+explained (docs/developers/mutation.md). All mutants share one Numba cache
+folder: the package keys its cache on the source of every called module, so
+only what a mutant changes is recompiled.
+
+    python tools/mutate.py                       # every mutant, report on stdout
+    python tools/mutate.py --list                # the mutants, not run
+    python tools/mutate.py --only gains.py:gains_joint --json out.json
+
+Measurements go to docs/developers/mutation.md, with the command that printed them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "src" / "stsmc_pin"
+
+#: (file under src/stsmc_pin, function): the control law, the gain schedule, the plant step.
+TARGETS = (
+    ("control/surface.py", "surface_terms"),
+    ("control/surface.py", "command"),
+    ("control/gains.py", "gains_joint"),
+    ("control/sta.py", "explicit_sta"),
+    ("control/sta.py", "implicit_sta"),
+    ("control/bfsta.py", "_sliding_sta_step"),
+    ("control/base.py", "computed_torque"),
+    ("simulate.py", "_rk4_stage"),
+    ("simulate.py", "_rk4_finish"),
+    ("simulate.py", "_plant_step"),
+)
+
+#: The fast subset: the law against the plain implementation, the barrier in
+#: closed loop, the gain and STA unit tests, the plant against its oracles.
+SUBSET = (
+    "tests/test_law_independent.py",
+    "tests/test_control_gains.py",
+    "tests/test_control_sta.py",
+    "tests/test_barrier_closed_loop.py",
+    "tests/test_simulate.py",
+    "tests/test_fast_loop.py",
+)
+
+PLANT_TESTS = ("tests/test_simulate.py", "tests/test_fast_loop.py")
+
+_BINOP_SWAPS: dict[type[ast.operator], type[ast.operator]] = {
+    ast.Add: ast.Sub,
+    ast.Sub: ast.Add,
+    ast.Mult: ast.Div,
+    ast.Div: ast.Mult,
+    ast.Pow: ast.Mult,
+}
+_CMP_SWAPS: dict[type[ast.cmpop], type[ast.cmpop]] = {
+    ast.Lt: ast.LtE,
+    ast.LtE: ast.Lt,
+    ast.Gt: ast.GtE,
+    ast.GtE: ast.Gt,
+    ast.Eq: ast.NotEq,
+    ast.NotEq: ast.Eq,
+}
+_CALL_SWAPS = {"fmin": "fmax", "fmax": "fmin", "sign": "abs"}
+
+#: Mutants named in issue 21, run against the closed-loop tests alone (every
+#: failing test listed): (file, function, change, text, replacement).
+NAMED = (
+    (
+        "control/gains.py",
+        "gains_joint",
+        "k2 = b instead of eps b / (eps - |s|)",
+        "k2 = (eps2 * rows[6, j]) / (eps2 - fmin(abs_s, margin * eps2))",
+        "k2 = rows[6, j]",
+    ),
+    (
+        "control/gains.py",
+        "gains_joint",
+        "eps + |s| for eps - |s| in k1",
+        "k1 = (eps1 * rows[2, j]) / (eps1 - fmin(abs_s, margin * eps1))",
+        "k1 = (eps1 * rows[2, j]) / (eps1 + fmin(abs_s, margin * eps1))",
+    ),
+)
+CLOSED_LOOP = ("tests/test_barrier_closed_loop.py",)
+
+
+@dataclass
+class Mutant:
+    """One change at one place: ``file:line:col``, what it does, and what the subset said."""
+
+    file: str
+    function: str
+    line: int
+    col: int
+    change: str
+    status: str = "not run"
+    killed_by: str = ""
+    seconds: float = 0.0
+    named: bool = False
+
+
+def _sites(tree: ast.AST, file: str, function: str) -> list[tuple[Mutant, ast.AST, str]]:
+    """Every mutation site of ``function`` in ``tree``: (mutant, node, how)."""
+    fn = next(
+        (n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == function),
+        None,
+    )
+    if fn is None:
+        raise SystemExit(f"{file}: no function {function} (update TARGETS)")
+    body = [n for stmt in fn.body for n in ast.walk(stmt)]
+    if body and isinstance(fn.body[0], ast.Expr) and isinstance(fn.body[0].value, ast.Constant):
+        skip = {id(n) for n in ast.walk(fn.body[0])}  # the docstring
+        body = [n for n in body if id(n) not in skip]
+    out: list[tuple[Mutant, ast.AST, str]] = []
+
+    def add(node: ast.AST, change: str, how: str) -> None:
+        m = Mutant(file, function, node.lineno, node.col_offset, change)  # type: ignore[attr-defined]
+        out.append((m, node, how))
+
+    for node in body:
+        if isinstance(node, ast.BinOp) and type(node.op) in _BINOP_SWAPS:
+            new = _BINOP_SWAPS[type(node.op)]
+            add(node, f"{type(node.op).__name__} -> {new.__name__}: {ast.unparse(node)}", "binop")
+        elif isinstance(node, ast.AugAssign) and type(node.op) in _BINOP_SWAPS:
+            new = _BINOP_SWAPS[type(node.op)]
+            add(node, f"{type(node.op).__name__}= -> {new.__name__}=: {ast.unparse(node)}", "aug")
+        elif (
+            isinstance(node, ast.Compare) and len(node.ops) == 1 and type(node.ops[0]) in _CMP_SWAPS
+        ):
+            new = _CMP_SWAPS[type(node.ops[0])]
+            add(node, f"{type(node.ops[0]).__name__} -> {new.__name__}: {ast.unparse(node)}", "cmp")
+        elif isinstance(node, ast.BoolOp):
+            add(node, f"{type(node.op).__name__} swapped: {ast.unparse(node)}", "boolop")
+        elif isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+            add(node, f"unary minus dropped: {ast.unparse(node)}", "neg")
+        elif (
+            isinstance(node, ast.Constant)
+            and isinstance(node.value, float)
+            and not isinstance(node.value, bool)
+        ):
+            add(node, f"constant {node.value!r} -> {node.value * 1.5 + 0.5!r}", "const")
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Name)
+            and node.func.id in _CALL_SWAPS
+        ):
+            add(node, f"{node.func.id} -> {_CALL_SWAPS[node.func.id]}: {ast.unparse(node)}", "call")
+    return out
+
+
+def _apply(node: ast.AST, how: str) -> ast.AST:
+    """Mutate ``node`` in place (or return the node that replaces it)."""
+    if how in ("binop", "aug"):
+        node.op = _BINOP_SWAPS[type(node.op)]()  # type: ignore[attr-defined]
+    elif how == "cmp":
+        node.ops = [_CMP_SWAPS[type(node.ops[0])]()]  # type: ignore[attr-defined]
+    elif how == "boolop":
+        node.op = ast.Or() if isinstance(node.op, ast.And) else ast.And()  # type: ignore[attr-defined]
+    elif how == "neg":
+        return node.operand  # type: ignore[attr-defined,no-any-return]
+    elif how == "const":
+        node.value = node.value * 1.5 + 0.5  # type: ignore[attr-defined]
+    elif how == "call":
+        node.func.id = _CALL_SWAPS[node.func.id]  # type: ignore[attr-defined]
+    return node
+
+
+class _Replace(ast.NodeTransformer):
+    def __init__(self, target: ast.AST, how: str) -> None:
+        self.target, self.how = target, how
+
+    def generic_visit(self, node: ast.AST) -> ast.AST:
+        node = super().generic_visit(node)
+        return _apply(node, self.how) if node is self.target else node
+
+
+def mutants(only: list[str]) -> list[tuple[Mutant, str]]:
+    """Every mutant of the targets, with the mutated source of its file."""
+    out = []
+    for file, function in TARGETS:
+        if only and f"{file}:{function}" not in only and file not in only:
+            continue
+        source = (PACKAGE / file).read_text(encoding="utf-8")
+        for i, (m, _, how) in enumerate(_sites(ast.parse(source), file, function)):
+            tree = ast.parse(source)  # a fresh tree per mutant: find the same site again
+            node = _sites(tree, file, function)[i][1]
+            mutated = ast.unparse(ast.fix_missing_locations(_Replace(node, how).visit(tree)))
+            out.append((m, mutated))
+    return out
+
+
+def named_mutants() -> list[tuple[Mutant, str]]:
+    """The mutants of :data:`NAMED`, with the mutated source of their file."""
+    out = []
+    for file, function, change, text, replacement in NAMED:
+        source = (PACKAGE / file).read_text(encoding="utf-8")
+        if source.count(text) != 1:
+            raise SystemExit(f"{file}: the text of the named mutant '{change}' moved: update NAMED")
+        line = source[: source.index(text)].count("\n") + 1
+        m = Mutant(file, function, line, 0, change, named=True)
+        out.append((m, source.replace(text, replacement)))
+    return out
+
+
+def _failures(output: str) -> str:
+    found = [
+        line.split(" ", 1)[1].split(" - ")[0]
+        for line in output.splitlines()
+        if line.startswith(("FAILED ", "ERROR "))
+    ]
+    return ", ".join(found) if found else "(no FAILED line: see the run)"
+
+
+def run(selected: list[tuple[Mutant, str]], timeout: float) -> None:
+    scratch = Path(tempfile.mkdtemp(prefix="stsmc-mutants-"))
+    src = scratch / "src"
+    shutil.copytree(
+        PACKAGE, src / "stsmc_pin", ignore=shutil.ignore_patterns("__pycache__", "*.so")
+    )
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    env.update(PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(scratch / "numba-cache"), MPLBACKEND="Agg")
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider"]
+    base = subprocess.run(
+        [*cmd, *SUBSET], cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
+    )
+    if base.returncode != 0:
+        raise SystemExit(f"the subset fails on the unmutated package:\n{base.stdout[-3000:]}")
+    for m, mutated in selected:
+        path = src / "stsmc_pin" / m.file
+        original = path.read_text(encoding="utf-8")
+        path.write_text(mutated, encoding="utf-8")
+        t0 = time.perf_counter()
+        try:
+            if m.named:  # every closed-loop test, not only the first that fails
+                args = [a for a in cmd if a != "-x"] + list(CLOSED_LOOP)
+            else:  # the tests of the mutated part first: most mutants die in seconds
+                plant = m.file == "simulate.py"
+                args = cmd + sorted(SUBSET, key=lambda f: (f in PLANT_TESTS) != plant)
+            done = subprocess.run(
+                args, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
+            )
+            m.status = "survived" if done.returncode == 0 else "killed"
+            if done.returncode != 0:
+                m.killed_by = _failures(done.stdout)
+        except subprocess.TimeoutExpired:
+            m.status, m.killed_by = "killed", f"timeout after {timeout:g} s"
+        finally:
+            path.write_text(original, encoding="utf-8")
+        m.seconds = time.perf_counter() - t0
+        print(
+            f"{m.status:8} {m.file}:{m.line} {m.function}: {m.change}  [{m.killed_by}]", flush=True
+        )
+    shutil.rmtree(scratch, ignore_errors=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", nargs="*", default=[], help="file or file:function to mutate")
+    parser.add_argument("--list", action="store_true", help="list the mutants without running")
+    parser.add_argument("--json", type=Path, help="write the results here")
+    parser.add_argument("--timeout", type=float, default=600.0, help="per mutant [s]")
+    args = parser.parse_args()
+    selected = named_mutants() + mutants(args.only)
+    if args.list:
+        for m, _ in selected:
+            print(f"{m.file}:{m.line} {m.function}: {m.change}")
+        print(f"{len(selected)} mutants")
+        return
+    t0 = time.perf_counter()
+    run(selected, args.timeout)
+    scored = [m for m, _ in selected if not m.named]
+    killed = sum(m.status == "killed" for m in scored)
+    print(
+        f"score: {killed}/{len(scored)} killed ({100.0 * killed / max(len(scored), 1):.0f} %), "
+        f"{time.perf_counter() - t0:.0f} s"
+    )
+    for m, _ in selected:
+        if m.status == "survived":
+            print(f"SURVIVED {m.file}:{m.line} {m.function}: {m.change}")
+    for m, _ in selected:
+        if m.named:
+            print(f"NAMED {m.status} {m.change}: {m.killed_by}")
+    if args.json:
+        args.json.write_text(json.dumps([asdict(m) for m, _ in selected], indent=1))
+
+
+if __name__ == "__main__":
+    main()
