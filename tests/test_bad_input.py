@@ -429,11 +429,11 @@ def test_interrupted_save_keeps_the_previous_run(
     assert _leftovers(tmp_path) == []
 
 
-def _read_until(fd: int, marker: bytes | None, timeout: float) -> bytes:
-    """Read ``fd`` until ``marker`` shows up (None: until EOF) or ``timeout`` seconds pass."""
+def _read_until(fd: int, marker: re.Pattern[bytes] | None, timeout: float) -> bytes:
+    """Read ``fd`` until ``marker`` matches (None: until EOF) or ``timeout`` seconds pass."""
     seen = b""
     deadline = time.monotonic() + timeout
-    while (marker is None or marker not in seen) and time.monotonic() < deadline:
+    while (marker is None or not marker.search(seen)) and time.monotonic() < deadline:
         if select.select([fd], [], [], 0.1)[0]:
             try:
                 chunk = os.read(fd, 4096)
@@ -447,8 +447,9 @@ def _read_until(fd: int, marker: bytes | None, timeout: float) -> bytes:
 
 def test_ctrl_c_during_a_run_saves_the_partial_result(tmp_path: Path) -> None:
     # 600 s of simulated time take 20-40 s of wall time. stderr is a
-    # terminal, so the run shows its progress bar once it has simulated for
-    # 2 s: the signal is sent only then, when the simulation is surely running.
+    # terminal, so the run shows its progress bar after 2 s of wall time: the
+    # signal is sent once the bar shows t > 0, when the simulation is surely
+    # running (on a loaded machine the first bar may come at t = 0).
     (tmp_path / "long.toml").write_text("[simulation]\nduration = 600.0\n")
     out = tmp_path / "out"
     master, slave = pty.openpty()
@@ -461,8 +462,9 @@ def test_ctrl_c_during_a_run_saves_the_partial_result(tmp_path: Path) -> None:
     )
     os.close(slave)
     try:
-        started = _read_until(master, b"simulating [", timeout=60.0)
-        assert b"simulating [" in started, started
+        running = re.compile(rb"simulating \[.*t = (?!0\.000/)\d+\.\d+/")
+        started = _read_until(master, running, timeout=120.0)
+        assert running.search(started), started
         proc.send_signal(signal.SIGINT)
         rest = _read_until(master, None, timeout=120.0)  # to EOF: the command has ended
         proc.wait(timeout=30)

@@ -191,3 +191,40 @@ def test_sta_steps_equal_the_plain_steps() -> None:
     u_ref, w_ref = ind.explicit_step(s, w, h, k1, k2)
     np.testing.assert_allclose(u, u_ref, rtol=1e-14, atol=0)
     np.testing.assert_allclose(w_next, w_ref, rtol=1e-14, atol=0)
+
+
+@pytest.mark.parametrize(
+    ("mode", "t", "fraction", "switches"),
+    [
+        ("latch", 0.5, 1.0, False),  # |s| < eps_sw: not at |s| = eps_sw
+        ("latch", 0.5, 1.0 - 2**-52, True),
+        ("latch", np.nextafter(0.5, 0.0), 0.5, False),  # t >= t1: not just before
+        ("time", 0.5, 3.0, True),  # t >= t1: at t1 exactly, whatever |s|
+        ("event", 0.0, 0.5, True),  # |s| <= eps_sw / 2: at |s| = eps_sw / 2
+        ("event", 0.0, 0.5 + 2**-52, False),
+    ],
+)
+def test_switch_rules_at_their_boundaries(
+    mode: str, t: float, fraction: float, switches: bool
+) -> None:
+    """docs/theory.md's inequalities, strict or not, at the boundary values exactly."""
+    params = BarrierGainParams(GainSchedule(**K1), GainSchedule(**K2), t1=0.5, mode=mode)
+    _, law = _case(TERMINAL, _bf(mode, t1=0.5), "implicit")
+    eps_sw = np.minimum(K1["eps"], K2["eps"])  # [0.05, 0.2]
+    s = np.array([1.0, -1.0]) * eps_sw * fraction
+    gains, state = BarrierGains(params, 2), ind.GainState(2)
+    gains.update(t, s)
+    ind.gains(law, state, t, s)
+    np.testing.assert_array_equal(state.switched, [switches, switches])
+    np.testing.assert_array_equal(gains.switched, state.switched)
+
+
+def test_clamp_flag_at_the_clamp_boundary() -> None:
+    """The clamp is counted where it changes the gain: |s| > (1 - delta) eps_sw, not at it."""
+    params = BarrierGainParams(GainSchedule(**K1), GainSchedule(**K2), t1=0.0, mode="time")
+    gains = BarrierGains(params, 2)
+    edge = (1.0 - 0.01) * np.minimum(K1["eps"], K2["eps"])
+    gains.update(0.0, edge)
+    np.testing.assert_array_equal(gains.clamp_hit, [False, False])
+    gains.update(0.0, np.nextafter(edge, 1.0))
+    np.testing.assert_array_equal(gains.clamp_hit, [True, True])

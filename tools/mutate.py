@@ -1,25 +1,33 @@
 """Mutation run over the control law, the gain schedule and the plant step.
 
 Each mutant is one small change (an operator, a comparison, a constant, a
-call) at one place of one target function, made in a scratch copy of the
-package; a fast subset of the suite then runs against that copy
-(``PYTHONPATH``), stopping at the first failure. A mutant the subset fails
-on is *killed*; one it passes is a *survivor*, to be killed by a new test or
-explained (docs/developers/mutation.md). All mutants share one Numba cache
-folder: the package keys its cache on the source of every called module, so
-only what a mutant changes is recompiled.
+call) at one place of one target function; a fast subset of the suite then
+runs against it, stopping at the first failure. A mutant the subset fails on
+is *killed*; one it passes is a *survivor*, to be killed by a new test or
+explained (docs/developers/mutation.md).
 
-    python tools/mutate.py                       # every mutant, report on stdout
-    python tools/mutate.py --list                # the mutants, not run
-    python tools/mutate.py --only gains.py:gains_joint --json out.json
+By default the mutants run as plain Python (``NUMBA_DISABLE_JIT=1``: the
+same source, no compilation), all in one process: each mutant swaps the code
+of its function, then pytest runs in that process. With ``--compiled`` each
+mutant runs compiled, in a fresh process on a scratch copy of the package,
+all sharing one Numba cache folder: the package keys its cache on the
+source of every called module, so only what a mutant changes is recompiled.
+
+    python tools/mutate.py                        # every mutant, report on stdout
+    python tools/mutate.py --list                 # the mutants, not run
+    python tools/mutate.py --only control/gains.py:gains_joint --json out.json
 
 Measurements go to docs/developers/mutation.md, with the command that printed them.
 """
 
 from __future__ import annotations
+import __future__
 
 import argparse
 import ast
+import contextlib
+import importlib
+import io
 import json
 import os
 import shutil
@@ -27,6 +35,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import types
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -54,11 +63,14 @@ SUBSET = (
     "tests/test_control_gains.py",
     "tests/test_control_sta.py",
     "tests/test_barrier_closed_loop.py",
-    "tests/test_simulate.py",
+    "tests/test_simulate.py::test_controller_sampled_on_the_grid_and_torque_held",
+    "tests/test_simulate.py::test_rk4_is_fourth_order",
+    "tests/test_simulate.py::test_disturbance_at_every_rk4_stage",
+    "tests/test_simulate.py::test_divergence_keeps_partial_result_with_time_and_state",
     "tests/test_fast_loop.py",
 )
 
-PLANT_TESTS = ("tests/test_simulate.py", "tests/test_fast_loop.py")
+PLANT_TESTS = tuple(f for f in SUBSET if f.startswith(("tests/test_simulate", "tests/test_fast")))
 
 _BINOP_SWAPS: dict[type[ast.operator], type[ast.operator]] = {
     ast.Add: ast.Sub,
@@ -125,6 +137,10 @@ def _sites(tree: ast.AST, file: str, function: str) -> list[tuple[Mutant, ast.AS
     if body and isinstance(fn.body[0], ast.Expr) and isinstance(fn.body[0].value, ast.Constant):
         skip = {id(n) for n in ast.walk(fn.body[0])}  # the docstring
         body = [n for n in body if id(n) not in skip]
+    # Index arithmetic (``stages[i, nv + k]``, ``ints[nv + 4]``) is not mutated: an
+    # off-by-one there reads another row or out of bounds, which any test sees.
+    index = {id(n) for s in ast.walk(fn) if isinstance(s, ast.Subscript) for n in ast.walk(s.slice)}
+    body = [n for n in body if id(n) not in index]
     out: list[tuple[Mutant, ast.AST, str]] = []
 
     def add(node: ast.AST, change: str, how: str) -> None:
@@ -225,7 +241,76 @@ def _failures(output: str) -> str:
     return ", ".join(found) if found else "(no FAILED line: see the run)"
 
 
-def run(selected: list[tuple[Mutant, str]], timeout: float) -> None:
+class _Failures:
+    """A pytest plugin that records the node ids of failed tests and collections."""
+
+    def __init__(self) -> None:
+        self.ids: list[str] = []
+
+    def pytest_runtest_logreport(self, report: object) -> None:
+        if getattr(report, "failed", False):
+            self.ids.append(str(getattr(report, "nodeid", "?")))
+
+    def pytest_collectreport(self, report: object) -> None:
+        if getattr(report, "failed", False):
+            self.ids.append(str(getattr(report, "nodeid", "?")))
+
+
+def _pytest(args: list[str]) -> list[str]:
+    """Run pytest in this process, quietly; the failed node ids."""
+    import pytest
+
+    failures = _Failures()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        pytest.main(["-q", "-p", "no:cacheprovider", *args], plugins=[failures])
+    return failures.ids
+
+
+def _mutated_code(m: Mutant, mutated: str, module: types.ModuleType) -> types.CodeType:
+    """The code object of ``m.function`` as the mutated source of its file defines it."""
+    tree = ast.parse(mutated)
+    fdef = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == m.function)
+    fdef.decorator_list = []  # the code only: no compilation
+    namespace = dict(vars(module))
+    flags = __future__.annotations.compiler_flag
+    exec(compile(ast.Module([fdef], []), str(module.__file__), "exec", flags=flags), namespace)
+    return namespace[m.function].__code__  # type: ignore[no-any-return]
+
+
+def run_in_process(selected: list[tuple[Mutant, str]]) -> None:
+    """Each mutant as plain Python in this process: its function's code swapped, pytest run.
+
+    With ``NUMBA_DISABLE_JIT=1`` every compiled function is the plain Python
+    function, called through the same object from every module, so swapping
+    its ``__code__`` mutates every caller; nothing is re-imported or compiled.
+    """
+    assert os.environ.get("NUMBA_DISABLE_JIT") == "1"
+    os.chdir(ROOT)
+    base = _pytest(["-x", *SUBSET])
+    if base:
+        raise SystemExit(f"the subset fails on the unmutated package: {base}")
+    for m, mutated in selected:
+        module = importlib.import_module("stsmc_pin." + m.file[:-3].replace("/", "."))
+        fn = getattr(module, m.function)
+        original = fn.__code__
+        t0 = time.perf_counter()
+        fn.__code__ = _mutated_code(m, mutated, module)
+        try:
+            if m.named:  # every closed-loop test, not only the first that fails
+                failed = _pytest(list(CLOSED_LOOP))
+            else:  # the tests of the mutated part first: most mutants die in seconds
+                plant = m.file == "simulate.py"
+                failed = _pytest(["-x", *sorted(SUBSET, key=lambda f: (f in PLANT_TESTS) != plant)])
+        finally:
+            fn.__code__ = original
+        m.status, m.killed_by = ("killed", ", ".join(failed)) if failed else ("survived", "")
+        m.seconds = time.perf_counter() - t0
+        print(
+            f"{m.status:8} {m.file}:{m.line} {m.function}: {m.change}  [{m.killed_by}]", flush=True
+        )
+
+
+def run(selected: list[tuple[Mutant, str]], timeout: float, compiled: bool) -> None:
     scratch = Path(tempfile.mkdtemp(prefix="stsmc-mutants-"))
     src = scratch / "src"
     shutil.copytree(
@@ -233,6 +318,8 @@ def run(selected: list[tuple[Mutant, str]], timeout: float) -> None:
     )
     env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
     env.update(PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(scratch / "numba-cache"), MPLBACKEND="Agg")
+    if not compiled:  # the same source run as plain Python: no compilation per mutant
+        env["NUMBA_DISABLE_JIT"] = "1"
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider"]
     base = subprocess.run(
         [*cmd, *SUBSET], cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
@@ -273,6 +360,9 @@ def main() -> None:
     parser.add_argument("--list", action="store_true", help="list the mutants without running")
     parser.add_argument("--json", type=Path, help="write the results here")
     parser.add_argument("--timeout", type=float, default=600.0, help="per mutant [s]")
+    parser.add_argument(
+        "--compiled", action="store_true", help="run the mutants compiled (default: plain Python)"
+    )
     args = parser.parse_args()
     selected = named_mutants() + mutants(args.only)
     if args.list:
@@ -281,7 +371,13 @@ def main() -> None:
         print(f"{len(selected)} mutants")
         return
     t0 = time.perf_counter()
-    run(selected, args.timeout)
+    if args.compiled:
+        run(selected, args.timeout, compiled=True)
+    elif os.environ.get("NUMBA_DISABLE_JIT") == "1":
+        run_in_process(selected)
+    else:  # plain Python needs the variable before numba is imported: start again with it
+        env = {**os.environ, "NUMBA_DISABLE_JIT": "1", "MPLBACKEND": "Agg"}
+        raise SystemExit(subprocess.call([sys.executable, *sys.argv], env=env))
     scored = [m for m, _ in selected if not m.named]
     killed = sum(m.status == "killed" for m in scored)
     print(
