@@ -242,14 +242,17 @@ def _failures(output: str) -> str:
 
 
 class _Failures:
-    """A pytest plugin that records the node ids of failed tests and collections."""
+    """A pytest plugin that records the failed tests (and collections) and counts the passed."""
 
     def __init__(self) -> None:
         self.ids: list[str] = []
+        self.passed = 0
 
     def pytest_runtest_logreport(self, report: object) -> None:
         if getattr(report, "failed", False):
             self.ids.append(str(getattr(report, "nodeid", "?")))
+        elif getattr(report, "when", "") == "call" and getattr(report, "passed", False):
+            self.passed += 1
 
     def pytest_collectreport(self, report: object) -> None:
         if getattr(report, "failed", False):
@@ -257,13 +260,22 @@ class _Failures:
 
 
 def _pytest(args: list[str]) -> list[str]:
-    """Run pytest in this process, quietly; the failed node ids."""
+    """Run pytest in this process, quietly; the failed node ids (empty: all passed).
+
+    Raises:
+        SystemExit: pytest did not run the tests (usage or internal error,
+            nothing collected): the run would mean nothing.
+    """
     import pytest
 
     failures = _Failures()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        pytest.main(["-q", "-p", "no:cacheprovider", *args], plugins=[failures])
-    return failures.ids
+        code = pytest.main(["-q", "-p", "no:cacheprovider", *args], plugins=[failures])
+    if code == 0 and failures.passed and not failures.ids:
+        return []
+    if code == 1 and failures.ids:
+        return failures.ids
+    raise SystemExit(f"pytest {' '.join(args)} exited {code} ({failures.passed} passed): stopped")
 
 
 def _mutated_code(m: Mutant, mutated: str, module: types.ModuleType) -> types.CodeType:
@@ -285,6 +297,12 @@ def run_in_process(selected: list[tuple[Mutant, str]]) -> None:
     its ``__code__`` mutates every caller; nothing is re-imported or compiled.
     """
     assert os.environ.get("NUMBA_DISABLE_JIT") == "1"
+    import stsmc_pin
+
+    if not Path(stsmc_pin.__file__).resolve().is_relative_to(PACKAGE):
+        raise SystemExit(
+            f"stsmc_pin comes from {stsmc_pin.__file__}: set PYTHONPATH={ROOT / 'src'}"
+        )
     os.chdir(ROOT)
     base = _pytest(["-x", *SUBSET])
     if base:
@@ -295,7 +313,7 @@ def run_in_process(selected: list[tuple[Mutant, str]]) -> None:
         original = fn.__code__
         t0 = time.perf_counter()
         fn.__code__ = _mutated_code(m, mutated, module)
-        try:
+        try:  # do not edit the tree meanwhile: pytest reads the test files from it
             if m.named:  # every closed-loop test, not only the first that fails
                 failed = _pytest(list(CLOSED_LOOP))
             else:  # the tests of the mutated part first: most mutants die in seconds
