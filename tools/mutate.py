@@ -67,10 +67,13 @@ SUBSET = (
     "tests/test_simulate.py::test_rk4_is_fourth_order",
     "tests/test_simulate.py::test_disturbance_at_every_rk4_stage",
     "tests/test_simulate.py::test_divergence_keeps_partial_result_with_time_and_state",
+    "tests/test_divergence_bound.py",
     "tests/test_fast_loop.py",
 )
 
-PLANT_TESTS = tuple(f for f in SUBSET if f.startswith(("tests/test_simulate", "tests/test_fast")))
+PLANT_TESTS = tuple(
+    f for f in SUBSET if f.startswith(("tests/test_simulate", "tests/test_fast", "tests/test_div"))
+)
 
 _BINOP_SWAPS: dict[type[ast.operator], type[ast.operator]] = {
     ast.Add: ast.Sub,
