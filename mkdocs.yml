@@ -33,6 +33,8 @@ nav:
       - Reading the metrics: tutorials/metrics.md
       - Monte Carlo on a cluster: tutorials/monte-carlo-cluster.md
       - Cartesian paths: tutorials/cartesian.md
+  - Developers:
+      - Testing the law from outside: developers/testing.md
   - API reference:
       - Overview: api/index.md
       - stsmc_pin.robot: api/robot.md

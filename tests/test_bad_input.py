@@ -448,8 +448,9 @@ def _read_until(fd: int, marker: re.Pattern[bytes] | None, timeout: float) -> by
 def test_ctrl_c_during_a_run_saves_the_partial_result(tmp_path: Path) -> None:
     # 600 s of simulated time take 20-40 s of wall time. stderr is a
     # terminal, so the run shows its progress bar after 2 s of wall time: the
-    # signal is sent once the bar shows t > 0, when the simulation is surely
-    # running (on a loaded machine the first bar may come at t = 0).
+    # signal is sent once the bar shows t >= 2 s, when the simulation is surely
+    # running and past the first second checked below (on a loaded machine
+    # the first bar may come at t = 0).
     (tmp_path / "long.toml").write_text("[simulation]\nduration = 600.0\n")
     out = tmp_path / "out"
     master, slave = pty.openpty()
@@ -462,7 +463,7 @@ def test_ctrl_c_during_a_run_saves_the_partial_result(tmp_path: Path) -> None:
     )
     os.close(slave)
     try:
-        running = re.compile(rb"simulating \[.*t = (?!0\.000/)\d+\.\d+/")
+        running = re.compile(rb"simulating \[.*t = (?:[2-9]|\d{2,})\.\d+/")  # t >= 2 s
         started = _read_until(master, running, timeout=120.0)
         assert running.search(started), started
         proc.send_signal(signal.SIGINT)
