@@ -38,6 +38,7 @@ import time
 import types
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "src" / "stsmc_pin"
@@ -51,9 +52,11 @@ TARGETS = (
     ("control/sta.py", "implicit_sta"),
     ("control/bfsta.py", "_sliding_sta_step"),
     ("control/base.py", "computed_torque"),
-    ("simulate.py", "_rk4_stage"),
-    ("simulate.py", "_rk4_finish"),
-    ("simulate.py", "_plant_step"),
+    ("integrators.py", "_stage"),
+    ("integrators.py", "_accept"),
+    ("integrators.py", "RungeKutta._make_stages"),
+    ("integrators.py", "FixedStepRK.period"),
+    ("integrators.py", "AdaptiveRK.period"),
 )
 
 #: The fast subset: the law against the plain implementation, the barrier in
@@ -69,11 +72,20 @@ SUBSET = (
     "tests/test_simulate.py::test_divergence_keeps_partial_result_with_time_and_state",
     "tests/test_divergence_bound.py",
     "tests/test_fast_loop.py",
+    "tests/test_integrators.py::test_adaptive_plant_equals_solve_ivp_on_the_closed_form",
+    "tests/test_integrators.py::test_tolerance_honoured_on_a_stiff_case",
+    "tests/test_integrators.py::test_fixed_rk4_counts_four_aba_calls_per_step",
+    "tests/test_integrators.py::test_adaptive_counts_its_aba_calls",
+    "tests/test_integrators.py::test_step_shortened_to_end_on_the_sample",
+    "tests/test_integrators.py::test_non_finite_torque_leaves_the_state",
 )
 
 PLANT_TESTS = tuple(
-    f for f in SUBSET if f.startswith(("tests/test_simulate", "tests/test_fast", "tests/test_div"))
+    f
+    for f in SUBSET
+    if f.startswith(("tests/test_simulate", "tests/test_fast", "tests/test_div", "tests/test_int"))
 )
+PLANT_FILES = ("simulate.py", "integrators.py")
 
 _BINOP_SWAPS: dict[type[ast.operator], type[ast.operator]] = {
     ast.Add: ast.Sub,
@@ -128,12 +140,19 @@ class Mutant:
     named: bool = False
 
 
+def _find_def(tree: ast.Module, function: str) -> ast.FunctionDef | None:
+    """The top-level ``def function``, or ``def method`` of ``class Class`` for ``"Class.method"``."""
+    body: list[ast.stmt] = tree.body
+    *owner, name = function.split(".")
+    if owner:
+        cls = next((n for n in body if isinstance(n, ast.ClassDef) and n.name == owner[0]), None)
+        body = cls.body if cls is not None else []
+    return next((n for n in body if isinstance(n, ast.FunctionDef) and n.name == name), None)
+
+
 def _sites(tree: ast.AST, file: str, function: str) -> list[tuple[Mutant, ast.AST, str]]:
     """Every mutation site of ``function`` in ``tree``: (mutant, node, how)."""
-    fn = next(
-        (n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == function),
-        None,
-    )
+    fn = _find_def(tree, function)
     if fn is None:
         raise SystemExit(f"{file}: no function {function} (update TARGETS)")
     body = [n for stmt in fn.body for n in ast.walk(stmt)]
@@ -283,13 +302,24 @@ def _pytest(args: list[str]) -> list[str]:
 
 def _mutated_code(m: Mutant, mutated: str, module: types.ModuleType) -> types.CodeType:
     """The code object of ``m.function`` as the mutated source of its file defines it."""
-    tree = ast.parse(mutated)
-    fdef = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == m.function)
+    fdef = _find_def(ast.parse(mutated), m.function)
+    assert fdef is not None
     fdef.decorator_list = []  # the code only: no compilation
+    *owner, name = m.function.split(".")
+    # A method is compiled inside a class of its name, so that super() finds its cell.
+    body: ast.stmt = ast.ClassDef(owner[0], [], [], [fdef], [], type_params=[]) if owner else fdef
     namespace = dict(vars(module))
     flags = __future__.annotations.compiler_flag
-    exec(compile(ast.Module([fdef], []), str(module.__file__), "exec", flags=flags), namespace)
-    return namespace[m.function].__code__  # type: ignore[no-any-return]
+    tree = ast.fix_missing_locations(ast.Module([body], []))
+    exec(compile(tree, str(module.__file__), "exec", flags=flags), namespace)
+    fn = vars(namespace[owner[0]])[name] if owner else namespace[name]
+    return fn.__code__  # type: ignore[no-any-return]
+
+
+def _function(module: types.ModuleType, function: str) -> Any:
+    """The function object of ``function`` (``"Class.method"`` for a method) in ``module``."""
+    *owner, name = function.split(".")
+    return vars(getattr(module, owner[0]))[name] if owner else getattr(module, name)
 
 
 def run_in_process(selected: list[tuple[Mutant, str]]) -> None:
@@ -312,7 +342,7 @@ def run_in_process(selected: list[tuple[Mutant, str]]) -> None:
         raise SystemExit(f"the subset fails on the unmutated package: {base}")
     for m, mutated in selected:
         module = importlib.import_module("stsmc_pin." + m.file[:-3].replace("/", "."))
-        fn = getattr(module, m.function)
+        fn = _function(module, m.function)
         original = fn.__code__
         t0 = time.perf_counter()
         fn.__code__ = _mutated_code(m, mutated, module)
@@ -320,7 +350,7 @@ def run_in_process(selected: list[tuple[Mutant, str]]) -> None:
             if m.named:  # every closed-loop test, not only the first that fails
                 failed = _pytest(list(CLOSED_LOOP))
             else:  # the tests of the mutated part first: most mutants die in seconds
-                plant = m.file == "simulate.py"
+                plant = m.file in PLANT_FILES
                 failed = _pytest(["-x", *sorted(SUBSET, key=lambda f: (f in PLANT_TESTS) != plant)])
         finally:
             fn.__code__ = original
@@ -356,7 +386,7 @@ def run(selected: list[tuple[Mutant, str]], timeout: float, compiled: bool) -> N
             if m.named:  # every closed-loop test, not only the first that fails
                 args = [a for a in cmd if a != "-x"] + list(CLOSED_LOOP)
             else:  # the tests of the mutated part first: most mutants die in seconds
-                plant = m.file == "simulate.py"
+                plant = m.file in PLANT_FILES
                 args = cmd + sorted(SUBSET, key=lambda f: (f in PLANT_TESTS) != plant)
             done = subprocess.run(
                 args, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
