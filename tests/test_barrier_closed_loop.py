@@ -5,9 +5,10 @@
   before each joint's switch and ``eps b / (eps - min(|s|, (1 - delta) eps))``
   of the logged ``s`` after it, the switch sample being found from the logged
   ``s`` by the latch rule.
-- The whole paper case equals an independent simulation (``independent.py``:
-  the closed-form 2-link arm, the law in plain numpy, its own RK4) on ``q``,
-  ``s``, ``k1`` and ``k2`` at every sample, barrier phase included.
+- The whole paper case, with the fixed-step RK4 plant, equals an independent
+  simulation (``independent.py``: the closed-form 2-link arm, the law in
+  plain numpy, its own RK4) on ``q``, ``s``, ``k1`` and ``k2`` at every
+  sample, barrier phase included.
 """
 
 from __future__ import annotations
@@ -82,18 +83,23 @@ def test_clamp_in_closed_loop_with_the_time_switch() -> None:
     assert run.k1.max() == pytest.approx(B["k1"] / DELTA, rel=1e-12)
 
 
-def test_paper_case_equals_an_independent_simulation(paper_run: Result) -> None:
+def test_paper_case_equals_an_independent_simulation() -> None:
     """The package's run and ``independent.paper_closed_loop`` agree at every sample.
 
-    The tolerances leave room for another accurate plant integrator (issue 22:
-    within 1e-9 rad of RK4 at 0.1 ms); a wrong gain formula moves k1, k2 by
-    about |s| / eps, 1e-3 here, and the state with them.
+    Both integrate the plant with classic RK4 steps of 0.1 ms (``substeps =
+    10``, the package's fixed-step option), so they differ by round-off only;
+    a wrong gain formula moves k1, k2 by about |s| / eps, 1e-3 here, and the
+    state with them.
     """
-    ref = ind.paper_closed_loop(ind.paper_law(), duration=5.0)
-    np.testing.assert_array_equal(paper_run.t, ref["t"])
-    np.testing.assert_allclose(paper_run.q, ref["q"], rtol=0, atol=1e-8)
-    np.testing.assert_allclose(paper_run.s, ref["s"], rtol=0, atol=1e-6)
+    config = paper_case_config()
+    config["simulation"]["substeps"] = 10
+    run = Experiment.from_dict(config).run(progress=False)
+    assert run.status == "completed" and run.meta["integrator"] == "rk4"
+    ref = ind.paper_closed_loop(ind.paper_law(), duration=5.0, substeps=10)
+    np.testing.assert_array_equal(run.t, ref["t"])
+    np.testing.assert_allclose(run.q, ref["q"], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(run.s, ref["s"], rtol=0, atol=1e-9)
     for name in ("k1", "k2"):
-        np.testing.assert_allclose(getattr(paper_run, name), ref[name], rtol=1e-5, err_msg=name)
+        np.testing.assert_allclose(getattr(run, name), ref[name], rtol=1e-9, err_msg=name)
     # The comparison covers the barrier phase: 90 % of the samples.
     assert np.mean(ref["t"] >= T1) > 0.89
