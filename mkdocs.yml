@@ -51,6 +51,7 @@ nav:
       - stsmc_pin.faults: api/faults.md
       - stsmc_pin.result: api/result.md
       - stsmc_pin.run_file: api/run_file.md
+      - stsmc_pin.outputs: api/outputs.md
       - stsmc_pin.metrics: api/metrics.md
       - stsmc_pin.figures: api/figures.md
       - stsmc_pin.replay: api/replay.md

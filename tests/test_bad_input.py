@@ -29,6 +29,7 @@ from stsmc_pin import result as result_module
 from stsmc_pin.cli import EXIT_INTERRUPTED, main
 from stsmc_pin.config import Experiment
 from stsmc_pin.errors import ConfigError, ResultFileError
+from stsmc_pin.outputs import MARKER
 from stsmc_pin.result import Result, atomic_write
 
 _INERTIAL = (
@@ -383,17 +384,27 @@ def test_every_output_goes_through_atomic_write(
     saved = tmp_path / "run" / "run.npz"
     assert main(["replay", str(saved), "--html", str(tmp_path / "page.html")]) == 0
     capsys.readouterr()
-    files = {p.resolve() for p in tmp_path.rglob("*") if p.is_file() and p != config}
+    files = {
+        p.resolve() for p in tmp_path.rglob("*") if p.is_file() and p != config and p.name != MARKER
+    }
     names = {p.name for p in files}
     for expected in ("run.npz", "metrics.json", "config.toml", "replay.html", "torques.png"):
         assert expected in names
     assert {"comparison.md", "comparison.json", "page.html"} <= names
-    assert files == set(written), sorted(files ^ set(written))
+    # Output folders are written aside (.NAME.XXXX.tmp) and swapped in whole.
+    staged = re.compile(r"\.(?P<name>.+)\.\w+\.tmp")
+
+    def final(path: Path) -> Path:
+        match = staged.fullmatch(path.parent.name)
+        return path.parent.parent / match["name"] / path.name if match else path
+
+    assert files == {final(p) for p in written}, sorted(files ^ {final(p) for p in written})
     assert not [p for p in tmp_path.rglob("*.tmp")]
 
 
 def _leftovers(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+    """Hidden files (temporary ones) in ``folder``, besides the output folder's marker."""
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith(".") and p.name != MARKER)
 
 
 @pytest.mark.parametrize("error", [RuntimeError, KeyboardInterrupt])

@@ -33,12 +33,15 @@ from stsmc_pin import __version__, interrupts
 from stsmc_pin.config import (
     Experiment,
     is_paper_case,
+    output_bytes,
     paper_case_config,
     run_experiment,
     run_paper_case,
+    write_experiment,
 )
 from stsmc_pin.errors import RobotModelError, StsmcError, one_line
 from stsmc_pin.metrics import comparison_table, compute_metrics
+from stsmc_pin.outputs import output_folder
 from stsmc_pin.result import Result, write_text_atomic
 from stsmc_pin.robot import RobotModel, example_urdf_path, list_example_robots
 
@@ -116,32 +119,52 @@ DEMO_VARIANTS: tuple[tuple[str, str, str | None, float], ...] = (
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """``stsmc-pin demo``: the paper's case, its files, and the comparison table."""
+    """``stsmc-pin demo``: the paper's case, its files, and the comparison table.
+
+    The files are swapped into ``--out`` together (:func:`~stsmc_pin.outputs.output_folder`).
+    Ctrl-C or SIGTERM during the main run keeps its partial run; during the
+    comparison, the main run's files without ``comparison.md``. Either way
+    the command then exits with 130 or 143.
+    """
     out: Path = args.out
     wall0 = time.perf_counter()
     main_exp = Experiment.from_dict(
         paper_case_config("bf-sta", args.rate, args.discretization, args.duration)
     )
-    outputs = run_experiment(main_exp, out)
-    main_key = ("bf-sta", outputs.result.meta.get("discretization"), float(args.rate))
-
-    rows = []
-    for label, kind, discretization, rate in DEMO_VARIANTS:
-        if (kind, discretization, rate) == main_key:
-            metrics = outputs.metrics  # the main run is one of the variants: reuse it
-        else:
-            result = run_paper_case(kind, rate, discretization, args.duration)
-            metrics = compute_metrics(result)
-        rows.append((label, metrics))
-    table = comparison_table(rows, paper_case=True)
-    header = (
-        f"# The paper's 2-link case, {args.duration:g} s\n\n"
-        "Same arm, reference, disturbance and plant (adaptive steps, the default tolerance) "
-        "for every row; "
-        "per-joint values are (q1, q2); a settle time is the time after which |e| stays "
-        "below the bound. The paper claims q1 tracks within 0.12 s and q2 within 0.21 s.\n\n"
-    )
-    write_text_atomic(out / "comparison.md", header + table)
+    need = output_bytes(main_exp) + 100_000  # and comparison.md
+    interrupted = False
+    with output_folder(out, need_bytes=need, command="demo") as folder:
+        outputs = write_experiment(main_exp, folder.path)
+        interrupted = outputs.result.status == "interrupted"
+        main_key = ("bf-sta", outputs.result.meta.get("discretization"), float(args.rate))
+        rows = []
+        for label, kind, discretization, rate in DEMO_VARIANTS:
+            if interrupted:
+                break
+            if (kind, discretization, rate) == main_key:
+                metrics = outputs.metrics  # the main run is one of the variants: reuse it
+            else:
+                result = run_paper_case(kind, rate, discretization, args.duration)
+                interrupted = result.status == "interrupted"
+                metrics = compute_metrics(result)
+            rows.append((label, metrics))
+        if not interrupted:
+            table = comparison_table(rows, paper_case=True)
+            header = (
+                f"# The paper's 2-link case, {args.duration:g} s\n\n"
+                "Same arm, reference, disturbance and plant (adaptive steps, the default "
+                "tolerance) for every row; "
+                "per-joint values are (q1, q2); a settle time is the time after which |e| stays "
+                "below the bound. The paper claims q1 tracks within 0.12 s and q2 within 0.21 s.\n\n"
+            )
+            write_text_atomic(folder / "comparison.md", header + table)
+    if interrupted:
+        print(
+            f"{PROG} demo: interrupted; wrote the main run ({outputs.result.status}) to {out}, "
+            "no comparison",
+            file=sys.stderr,
+        )
+        return interrupts.exit_status()
     print(table, end="")
     print(
         f"{PROG} demo: wrote {len(outputs.files) + 1} files to {out} in "
@@ -307,35 +330,40 @@ def cmd_compare(args: argparse.Namespace) -> int:
         variants.append((label, experiment.with_changes({"controller": controller})))
     rows = []
     files = []
-    for label, variant in variants:
-        rows.append((label, compute_metrics(variant.run())))
-        name = label.replace(" ", "-")
-        files.append(write_text_atomic(out / f"config-{name}.toml", variant.to_toml()))
-    paper = is_paper_case(experiment)
-    table = comparison_table(rows, paper_case=paper)
-    sim = experiment.config["simulation"]
-    robot = experiment.robot
-    cells = (
-        "Per-joint values in joint order; the last two columns are the paper's claims."
-        if paper
-        else "Each cell is the worst joint's value (comparison.json has every joint)."
-    )
-    header = (
-        f"# {args.config.name}: {len(rows)} controllers\n\n"
-        f"Robot {robot.source.name or 'the 2-link arm'} ({robot.nv} joints), trajectory "
-        f"{experiment.config['trajectory']['kind']}, plant mass scale "
-        f"{experiment.config['plant']['mass_scale']}, {sim['duration']:g} s at "
-        f"{sim['rate']:g} Hz. {cells} A settle time is the time after which |e| stays "
-        "below the bound; chattering is the RMS of the torque above a twentieth of the "
-        "control rate.\n\n"
-    )
-    files.append(write_text_atomic(out / "comparison.md", header + table))
-    files.append(
-        write_text_atomic(
-            out / "comparison.json",
-            json.dumps(dict(rows), indent=2, allow_nan=False) + "\n",
+    with output_folder(out, need_bytes=1_000_000, command="compare") as folder:
+        for label, variant in variants:
+            result = variant.run()
+            if result.status == "interrupted":
+                # A comparison with a row missing is no comparison: keep the previous one.
+                raise KeyboardInterrupt
+            rows.append((label, compute_metrics(result)))
+            name = label.replace(" ", "-")
+            files.append(write_text_atomic(folder / f"config-{name}.toml", variant.to_toml()))
+        paper = is_paper_case(experiment)
+        table = comparison_table(rows, paper_case=paper)
+        sim = experiment.config["simulation"]
+        robot = experiment.robot
+        cells = (
+            "Per-joint values in joint order; the last two columns are the paper's claims."
+            if paper
+            else "Each cell is the worst joint's value (comparison.json has every joint)."
         )
-    )
+        header = (
+            f"# {args.config.name}: {len(rows)} controllers\n\n"
+            f"Robot {robot.source.name or 'the 2-link arm'} ({robot.nv} joints), trajectory "
+            f"{experiment.config['trajectory']['kind']}, plant mass scale "
+            f"{experiment.config['plant']['mass_scale']}, {sim['duration']:g} s at "
+            f"{sim['rate']:g} Hz. {cells} A settle time is the time after which |e| stays "
+            "below the bound; chattering is the RMS of the torque above a twentieth of the "
+            "control rate.\n\n"
+        )
+        files.append(write_text_atomic(folder / "comparison.md", header + table))
+        files.append(
+            write_text_atomic(
+                folder / "comparison.json",
+                json.dumps(dict(rows), indent=2, allow_nan=False) + "\n",
+            )
+        )
     print(table, end="")
     print(
         f"{PROG} compare: wrote {len(files)} files to {out} in {time.perf_counter() - wall0:.1f} s",

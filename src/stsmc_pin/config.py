@@ -150,13 +150,14 @@ from stsmc_pin.disturbance import Disturbance, make_disturbance
 from stsmc_pin.errors import ConfigError, MissingDependencyError, ParameterError, RobotModelError
 from stsmc_pin.faults import ComputationDelay, MeasurementNoise
 from stsmc_pin.metrics import compute_metrics, write_metrics
+from stsmc_pin.outputs import output_folder
 from stsmc_pin.reference import (
     TASK_KINDS,
     WAYPOINT_BOUNDARY_CONDITIONS,
     Reference,
     make_reference,
 )
-from stsmc_pin.result import Result, write_text_atomic
+from stsmc_pin.result import JOINT_ARRAYS, Result, write_text_atomic
 from stsmc_pin.robot import STANDARD_GRAVITY, RobotModel, RobotSource
 from stsmc_pin.simulate import default_v_max, simulate
 from stsmc_pin.task_space import frame_names
@@ -199,6 +200,13 @@ LIMIT_TOLERANCE = 1e-9
 DEFAULT_NOISE_SEED = 1
 #: Most control samples a run may log (duration x rate); 1e7 is about 2.8 h at 1 kHz.
 MAX_SAMPLES = 10_000_000
+#: Most RK4 sub-steps per control period (a 0.1 us plant step at 1 kHz).
+MAX_SUBSTEPS = 10_000
+#: Most RK4 plant steps of a run (duration x rate x substeps): about 10 min of
+#: compiled integration of a 7-joint arm.
+MAX_PLANT_STEPS = 1_000_000_000
+#: Deepest nesting of tables and lists accepted in a configuration.
+MAX_NESTING = 16
 
 
 # ---------------------------------------------------------------- reading
@@ -457,7 +465,9 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     try:
         with path.open("rb") as handle:
-            return tomllib.load(handle)
+            data = tomllib.load(handle)
+    except RecursionError:
+        raise ConfigError(f"{path}: nested more than {MAX_NESTING} tables or lists deep") from None
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such configuration file") from None
     except IsADirectoryError:
@@ -468,6 +478,26 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not UTF-8 text ({exc})") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    key = _too_deep(data)
+    if key is not None:
+        raise ConfigError(f"{key}: nested more than {MAX_NESTING} tables or lists deep")
+    return data
+
+
+def _too_deep(data: Mapping[str, Any]) -> str | None:
+    """The first key nested deeper than :data:`MAX_NESTING` (without recursion), or None."""
+    stack: list[tuple[str, object, int]] = [(str(k), v, 1) for k, v in data.items()]
+    while stack:
+        key, value, depth = stack.pop()
+        if isinstance(value, dict | list):
+            if depth > MAX_NESTING:
+                return key
+            items = value.items() if isinstance(value, dict) else enumerate(value)
+            stack.extend(
+                (f"{key}.{k}" if isinstance(value, dict) else f"{key}[{k}]", v, depth + 1)
+                for k, v in items
+            )
+    return None
 
 
 def _wrap(table: str, exc: Exception) -> ConfigError:
@@ -587,6 +617,15 @@ def _resolve_simulation(table: _Table, robot: RobotModel) -> _Simulation:
         )
     if table.has("substeps"):
         substeps = table.integer("substeps", 1, low=1)
+        if substeps > MAX_SUBSTEPS:
+            raise ConfigError(
+                f"simulation.substeps: expected at most {MAX_SUBSTEPS}, got {substeps}"
+            )
+        if duration * rate * substeps > MAX_PLANT_STEPS:
+            raise ConfigError(
+                f"simulation.substeps: duration x rate x substeps must be at most "
+                f"{MAX_PLANT_STEPS:.0e} plant steps, got {duration:g} s x {rate:g} Hz x {substeps}"
+            )
     else:
         tolerance = table.number("plant_tolerance", DEFAULT_PLANT_TOLERANCE, low=0.0, low_open=True)
     q0 = table.vector("initial_q", robot.home())
@@ -1093,7 +1132,24 @@ class RunOutputs:
     files: dict[str, Path]
 
 
-def run_experiment(
+def output_bytes(experiment: Experiment, figures: bool = True, replay: bool = True) -> int:
+    """Estimate of the bytes :func:`run_experiment` writes, checked against the free space [bytes].
+
+    ``run.npz`` holds 9 float arrays of (N, nv) or (N,); the page about 1 MB
+    of viewer code and 150 bytes per visual geometry per frame at 30 fps
+    (geometries estimated as nv + 4); each figure is taken as 300 kB.
+    """
+    n = int(round(experiment.duration * experiment.rate)) + 1
+    nv = experiment.robot.nv
+    total = n * (len(JOINT_ARRAYS) * nv + 1) * 8
+    if replay:
+        total += 2**20 + (int(experiment.duration * 30) + 1) * (nv + 4) * 150
+    if figures:
+        total += 6 * 300_000
+    return total
+
+
+def write_experiment(
     experiment: Experiment,
     out_dir: str | Path,
     *,
@@ -1101,20 +1157,12 @@ def run_experiment(
     replay: bool = True,
     progress: bool | None = None,
 ) -> RunOutputs:
-    """Simulate an experiment and write its outputs into ``out_dir``.
+    """Simulate an experiment and write its files into ``out_dir`` as they come.
 
-    Writes ``run.npz`` (:class:`~stsmc_pin.result.Result`), ``metrics.json``,
-    ``config.toml`` (the resolved configuration: ``stsmc-pin run
-    out_dir/config.toml`` repeats the run), the paper's six figures (PNG) and
-    ``replay.html`` (a self-contained 3-D replay), each atomically. The
-    outputs are written even when the run diverged, so it can be inspected.
-
-    Args:
-        experiment: The run.
-        out_dir: Output folder, created if needed.
-        figures: Write the figures.
-        replay: Write the replay page.
-        progress: As :func:`~stsmc_pin.simulate.simulate`.
+    The building block of :func:`run_experiment`, for a command that writes
+    more files into the same folder (``stsmc-pin demo``); give it the
+    temporary folder of an :func:`~stsmc_pin.outputs.output_folder`.
+    Arguments as :func:`run_experiment`.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -1135,6 +1183,49 @@ def run_experiment(
 
         files["replay"] = export_html(result, out / "replay.html")
     return RunOutputs(result, metrics, files)
+
+
+def run_experiment(
+    experiment: Experiment,
+    out_dir: str | Path,
+    *,
+    figures: bool = True,
+    replay: bool = True,
+    progress: bool | None = None,
+) -> RunOutputs:
+    """Simulate an experiment and write its outputs into ``out_dir``, swapped in whole.
+
+    Writes ``run.npz`` (:class:`~stsmc_pin.result.Result`), ``metrics.json``,
+    ``config.toml`` (the resolved configuration: ``stsmc-pin run
+    out_dir/config.toml`` repeats the run), the paper's six figures (PNG) and
+    ``replay.html`` (a self-contained 3-D replay). They are written into a
+    temporary folder beside ``out_dir`` that replaces it once all are
+    written (:func:`~stsmc_pin.outputs.output_folder`): the folder holds one
+    run, the previous one until the new one is complete. The outputs are
+    written even when the run diverged or was interrupted (Ctrl-C, SIGTERM:
+    the partial run), so it can be inspected.
+
+    Args:
+        experiment: The run.
+        out_dir: Output folder, created if needed.
+        figures: Write the figures.
+        replay: Write the replay page.
+        progress: As :func:`~stsmc_pin.simulate.simulate`.
+
+    Raises:
+        OutputError: Before simulating: another command writes ``out_dir``,
+            it holds files stsmc-pin did not write, its parent is not
+            writable, or the free space is below :func:`output_bytes`.
+        OSError: A write failed (the message names the final file); the
+            previous content of ``out_dir`` is kept.
+    """
+    need = output_bytes(experiment, figures, replay)
+    with output_folder(out_dir, need_bytes=need, command="run") as folder:
+        outputs = write_experiment(
+            experiment, folder.path, figures=figures, replay=replay, progress=progress
+        )
+    files = {name: folder.final(path) for name, path in outputs.files.items()}
+    return RunOutputs(outputs.result, outputs.metrics, files)
 
 
 # ------------------------------------------------------- the paper's case

@@ -35,6 +35,10 @@ class ReplayError(StsmcError):
     """A replay cannot be built or shown (no meshcat server answering, bad run)."""
 
 
+class OutputError(StsmcError):
+    """An output folder cannot be written (busy, not ours, not writable, too little space)."""
+
+
 def one_line(text: str) -> str:
     """``text`` with newlines and other control characters escaped, for one terminal line.
 

@@ -1,0 +1,267 @@
+"""An output folder holds one run (issue 17, cases 4, 5 and 10): written aside, swapped in whole.
+
+The full-disk and read-only cases run on a small tmpfs mounted for the test,
+which needs root (CI runs as root); elsewhere they are skipped, saying so
+(and fail when CI=true).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from stsmc_pin import outputs
+from stsmc_pin.cli import EXIT_TERMINATED, main
+from stsmc_pin.errors import OutputError
+from stsmc_pin.interrupts import Terminated, interrupt_on_signals
+from stsmc_pin.outputs import MARKER, output_folder
+from stsmc_pin.result import Result, atomic_write
+
+#: Hang guard for a child process [s].
+WAIT = 300.0
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+def _leftovers(root: Path) -> list[str]:
+    """Temporary folders or files, and locks, anywhere under ``root``."""
+    return sorted(
+        str(p.relative_to(root))
+        for p in root.rglob(".*")
+        if p.name != MARKER and (p.suffix in (".tmp", ".old", ".lock"))
+    )
+
+
+def _config(folder: Path, name: str, duration: float) -> Path:
+    path = folder / name
+    path.write_text(f"[simulation]\nduration = {duration}\n")
+    return path
+
+
+@pytest.fixture
+def small_fs(tmp_path: Path) -> Iterator[Path]:
+    """A 32 MB tmpfs mounted for the test."""
+    if os.geteuid() != 0:
+        reason = "mounting a tmpfs needs root (CI runs as root)"
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"CI=true but {reason}")
+        pytest.skip(reason)
+    mount = tmp_path / "fs"
+    mount.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=32m", "tmpfs", str(mount)], check=True)
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=True)
+
+
+def _fill(fs: Path, leave_bytes: int) -> None:
+    """Fill ``fs`` until about ``leave_bytes`` are free."""
+    free = os.statvfs(fs).f_bavail * os.statvfs(fs).f_frsize
+    with (fs / "filler").open("wb") as handle:
+        handle.write(bytes(max(0, free - leave_bytes)))
+
+
+@pytest.fixture
+def run_a(small_fs: Path, capsys: pytest.CaptureFixture[str]) -> tuple[Path, dict[str, bytes]]:
+    """Run A written into the small file system: its folder and its files."""
+    out = small_fs / "out"
+    assert main(["run", str(_config(small_fs.parent, "a.toml", 0.3)), "--out", str(out)]) == 0
+    capsys.readouterr()
+    return out, _snapshot(out)
+
+
+def test_full_disk_is_found_before_simulating_and_keeps_run_a(
+    run_a: tuple[Path, dict[str, bytes]], small_fs: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, before = run_a
+    _fill(small_fs, 4 * 2**20)
+    started = time.monotonic()
+    config = _config(small_fs.parent, "b.toml", 600.0)  # would run for half a minute
+    assert main(["run", str(config), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert time.monotonic() - started < 20.0
+    assert err.count("\n") == 1 and str(out) in err and "MB free on its file system" in err
+    assert _snapshot(out) == before and _leftovers(small_fs) == []
+
+
+def test_disk_full_while_writing_names_the_file_and_keeps_run_a(
+    run_a: tuple[Path, dict[str, bytes]],
+    small_fs: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    out, before = run_a
+    # The estimate can be wrong: let the run start with 100 kB free.
+    monkeypatch.setattr(outputs, "check_free_space", lambda *args: None)
+    _fill(small_fs, 100_000)
+    assert main(["run", str(_config(small_fs.parent, "b.toml", 0.4)), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "No space left on device" in err
+    # The file named is the real one, in the output folder, not a temporary stand-in.
+    named = err.split("error: ", 1)[1].split(": No space")[0]
+    assert Path(named).parent == out and ".tmp" not in named
+    assert _snapshot(out) == before and _leftovers(small_fs) == []
+
+
+def test_ctrl_c_while_writing_figures_keeps_run_a(
+    run_a: tuple[Path, dict[str, bytes]],
+    small_fs: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from stsmc_pin import figures
+
+    out, before = run_a
+    real = figures.write_figures
+
+    def one_then_ctrl_c(result: Result, folder: Path) -> list[Path]:
+        real(result, folder)  # the figures are written...
+        raise KeyboardInterrupt  # ...and Ctrl-C arrives before the page
+
+    monkeypatch.setattr(figures, "write_figures", one_then_ctrl_c)
+    assert main(["run", str(_config(small_fs.parent, "b.toml", 0.4)), "--out", str(out)]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    # Not B's run.npz, metrics and figures next to A's page: A, whole.
+    assert _snapshot(out) == before and _leftovers(small_fs) == []
+
+
+def test_read_only_folder_is_found_before_simulating(
+    small_fs: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    subprocess.run(["mount", "-o", "remount,ro", str(small_fs)], check=True)
+    out = small_fs / "out"
+    assert main(["run", str(_config(small_fs.parent, "b.toml", 600.0)), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{out}: cannot" in err and "Read-only file system" in err
+
+
+def test_a_folder_with_other_files_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "notes.txt").write_text("mine")
+    config = _config(tmp_path, "c.toml", 0.05)
+    # --out . would replace the current folder: refused, the files stay.
+    assert main(["run", str(config), "--out", str(tmp_path), "--no-figures"]) == 2
+    assert "holds files stsmc-pin did not write" in capsys.readouterr().err
+    assert (tmp_path / "notes.txt").read_text() == "mine" and config.is_file()
+
+
+def test_a_folder_is_replaced_whole(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    assert main(["run", str(_config(tmp_path, "a.toml", 0.05)), "--out", str(out)]) == 0
+    assert (out / "replay.html").is_file()
+    # B without a page: A's page must not stay next to B's run.
+    assert (
+        main(["run", str(_config(tmp_path, "b.toml", 0.06)), "--out", str(out), "--no-replay"]) == 0
+    )
+    capsys.readouterr()
+    assert not (out / "replay.html").exists()
+    assert Result.load(out / "run.npz").t[-1] == pytest.approx(0.06)
+    assert (out / MARKER).read_text() == "run\n" and _leftovers(tmp_path) == []
+
+
+def test_the_lock_refuses_a_second_writer(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    with output_folder(out) as folder:
+        (folder / "a.txt").write_text("a")
+        refused = pytest.raises(OutputError, match="another stsmc-pin command is writing")
+        with refused, output_folder(out):
+            pass
+    assert (out / "a.txt").read_text() == "a" and _leftovers(tmp_path) == []
+
+
+def _start(*args: str, cwd: Path) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "stsmc_pin.cli", *args],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _wait_for_staging(proc: subprocess.Popen[str], parent: Path, name: str) -> None:
+    """Until the command has made its temporary folder (it then simulates), then 4 s more."""
+    deadline = time.monotonic() + WAIT
+    while not list(parent.glob(f".{name}.*.tmp")):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    time.sleep(4.0)
+
+
+def _terminate(proc: subprocess.Popen[str]) -> tuple[str, str]:
+    proc.send_signal(signal.SIGTERM)
+    try:
+        return proc.communicate(timeout=WAIT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_sigterm_saves_the_partial_run_and_a_second_run_is_refused(tmp_path: Path) -> None:
+    _config(tmp_path, "long.toml", 600.0)
+    proc = _start("run", "long.toml", "--out", "out", "--no-figures", cwd=tmp_path)
+    _wait_for_staging(proc, tmp_path, "out")
+    # Meanwhile a second run into the same folder is refused (and the first goes on).
+    second = subprocess.run(
+        [sys.executable, "-m", "stsmc_pin.cli", "run", "long.toml", "--out", "out"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=WAIT,
+        check=False,
+    )
+    assert second.returncode == 2 and "another stsmc-pin command is writing" in second.stderr
+    assert second.stderr.count("\n") == 1 and proc.poll() is None
+    _, err = _terminate(proc)
+    assert proc.returncode == EXIT_TERMINATED == 143, err
+    assert "Traceback" not in err and "interrupted at t = " in err
+    result = Result.load(tmp_path / "out" / "run.npz")
+    assert result.status == "interrupted" and 0.0 < result.t[-1] < 600.0
+    assert (tmp_path / "out" / "replay.html").is_file() and _leftovers(tmp_path) == []
+
+
+def test_sigterm_during_demo_keeps_the_main_run(tmp_path: Path) -> None:
+    proc = _start("demo", "--duration", "600", "--out", "o", cwd=tmp_path)
+    _wait_for_staging(proc, tmp_path, "o")
+    _, err = _terminate(proc)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err and "demo: interrupted" in err
+    assert Result.load(tmp_path / "o" / "run.npz").status == "interrupted"
+    assert not (tmp_path / "o" / "comparison.md").exists() and _leftovers(tmp_path) == []
+
+
+def test_sigterm_during_compare_keeps_the_previous_comparison(tmp_path: Path) -> None:
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "comparison.md").write_text("previous")
+    (tmp_path / "o" / MARKER).write_text("compare\n")
+    _config(tmp_path, "long.toml", 600.0)
+    proc = _start("compare", "long.toml", "--out", "o", cwd=tmp_path)
+    _wait_for_staging(proc, tmp_path, "o")
+    _, err = _terminate(proc)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err and "compare: interrupted" in err
+    assert (tmp_path / "o" / "comparison.md").read_text() == "previous"
+    assert _leftovers(tmp_path) == []
+
+
+def test_sigterm_during_an_atomic_write_leaves_no_temporary_file(tmp_path: Path) -> None:
+    path = tmp_path / "metrics.json"
+    path.write_text("previous")
+    with pytest.raises(Terminated), interrupt_on_signals(), atomic_write(path) as handle:
+        handle.write(b"half of the new")
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5.0)  # the handler interrupts this
+    assert path.read_text() == "previous"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["metrics.json"]
