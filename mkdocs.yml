@@ -25,6 +25,7 @@ nav:
   - Using the controller on your robot: robot-loop.md
   - Command line: cli.md
   - Configuration files: configuration.md
+  - Security and failure behaviour: security.md
   - Tutorials:
       - Your own URDF: tutorials/own-urdf.md
       - Tuning the gains: tutorials/tuning.md

@@ -24,7 +24,6 @@ import math
 import sys
 import time
 import traceback
-import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -40,6 +39,7 @@ from stsmc_pin.config import (
     write_experiment,
 )
 from stsmc_pin.errors import RobotModelError, StsmcError, one_line
+from stsmc_pin.meshes import parse_xml
 from stsmc_pin.metrics import comparison_table, compute_metrics
 from stsmc_pin.outputs import output_folder
 from stsmc_pin.result import Result, write_text_atomic
@@ -374,7 +374,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def _mimic_pairs(urdf: Path) -> dict[str, str]:
     """Mimic joint -> the joint it follows, read from a URDF."""
-    root = ET.parse(urdf).getroot()
+    root = parse_xml(urdf.read_bytes(), f"URDF {urdf}")
     pairs = {}
     for joint in root.iter("joint"):
         mimic = joint.find("mimic")
