@@ -16,6 +16,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from process_helpers import signal_while_simulating
 
 from stsmc_pin import outputs
 from stsmc_pin.cli import EXIT_TERMINATED, main
@@ -180,52 +181,27 @@ def test_the_lock_refuses_a_second_writer(tmp_path: Path) -> None:
     assert (out / "a.txt").read_text() == "a" and _leftovers(tmp_path) == []
 
 
-def _start(*args: str, cwd: Path) -> subprocess.Popen[str]:
-    return subprocess.Popen(
-        [sys.executable, "-m", "stsmc_pin.cli", *args],
-        cwd=cwd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-
-
-def _wait_for_staging(proc: subprocess.Popen[str], parent: Path, name: str) -> None:
-    """Until the command has made its temporary folder (it then simulates), then 4 s more."""
-    deadline = time.monotonic() + WAIT
-    while not list(parent.glob(f".{name}.*.tmp")):
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline
-        time.sleep(0.1)
-    time.sleep(4.0)
-
-
-def _terminate(proc: subprocess.Popen[str]) -> tuple[str, str]:
-    proc.send_signal(signal.SIGTERM)
-    try:
-        return proc.communicate(timeout=WAIT)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-
-
 def test_sigterm_saves_the_partial_run_and_a_second_run_is_refused(tmp_path: Path) -> None:
     _config(tmp_path, "long.toml", 600.0)
-    proc = _start("run", "long.toml", "--out", "out", "--no-figures", cwd=tmp_path)
-    _wait_for_staging(proc, tmp_path, "out")
-    # Meanwhile a second run into the same folder is refused (and the first goes on).
-    second = subprocess.run(
-        [sys.executable, "-m", "stsmc_pin.cli", "run", "long.toml", "--out", "out"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=WAIT,
-        check=False,
-    )
-    assert second.returncode == 2 and "another stsmc-pin command is writing" in second.stderr
-    assert second.stderr.count("\n") == 1 and proc.poll() is None
-    _, err = _terminate(proc)
-    assert proc.returncode == EXIT_TERMINATED == 143, err
+    second: list[subprocess.CompletedProcess[str]] = []
+
+    def run_again() -> None:  # while the first simulates: refused, the first goes on
+        second.append(
+            subprocess.run(
+                [sys.executable, "-m", "stsmc_pin.cli", "run", "long.toml", "--out", "out"],
+                cwd=tmp_path,
+                capture_output=True,
+                text=True,
+                timeout=WAIT,
+                check=False,
+            )
+        )
+
+    args = ["run", "long.toml", "--out", "out", "--no-figures"]
+    code, err = signal_while_simulating(args, tmp_path, signal.SIGTERM, run_again)
+    assert second[0].returncode == 2 and second[0].stderr.count("\n") == 1
+    assert "another stsmc-pin command is writing" in second[0].stderr
+    assert code == EXIT_TERMINATED == 143, err
     assert "Traceback" not in err and "interrupted at t = " in err
     result = Result.load(tmp_path / "out" / "run.npz")
     assert result.status == "interrupted" and 0.0 < result.t[-1] < 600.0
@@ -233,10 +209,9 @@ def test_sigterm_saves_the_partial_run_and_a_second_run_is_refused(tmp_path: Pat
 
 
 def test_sigterm_during_demo_keeps_the_main_run(tmp_path: Path) -> None:
-    proc = _start("demo", "--duration", "600", "--out", "o", cwd=tmp_path)
-    _wait_for_staging(proc, tmp_path, "o")
-    _, err = _terminate(proc)
-    assert proc.returncode == 143, err
+    args = ["demo", "--duration", "600", "--out", "o"]
+    code, err = signal_while_simulating(args, tmp_path, signal.SIGTERM)
+    assert code == 143, err
     assert "Traceback" not in err and "demo: interrupted" in err
     assert Result.load(tmp_path / "o" / "run.npz").status == "interrupted"
     assert not (tmp_path / "o" / "comparison.md").exists() and _leftovers(tmp_path) == []
@@ -247,10 +222,10 @@ def test_sigterm_during_compare_keeps_the_previous_comparison(tmp_path: Path) ->
     (tmp_path / "o" / "comparison.md").write_text("previous")
     (tmp_path / "o" / MARKER).write_text("compare\n")
     _config(tmp_path, "long.toml", 600.0)
-    proc = _start("compare", "long.toml", "--out", "o", cwd=tmp_path)
-    _wait_for_staging(proc, tmp_path, "o")
-    _, err = _terminate(proc)
-    assert proc.returncode == 143, err
+    code, err = signal_while_simulating(
+        ["compare", "long.toml", "--out", "o"], tmp_path, signal.SIGTERM
+    )
+    assert code == 143, err
     assert "Traceback" not in err and "compare: interrupted" in err
     assert (tmp_path / "o" / "comparison.md").read_text() == "previous"
     assert _leftovers(tmp_path) == []
