@@ -46,6 +46,7 @@ nav:
       - stsmc_pin.cartesian: api/cartesian.md
       - stsmc_pin.task_space: api/task_space.md
       - stsmc_pin.disturbance: api/disturbance.md
+      - stsmc_pin.plant: api/plant.md
       - stsmc_pin.simulate: api/simulate.md
       - stsmc_pin.integrators: api/integrators.md
       - stsmc_pin.mujoco_plant: api/mujoco_plant.md

@@ -23,7 +23,7 @@ from _common import ROBOT_NAMES, benchmark_state, load_robot, per_call_us_many, 
 
 from stsmc_pin.config import DEFAULT_PLANT_TOLERANCE
 from stsmc_pin.integrators import AdaptiveRK, FixedStepRK, RungeKutta
-from stsmc_pin.simulate import _forward_dynamics
+from stsmc_pin.plant import forward_dynamics
 
 try:
     import mujoco
@@ -57,7 +57,7 @@ def main() -> None:
             ("rk4", FixedStepRK(1)),
             ("dp54", AdaptiveRK(DEFAULT_PLANT_TOLERANCE)),
         ):
-            integrator.reset(_forward_dynamics(robot), x0)
+            integrator.reset(forward_dynamics(robot), x0)
             fns[label] = lambda i=integrator, u=tau: _period(i, u, h)
         if mujoco is not None:
             mj_model = mujoco_model(robot, h)

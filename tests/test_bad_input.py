@@ -66,6 +66,10 @@ URDF_CASES: dict[str, tuple[str | None, str]] = {
         "type 'floating'; supported: fixed, prismatic, revolute",
     ),
     "unsupported_joint": (_urdf(kind="continuous"), "type 'continuous'; supported: "),
+    "negative_urdf_damping": (
+        _urdf().replace("</joint>", '<dynamics damping="-1"/></joint>'),
+        "joint 'j1' <dynamics damping> is '-1', expected a finite number >= 0",
+    ),
 }
 
 #: Configuration cases: name -> (TOML text, fragment). ``URDF`` is replaced by a good URDF's path.
@@ -97,6 +101,24 @@ CONFIG_CASES: dict[str, tuple[str, str]] = {
         "robot.package_dirs[0]: no such folder ",
     ),
     "too_many_samples": ("[simulation]\nrate = 1e16\n", "at most 1e+07 control samples"),
+    "negative_damping": ("[plant]\ndamping = -1.0\n", "plant.damping: expected a number >= 0"),
+    "friction_wrong_length": (
+        "[plant]\nfriction = [1.0, 2.0, 3.0]\n",
+        "plant.friction: expected a number or 2 numbers, got 3",
+    ),
+    "nan_armature": ("[plant]\narmature = nan\n", "plant.armature: expected a finite number"),
+    "negative_friction_scale": (
+        "[plant]\nfriction = { scale = -2.0 }\n",
+        "plant.friction.scale: expected a number >= 0",
+    ),
+    "zero_friction_velocity": (
+        "[plant]\nfriction_velocity = 0\n",
+        "plant.friction_velocity: expected a number > 0",
+    ),
+    "model_friction_not_bool": (
+        '[controller]\nmodel_friction = "yes"\n',
+        "controller.model_friction: expected true or false",
+    ),
     "outside_joint_limits": (
         '[robot]\nurdf = "URDF"\n[trajectory]\nkind = "quintic"\nq1 = 2.0\n',
         "trajectory: joint 'j1' would be at ",

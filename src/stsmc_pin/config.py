@@ -3,7 +3,7 @@
 A configuration has seven tables, every key optional::
 
     [robot]        urdf = "arm.urdf" | example = "ur5"; locked_joints; package_dirs; gravity
-    [plant]        mass_scale (the simulated plant's masses relative to the model)
+    [plant]        mass_scale, damping, friction, armature, friction_velocity (the simulated plant)
     [trajectory]   kind = "paper" | "sine" | "quintic" | "waypoints" | "cartesian" | "circle"
                    and its parameters
     [controller]   kind = "bf-sta" | "fixed-sta" | "ct-pd"; discretization; preset; overrides
@@ -30,7 +30,15 @@ joint's range):
   ``package://`` meshes, URDF only); ``gravity`` [m/s^2] along ``-z`` (9.81;
   9.8 for the 2-link arm).
 - ``[plant]``: ``mass_scale`` (1: factor > 0 on the mass and inertia of the
-  body each joint carries, in the simulated plant only; 1.2 = 20 % heavier).
+  body each joint carries, in the simulated plant only; 1.2 = 20 % heavier);
+  the joint effects of :mod:`stsmc_pin.plant`, each a number (every joint),
+  one number per joint, or ``{ scale = x }`` (``x``, one number or one per
+  joint, times the model file's values), default the model file's values
+  (the URDF's ``<dynamics damping friction>``; no armature):
+  ``damping`` [N m s/rad] (viscous, >= 0), ``friction`` [N m] (Coulomb,
+  >= 0, smoothed as ``f tanh(v / friction_velocity)``), ``armature``
+  [kg m^2] (reflected rotor inertia, >= 0); ``friction_velocity`` [rad/s]
+  (0.01, > 0).
 - ``[trajectory]``: ``kind`` ("paper" for the 2-link arm, else "sine").
   "paper": no parameter, 2 joints. "sine": ``amplitude`` [rad] (0.3),
   ``frequency`` [Hz] (0.5), ``phase`` [rad] (0), ``offset`` [rad] (home).
@@ -54,7 +62,9 @@ joint's range):
   initial orientation. Both: ``tolerance`` [m and rad] (1e-6): a pose the
   IK does not reach within it, or only outside the joint position or
   velocity limits, is refused with its time.
-- ``[controller]``: ``kind`` ("bf-sta", "fixed-sta" or "ct-pd"),
+- ``[controller]``: ``model_friction`` (false: the controller's model leaves
+  out the joint damping, friction and armature; true: it includes the model
+  file's, not the ``[plant]`` changes), ``kind`` ("bf-sta", "fixed-sta" or "ct-pd"),
   ``discretization`` (the controller package's default; "explicit",
   "implicit", "implicit-dc"; none for "ct-pd"), ``preset`` ("paper" or
   "paper-set2-joint2"), and any override of
@@ -151,6 +161,7 @@ from stsmc_pin.errors import ConfigError, MissingDependencyError, ParameterError
 from stsmc_pin.faults import ComputationDelay, MeasurementNoise
 from stsmc_pin.metrics import compute_metrics, write_metrics
 from stsmc_pin.outputs import output_folder
+from stsmc_pin.plant import JOINT_EFFECTS
 from stsmc_pin.reference import (
     TASK_KINDS,
     WAYPOINT_BOUNDARY_CONDITIONS,
@@ -680,11 +691,28 @@ def _resolve_faults(table: _Table) -> dict[str, Any]:
     return {"delay": delay, "sigma_q": sigma_q, "sigma_v": sigma_v, "noise_seed": seed}
 
 
+def _joint_effect(table: _Table, key: str, model_value: np.ndarray) -> list[float]:
+    """A ``[plant]`` joint effect: values, ``{scale = x}`` on the model file's, or the file's."""
+    if not table.has(key):
+        return [float(x) for x in model_value]
+    value = table.data[key]
+    if isinstance(value, dict):
+        sub = _Table(table.key(key), value, table.nv)
+        scale = sub.vector("scale", None, low=0.0)
+        sub.finish()
+        return [float(x) * f for x, f in zip(model_value, scale, strict=True)]
+    return table.vector(key, None, low=0.0)
+
+
 def _resolve_plant(table: _Table, robot: RobotModel) -> tuple[dict[str, Any], RobotModel]:
     scale = table.vector("mass_scale", 1.0, low=0.0, low_open=True)
+    file_effects = robot.file_joint_effects
+    effects = {key: _joint_effect(table, key, file_effects[key]) for key in JOINT_EFFECTS}
+    v_s = table.number("friction_velocity", robot.friction_velocity, low=0.0, low_open=True)
     table.finish()
     plant = robot.perturbed(scale) if any(f != 1.0 for f in scale) else robot.copy()
-    return {"mass_scale": scale}, plant
+    plant = plant.with_joint_effects(**effects, friction_velocity=v_s)
+    return {"mass_scale": scale, **effects, "friction_velocity": v_s}, plant
 
 
 def _resolve_trajectory(
@@ -886,6 +914,16 @@ def _resolve_controller(
 ) -> tuple[dict[str, Any], Controller]:
     kind = table.string("kind", "bf-sta", CONTROLLER_KINDS)
     preset = table.string("preset", "paper", PRESETS)
+    model_friction = table.raw("model_friction")
+    if model_friction is None:
+        model_friction = False
+    elif not isinstance(model_friction, bool):
+        raise ConfigError(
+            f"controller.model_friction: expected true or false, got {_describe(model_friction)}"
+        )
+    # The controller knows the model file's joint effects only when asked.
+    if model_friction:
+        robot = robot.with_file_joint_effects()
     nv = robot.nv
     options: dict[str, Any] = {}
     if kind != "ct-pd":
@@ -931,7 +969,8 @@ def _resolve_controller(
         raise _wrap("controller", exc) from None
     flat = _flat_controller(params)
     head = {"kind": kind, "discretization": flat.pop("discretization", None), "preset": preset}
-    return {**{k: v for k, v in head.items() if v is not None}, **flat}, controller
+    resolved = {**{k: v for k, v in head.items() if v is not None}, **flat}
+    return {**resolved, "model_friction": model_friction}, controller
 
 
 def _resolve_all(
@@ -982,7 +1021,9 @@ def _resolve_all(
         "simulation": sim.to_dict(),
         "faults": faults,
     }
-    return config, _Built(robot, plant, reference, controller, disturbance, sim)
+    # The controller's model: the loaded (rigid) robot, with the file's joint
+    # effects when [controller] model_friction asks for them.
+    return config, _Built(controller.robot, plant, reference, controller, disturbance, sim)
 
 
 @dataclass
@@ -1003,8 +1044,10 @@ class Experiment:
 
     Attributes:
         config: The fully resolved configuration (plain data, TOML-ready).
-        robot: The controller's model (M0, C0, G0).
-        plant: The simulated robot (``robot`` with ``plant.mass_scale`` applied).
+        robot: The controller's model (M0, C0, G0; the model file's joint
+            effects only with ``[controller] model_friction = true``).
+        plant: The simulated robot (the model file's robot with the
+            ``[plant]`` mass scale and joint effects applied).
         reference: The trajectory.
         controller: The controller, built for ``robot`` at the control rate.
         disturbance: The external torque.

@@ -14,6 +14,17 @@ modelled wrong. URDFs and COLLADA (.dae) meshes are parsed with
 :mod:`defusedxml` and refused if they hold a DOCTYPE (entities); every mesh
 must lie inside the robot's folders and be a mesh (:mod:`stsmc_pin.meshes`).
 
+Joint effects: a model may carry each joint's viscous damping, Coulomb
+friction (smoothed) and armature (in ``model.damping``, ``model.friction``,
+``model.armature``), and then :meth:`RobotModel.mass_matrix`,
+:meth:`~RobotModel.nle`, :meth:`~RobotModel.rnea` and
+:meth:`~RobotModel.aba` include them (see :mod:`stsmc_pin.plant`). A loaded
+model is rigid (no joint effects: what a controller's model knows by
+default); the values the file gives (the URDF's ``<dynamics damping
+friction>``) are kept in :attr:`RobotModel.file_joint_effects`, and
+:meth:`RobotModel.with_joint_effects` makes a copy that carries effects (a
+plant, or a controller's model that knows them).
+
 Locking joints (``pin.buildReducedModel``) merges each locked or fixed child
 into the body of the moving joint that carries it: joint ``i`` of the model
 carries one rigid body, the unit :meth:`RobotModel.perturbed` scales.
@@ -23,6 +34,7 @@ from __future__ import annotations
 
 import copy
 import importlib.resources
+import math
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
@@ -34,6 +46,7 @@ import pinocchio as pin
 
 from stsmc_pin.errors import ParameterError, RobotModelError
 from stsmc_pin.meshes import check_mesh, parse_xml
+from stsmc_pin.plant import DEFAULT_FRICTION_VELOCITY, JOINT_EFFECTS, joint_loss
 from stsmc_pin.two_link import PAPER_GRAVITY
 
 #: Gravity used for every URDF unless told otherwise [m/s^2].
@@ -203,6 +216,7 @@ def _read_urdf(
                 f"URDF {path}: {jtype} joint '{name}' has no <limit> element "
                 "(lower, upper, effort and velocity are required)"
             )
+        _check_dynamics(path, name, joint.find("dynamics"))
         m = joint.find("mimic")
         if m is not None:
             mimic[name] = m.get("joint", "?")
@@ -247,6 +261,25 @@ def _read_urdf(
         meshes=frozenset(checked.values()),
         roots=tuple(str(d) for d in (given or ())),
     )
+
+
+def _check_dynamics(path: Path, joint: str, dynamics: ET.Element | None) -> None:
+    """Refuse a ``<dynamics>`` damping or friction that is not a finite number >= 0."""
+    if dynamics is None:
+        return
+    for key in ("damping", "friction"):
+        text = dynamics.get(key)
+        if text is None:
+            continue
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and value >= 0.0):
+            raise RobotModelError(
+                f"URDF {path}: joint '{joint}' <dynamics {key}> is {text!r}, "
+                "expected a finite number >= 0"
+            )
 
 
 def _check_inertial(path: Path, link: ET.Element) -> None:
@@ -319,6 +352,12 @@ class RobotModel:
         source: How to rebuild this model (see :class:`RobotSource`).
         mass_scale: Per-joint-body mass/inertia factors relative to the URDF
             (ones for a nominal model).
+        friction_velocity: Velocity scale ``v_s`` of the smoothed Coulomb
+            friction ``f tanh(v / v_s)`` [rad/s or m/s].
+        file_joint_effects: The joint effects the model file gives, per
+            joint: ``damping`` [N m s/rad], ``friction`` [N m] and
+            ``armature`` [kg m^2] (read-only arrays; zeros when absent). The
+            model itself carries them only after :meth:`with_joint_effects`.
     """
 
     def __init__(
@@ -332,6 +371,16 @@ class RobotModel:
         #: Folders besides the URDF's where its meshes may lie.
         self.mesh_roots: tuple[str, ...] = ()
         self.mass_scale = np.ones(model.nv)
+        self.friction_velocity = DEFAULT_FRICTION_VELOCITY
+        self.file_joint_effects = _read_only_effects(model)
+        self._sync_effects()
+
+    def _sync_effects(self) -> None:
+        """Cache the model's damping and friction (read on every ``nle`` call)."""
+        self._damping = np.array(self.model.damping, dtype=float)
+        self._friction = np.array(self.model.friction, dtype=float)
+        self._dissipative = bool(np.any(self._damping != 0.0) or np.any(self._friction != 0.0))
+        self._loss = np.zeros(self.model.nv)
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -479,8 +528,12 @@ class RobotModel:
         if model.nv == 0:
             raise RobotModelError(f"URDF {info.path}: the model has no moving joint")
         model.gravity.linear = np.array([0.0, 0.0, -source.gravity])
+        file_effects = _read_only_effects(model)
+        for name in JOINT_EFFECTS:  # loaded rigid: the effects are the plant's to choose
+            setattr(model, name, np.zeros(model.nv))
         robot = cls(model, source, info.path, info.package_dirs)
         robot.mesh_roots = info.roots
+        robot.file_joint_effects = file_effects
         # A moving body with no mass or inertia makes M singular and ABA return NaN.
         try:
             np.linalg.cholesky(robot.mass_matrix(robot.home()))
@@ -527,6 +580,35 @@ class RobotModel:
         """Effort limits from the URDF [N m or N]."""
         return np.array(self.model.effortLimit)
 
+    @property
+    def damping(self) -> np.ndarray:
+        """Viscous joint damping ``d`` [N m s/rad or N s/m] (a copy)."""
+        return self._damping.copy()
+
+    @property
+    def friction(self) -> np.ndarray:
+        """Coulomb joint friction ``f`` [N m or N], smoothed as ``f tanh(v / v_s)`` (a copy)."""
+        return self._friction.copy()
+
+    @property
+    def armature(self) -> np.ndarray:
+        """Armature (reflected rotor inertia) per joint [kg m^2 or kg], added to ``M``'s diagonal."""
+        return np.array(self.model.armature, dtype=float)
+
+    @property
+    def dissipative(self) -> bool:
+        """Whether any joint has damping or friction."""
+        return self._dissipative
+
+    def joint_effects(self) -> dict[str, list[float] | float]:
+        """The joint effects as plain data: ``damping``, ``friction``, ``armature``, ``friction_velocity``."""
+        return {
+            "damping": self._damping.tolist(),
+            "friction": self._friction.tolist(),
+            "armature": self.armature.tolist(),
+            "friction_velocity": float(self.friction_velocity),
+        }
+
     def home(self) -> np.ndarray:
         """A home configuration: the middle of each joint's range [rad or m]."""
         lo, hi = self.lower_position_limit, self.upper_position_limit
@@ -538,7 +620,7 @@ class RobotModel:
 
     # --------------------------------------------------------------- dynamics
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """Joint-space inertia matrix ``M(q)`` (full, symmetric) [kg m^2]."""
+        """Joint-space inertia matrix ``M(q)`` (full, symmetric), armature included [kg m^2]."""
         return pin.crba(self.model, self.data, q)
 
     def coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -549,17 +631,36 @@ class RobotModel:
         """Generalized gravity ``G(q)`` [N m]."""
         return pin.computeGeneralizedGravity(self.model, self.data, q)
 
+    def joint_loss(self, v: np.ndarray) -> np.ndarray:
+        """Torque lost in the joints, ``d v + f tanh(v / v_s)`` [N m].
+
+        Returns:
+            The robot's own buffer, overwritten by the next call.
+        """
+        return joint_loss(
+            np.asarray(v, dtype=float), self._damping, self._friction,
+            self.friction_velocity, self._loss,
+        )  # fmt: skip
+
     def nle(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Nonlinear effects ``C(q, v) v + G(q)`` [N m]."""
-        return pin.nonLinearEffects(self.model, self.data, q, v)
+        """Nonlinear effects ``C(q, v) v + G(q)``, plus the joint loss ``d v + f tanh(v / v_s)`` [N m]."""
+        nle = pin.nonLinearEffects(self.model, self.data, q, v)
+        if self._dissipative:
+            nle += self.joint_loss(v)
+        return nle
 
     def aba(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Forward dynamics: ``a`` solving ``M a + C v + G = tau`` [rad/s^2]."""
+        """Forward dynamics: ``a`` solving ``M a + nle(q, v) = tau`` [rad/s^2]."""
+        if self._dissipative:
+            tau = np.asarray(tau, dtype=float) - self.joint_loss(v)
         return pin.aba(self.model, self.data, q, v, tau)
 
     def rnea(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """Inverse dynamics ``M a + C v + G`` [N m]."""
-        return pin.rnea(self.model, self.data, q, v, a)
+        """Inverse dynamics ``M a + nle(q, v)`` [N m]."""
+        tau = pin.rnea(self.model, self.data, q, v, a)
+        if self._dissipative:
+            tau += self.joint_loss(v)
+        return tau
 
     # ------------------------------------------------------------ uncertainty
     def copy(self) -> RobotModel:
@@ -568,7 +669,64 @@ class RobotModel:
         other.model = self.model.copy()
         other.data = other.model.createData()
         other.mass_scale = self.mass_scale.copy()
+        other._sync_effects()
         return other
+
+    def with_joint_effects(
+        self,
+        *,
+        damping: float | Sequence[float] | np.ndarray | None = None,
+        friction: float | Sequence[float] | np.ndarray | None = None,
+        armature: float | Sequence[float] | np.ndarray | None = None,
+        friction_velocity: float | None = None,
+    ) -> RobotModel:
+        """A copy with some joint effects replaced (None keeps this robot's).
+
+        Args:
+            damping: Viscous damping, one value or one per joint [N m s/rad], >= 0.
+            friction: Coulomb friction, one value or one per joint [N m], >= 0.
+            armature: Reflected rotor inertia, one value or one per joint
+                [kg m^2], >= 0.
+            friction_velocity: Velocity scale ``v_s`` of ``f tanh(v / v_s)``
+                [rad/s], > 0.
+
+        Raises:
+            ParameterError: A value of the wrong size, negative or not finite
+                (the message names the argument).
+        """
+        values: dict[str, np.ndarray] = {}
+        for name, value in (("damping", damping), ("friction", friction), ("armature", armature)):
+            if value is None:
+                continue
+            arr = _as_joint_vector(value, self.nv, name)
+            if np.any(arr < 0.0):
+                raise ParameterError(f"{name}: expected values >= 0, got {arr.tolist()}")
+            values[name] = arr
+        if friction_velocity is not None:
+            v_s = float(friction_velocity)
+            if not (math.isfinite(v_s) and v_s > 0.0):
+                raise ParameterError(
+                    f"friction_velocity: expected a finite number > 0 [rad/s], got {friction_velocity!r}"
+                )
+        other = self.copy()
+        for name, arr in values.items():
+            setattr(other.model, name, arr)
+        if friction_velocity is not None:
+            other.friction_velocity = v_s
+        other.data = other.model.createData()
+        other._sync_effects()
+        return other
+
+    def with_file_joint_effects(self) -> RobotModel:
+        """A copy carrying the joint effects the model file gives (:attr:`file_joint_effects`)."""
+        effects = self.file_joint_effects
+        return self.with_joint_effects(
+            damping=effects["damping"], friction=effects["friction"], armature=effects["armature"]
+        )
+
+    def without_joint_effects(self) -> RobotModel:
+        """A copy with no damping, friction or armature (a model that does not know them)."""
+        return self.with_joint_effects(damping=0.0, friction=0.0, armature=0.0)
 
     def perturbed(
         self, mass_scale: float | Sequence[float] | np.ndarray | Mapping[str, float]
@@ -653,6 +811,14 @@ class RobotModel:
     def _roots(self) -> list[str]:
         """The robot's folders besides the URDF's (see :mod:`stsmc_pin.meshes`)."""
         return list(self.mesh_roots)
+
+
+def _read_only_effects(model: pin.Model) -> dict[str, np.ndarray]:
+    """The model's damping, friction and armature, as read-only copies."""
+    effects = {name: np.array(getattr(model, name), dtype=float) for name in JOINT_EFFECTS}
+    for arr in effects.values():
+        arr.flags.writeable = False
+    return effects
 
 
 def _lock_arguments(

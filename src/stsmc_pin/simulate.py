@@ -7,8 +7,12 @@ hold) while a :mod:`~stsmc_pin.integrators` integrator advances the plant over
 steps adapted to ``plant_tolerance`` (the configuration's default). Forward
 dynamics is ``pin.aba`` on the plant (world convention), called once per
 stage, with ``tau + tau_d(t)`` where the disturbance is evaluated at each
-stage's time; ``result.meta["aba_calls"]`` counts the calls. The plant may
-differ from the controller's model (e.g. ``robot.perturbed(1.2)``).
+stage's time; ``result.meta["aba_calls"]`` counts the calls. The forward
+dynamics is the plant's (:func:`stsmc_pin.plant.forward_dynamics`: ABA on
+the torque less the joint damping and friction; the armature is in the
+model). The plant may differ from the controller's model (e.g.
+``robot.perturbed(1.2)``, or joint effects the model leaves out:
+``robot.with_joint_effects(friction=2.0)``).
 
 Everything is logged on the control sample grid into arrays preallocated for
 the whole run, ``8 (8 nv + 1)`` bytes per sample, and returned as a
@@ -30,14 +34,14 @@ from collections.abc import Sequence
 from typing import Any, TextIO
 
 import numpy as np
-import pinocchio as pin
 
 from stsmc_pin._jit import jit
 from stsmc_pin.control.base import Controller
 from stsmc_pin.control.limits import TorqueLimit, torque_limits
 from stsmc_pin.disturbance import Disturbance
 from stsmc_pin.errors import ParameterError
-from stsmc_pin.integrators import AdaptiveRK, FixedStepRK, ForwardDynamics, RungeKutta
+from stsmc_pin.integrators import AdaptiveRK, FixedStepRK, RungeKutta
+from stsmc_pin.plant import forward_dynamics
 from stsmc_pin.reference import Reference
 from stsmc_pin.result import Result
 from stsmc_pin.robot import RobotModel, _as_joint_vector
@@ -208,18 +212,6 @@ def _output_error(nv: int, **arrays: np.ndarray) -> ParameterError:
     )
 
 
-def _forward_dynamics(plant: RobotModel) -> ForwardDynamics:
-    """The plant's ``a = fd(q, v, tau)``: ABA in the world convention (the same
-    accelerations as the default local one to round-off, 5-10 % faster on 6-7
-    joint arms)."""
-    model, data, aba, world = plant.model, plant.data, pin.aba, pin.Convention.WORLD
-
-    def fd(q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        return aba(model, data, q, v, tau, world)
-
-    return fd
-
-
 def _integrator_meta(stepper: RungeKutta, dt: float) -> dict[str, Any]:
     """What the plant integration was and what it cost (``aba_calls``: forward-dynamics calls)."""
     substeps = stepper.substeps if isinstance(stepper, FixedStepRK) else None
@@ -362,7 +354,7 @@ def simulate(
     # copy and a run's memory stays at one log (8 nv + 1 floats per sample).
     log = np.empty((8, n_samples, nv))
     log_q, log_qd, log_vd = log[0], log[2], log[3]
-    stepper.reset(_forward_dynamics(plant), np.concatenate([q_init, v_init]), dist, v_max)
+    stepper.reset(forward_dynamics(plant), np.concatenate([q_init, v_init]), dist, v_max)
     advance, x = stepper.period, stepper.x
     q, v = x[:nv], x[nv:]  # views: the plant step moves them
     tau_sat = np.zeros(nv)
@@ -469,6 +461,8 @@ def simulate(
         "t_end": float(t_grid[n - 1]) if n else 0.0,
         "samples": n,
         "plant_mass_scale": plant.mass_scale.tolist(),
+        "plant_joint_effects": plant.joint_effects(),
+        "model_joint_effects": robot.joint_effects(),
         "reference": reference.describe() if hasattr(reference, "describe") else {},
         "disturbance": disturbance.describe() if disturbance is not None else {"kind": "none"},
         "q0": q_init.tolist(),
