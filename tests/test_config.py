@@ -190,7 +190,7 @@ def test_invalid_toml_and_missing_file(tmp_path: Path) -> None:
 
 def test_empty_config_is_the_papers_case() -> None:
     cfg = Experiment.from_dict({}).config
-    assert cfg["trajectory"] == {"kind": "paper"}
+    assert cfg["trajectory"] == {"kind": "paper", "blend": 0.0}  # keeps its own start
     assert cfg["disturbance"]["kind"] == "paper"
     assert cfg["simulation"]["initial_q"] == [0.0, 0.0]
     assert cfg["simulation"]["duration"] == 5.0

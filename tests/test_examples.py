@@ -9,9 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import PANDA_FINGERS
 
 from stsmc_pin.cli import main
 from stsmc_pin.config import Experiment, read_toml
+from stsmc_pin.errors import ConfigError
+from stsmc_pin.reference import DEFAULT_BLEND
 from stsmc_pin.result import Result
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -205,3 +208,61 @@ def test_cli_run_of_a_diverging_config_exits_1_and_keeps_the_outputs(
     assert "diverged at t = " in capsys.readouterr().err
     assert Result.load(out / "run.npz").status == "diverged"
     assert (out / "config.toml").is_file() and (out / "metrics.json").is_file()
+
+
+#: What a user starts from: every example configuration, and files naming only a
+#: robot. The paper's case keeps its own start (q(0) = [0, 0] while q_d(0) = [0, 1]),
+#: tested apart below.
+START_CASES: dict[str, tuple[dict, Path | None]] = {
+    **{
+        p.name: (read_toml(p), EXAMPLES)
+        for p in CONFIGS
+        if read_toml(p).get("trajectory", {}).get("kind") != "paper"
+    },
+    "ur5, defaults": ({"robot": {"example": "ur5"}}, None),
+    "panda, defaults": (
+        {"robot": {"example": "panda", "locked_joints": list(PANDA_FINGERS)}},
+        None,
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(START_CASES))
+def test_no_example_or_default_config_starts_above_the_effort_limits(name: str) -> None:
+    """The first second without a torque limit stays within the URDF's effort limits."""
+    data, base = START_CASES[name]
+    data = {table: dict(entries) for table, entries in data.items()}
+    data.setdefault("simulation", {}).update(duration=1.0, torque_limit="none")
+    experiment = Experiment.from_dict(data, base)
+    result = experiment.run(progress=False)
+    assert result.status == "completed"
+    peak = np.abs(result.tau).max(axis=0)
+    limit = experiment.robot.effort_limit
+    assert np.all(peak <= limit), f"peak |tau| {peak.round(1)} above the effort limits {limit}"
+    # It starts where the arm is, at rest.
+    np.testing.assert_allclose(result.q_ref[0], result.q[0], atol=1e-12)
+    np.testing.assert_allclose(result.v_ref[0], result.v[0], atol=1e-12)
+
+
+def test_the_paper_case_keeps_its_own_start() -> None:
+    assert {p.name for p in CONFIGS} - set(START_CASES) == {"paper_2link.toml"}
+    experiment = Experiment.from_dict({})
+    assert experiment.config["trajectory"]["blend"] == 0.0
+    q_d, v_d, _ = experiment.reference.sample(0.0)
+    np.testing.assert_allclose(q_d, [0.0, 1.0], atol=1e-15)
+    np.testing.assert_allclose(v_d, [np.pi, 0.0], atol=1e-12)
+
+
+def test_the_default_sine_is_blended_in_and_blend_zero_turns_it_off() -> None:
+    base = {"robot": {"example": "ur5"}, "simulation": {"duration": 1.0}}
+    blended = Experiment.from_dict(base)
+    assert blended.config["trajectory"]["blend"] == DEFAULT_BLEND
+    q_ref, v_ref, _ = blended.reference.sample(0.0)
+    np.testing.assert_allclose(v_ref, 0.0, atol=1e-12)
+    off = Experiment.from_dict({**base, "trajectory": {"blend": 0.0}})
+    v_jump = off.reference.sample(0.0)[1]
+    np.testing.assert_allclose(v_jump, 2 * np.pi * 0.5 * 0.3)  # the sine's own start
+    # The resolved configuration keeps the blend and reloads to itself.
+    assert Experiment.from_dict(off.config).config == off.config
+    with pytest.raises(ConfigError, match=r"trajectory\.blend: expected a number >= 0"):
+        Experiment.from_dict({**base, "trajectory": {"blend": -0.5}})

@@ -61,7 +61,12 @@ joint's range):
   point of the circle nearest to the frame's initial position, keeping its
   initial orientation. Both: ``tolerance`` [m and rad] (1e-6): a pose the
   IK does not reach within it, or only outside the joint position or
-  velocity limits, is refused with its time.
+  velocity limits, is refused with its time. Every
+  kind: ``blend`` [s] (0.5; 0 for "paper", which keeps its own start, and for
+  the task-space kinds, solved from ``initial_q``): a trajectory that would
+  start away from ``initial_q``/``initial_v`` is blended in from that state
+  by a quintic correction that fades out over ``blend`` seconds
+  (:class:`~stsmc_pin.reference.BlendedReference`); 0 turns it off.
 - ``[controller]``: ``model_friction`` (false: the controller's model leaves
   out the joint damping, friction and armature; true: it includes the model
   file's, not the ``[plant]`` changes), ``kind`` ("bf-sta", "fixed-sta" or "ct-pd"),
@@ -109,11 +114,13 @@ worst joint (tests/test_any_arm.py holds them below 1e-3).
 What to tune first:
 
 1. Start at rest on the trajectory. The default sine starts at home with
-   velocity ``2 pi frequency amplitude`` while the arm is at rest: the first
-   samples correct that jump with a torque peak several times the steady
-   torque (and with ``torque_limit = "urdf"`` the clipped arm can lose the
-   trajectory). ``phase = pi/2`` (a cosine) with ``initial_q = offset +
-   amplitude``, waypoints (at rest at the ends) or a quintic start at rest.
+   velocity ``2 pi frequency amplitude`` while the arm is at rest; by
+   default (``blend = 0.5``) the reference is blended in from the arm's
+   state. With ``blend = 0`` the first samples correct that jump with a
+   torque peak several times the steady torque (and with ``torque_limit =
+   "urdf"`` the clipped arm can lose the trajectory). ``phase = pi/2`` (a
+   cosine) with ``initial_q = offset + amplitude``, waypoints (at rest at
+   the ends) or a quintic start at rest with no blend needed.
 2. The error floor: the implicit scheme leaves ``|s|`` of about
    ``h |delta|`` (``h = 1 / rate``, ``delta`` the disturbance in
    acceleration units), i.e. ``|e|`` of about ``(|s| / beta)^(1 / alpha)``.
@@ -163,6 +170,7 @@ from stsmc_pin.metrics import compute_metrics, write_metrics
 from stsmc_pin.outputs import output_folder
 from stsmc_pin.plant import JOINT_EFFECTS
 from stsmc_pin.reference import (
+    DEFAULT_BLEND,
     TASK_KINDS,
     WAYPOINT_BOUNDARY_CONDITIONS,
     Reference,
@@ -744,6 +752,9 @@ def _resolve_trajectory(
         params.update(_waypoints(table, nv))
     elif kind in TASK_KINDS:
         params.update(_task_path(table, kind, robot))
+    # The paper's case keeps its own start (q_d(0) = [0, 1] from q(0) = [0, 0]).
+    no_blend = kind == "paper" or kind in TASK_KINDS
+    blend = table.number("blend", 0.0 if no_blend else DEFAULT_BLEND, low=0.0)
     table.finish()
     # A task-space path is solved from the run's initial state, at its rate, for its duration.
     timing: dict[str, Any] = {}
@@ -752,7 +763,9 @@ def _resolve_trajectory(
         if kind == "circle":
             timing["duration"] = sim.duration
     try:
-        reference = make_reference(kind, robot, **params, **timing)
+        reference = make_reference(
+            kind, robot, start=(sim.initial_q, sim.initial_v), blend=blend, **params, **timing
+        )
     except ParameterError as exc:
         raise _wrap("trajectory", exc) from None
     except MissingDependencyError as exc:
@@ -760,7 +773,7 @@ def _resolve_trajectory(
     t = np.arange(int(round(sim.duration * sim.rate)) + 1) / sim.rate
     q_d = np.array([reference.sample(float(tk))[0].copy() for tk in t])
     _check_limits("trajectory", q_d, robot, t)
-    return {"kind": kind, **params}, reference
+    return {"kind": kind, **params, "blend": blend}, reference
 
 
 def _waypoints(table: _Table, nv: int) -> dict[str, Any]:

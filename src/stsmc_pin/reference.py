@@ -13,6 +13,8 @@ keep them past the next call.
   ``[t0, t1]``, at rest before and after.
 - :class:`WaypointsReference`: joint-space waypoints at given times, through
   a cubic spline (SciPy's ``CubicSpline``), at rest before and after.
+- :class:`BlendedReference` (:func:`blend_in`): any of them, started at rest
+  from the robot's initial state when it would begin with a jump.
 
 Task-space kinds (``"cartesian"``, ``"circle"``: a path of a frame, turned
 into a joint reference by inverse kinematics) live in
@@ -40,6 +42,10 @@ TASK_KINDS = ("cartesian", "circle")
 REFERENCE_KINDS = JOINT_KINDS + TASK_KINDS
 #: Spline end conditions accepted by :class:`WaypointsReference`.
 WAYPOINT_BOUNDARY_CONDITIONS = ("clamped", "natural")
+#: Default time over which a reference that would start with a jump is blended in [s].
+DEFAULT_BLEND = 0.5
+#: A start differing from the reference by more than this is a jump [rad, rad/s].
+JUMP_TOLERANCE = 1e-9
 
 
 class Reference(Protocol):
@@ -345,7 +351,14 @@ class WaypointsReference:
         }
 
 
-def make_reference(kind: str, nv: int | RobotModel, **params: Any) -> Reference:
+def make_reference(
+    kind: str,
+    nv: int | RobotModel,
+    *,
+    start: tuple[Any, Any] | None = None,
+    blend: float = DEFAULT_BLEND,
+    **params: Any,
+) -> Reference:
     """Build a reference by name, e.g. from a configuration file.
 
     Args:
@@ -358,6 +371,10 @@ def make_reference(kind: str, nv: int | RobotModel, **params: Any) -> Reference:
         nv: Number of joints of the robot, or the robot itself
             (:class:`~stsmc_pin.robot.RobotModel`), which the task-space
             kinds need, e.g. ``make_reference("cartesian", robot, frame="tool0", ...)``.
+        start: The robot's initial state ``(q0, v0)`` [rad, rad/s]: a
+            reference that would start away from it is blended in from it
+            over ``blend`` seconds (:func:`blend_in`). None: no blend.
+        blend: Blend time [s] when ``start`` is given; 0 turns it off.
         **params: The parameters of the chosen class.
 
     Raises:
@@ -366,6 +383,13 @@ def make_reference(kind: str, nv: int | RobotModel, **params: Any) -> Reference:
             joints, or an unreachable pose.
         MissingDependencyError: A task-space kind without pink installed.
     """
+    reference = _make_reference(kind, nv, **params)
+    if start is None:
+        return reference
+    return blend_in(reference, start[0], start[1], blend)
+
+
+def _make_reference(kind: str, nv: int | RobotModel, **params: Any) -> Reference:
     robot = nv if isinstance(nv, RobotModel) else None
     if isinstance(nv, RobotModel):
         nv = nv.nv
@@ -405,3 +429,156 @@ def make_reference(kind: str, nv: int | RobotModel, **params: Any) -> Reference:
     except TypeError as exc:
         raise ParameterError(f"reference '{kind}': {exc}") from None
     raise ParameterError(f"reference kind '{kind}' unknown; accepted: {', '.join(REFERENCE_KINDS)}")
+
+
+class BlendedReference:
+    """A reference started from the robot's initial state: ``q_d = q_r + delta`` on ``[0, T]``.
+
+    ``q_r`` is the wrapped reference and ``delta`` a quintic per joint, in
+    ``x = t / T``::
+
+        delta(x) = (1 - x)^3 (A + B x + C x^2)
+        A = q0 - q_r(0),  B = 3 A + T (v0 - v_r(0)),  C = 6 A + 3 T (v0 - v_r(0)) - T^2 a_r(0) / 2
+
+    so that ``q_d(0) = q0``, ``v_d(0) = v0``, ``a_d(0) = 0`` (the arm starts
+    where it is, with the velocity it has and no acceleration asked), and
+    ``delta``, its velocity and its acceleration are zero at ``t = T``: the
+    blended reference joins ``q_r`` with continuous position, velocity and
+    acceleration and is ``q_r`` itself (the same numbers) from ``T`` on.
+    During the blend it follows the shape of ``q_r``, offset by a correction
+    that fades out smoothly.
+
+    Args:
+        reference: The reference to start from the initial state.
+        q0: Initial positions [rad or m], shape (nv,).
+        v0: Initial velocities [rad/s or m/s], shape (nv,).
+        duration: Blend time ``T`` [s], > 0.
+
+    Raises:
+        ParameterError: Sizes that differ from ``reference.nv``, non-finite
+            values or ``duration <= 0``.
+    """
+
+    def __init__(
+        self,
+        reference: Reference,
+        q0: float | Sequence[float] | np.ndarray,
+        v0: float | Sequence[float] | np.ndarray,
+        duration: float,
+    ) -> None:
+        if not (math.isfinite(duration) and duration > 0.0):
+            raise ParameterError(f"blend: expected a finite time > 0 [s], got {duration!r}")
+        self.reference = reference
+        self.nv = reference.nv
+        self.q0 = _joint_vector(q0, self.nv, "q0")
+        self.v0 = _joint_vector(v0, self.nv, "v0")
+        self.duration = T = float(duration)
+        q_r, v_r, a_r = (x.copy() for x in reference.sample(0.0))
+        A = self.q0 - q_r
+        dv = T * (self.v0 - v_r)
+        B = 3.0 * A + dv
+        C = 6.0 * A + 3.0 * dv - 0.5 * T * T * a_r
+        # delta(x) = sum c_k x^k: (1 - 3x + 3x^2 - x^3)(A + B x + C x^2), highest first.
+        self._coef = np.stack(
+            [-C, 3.0 * C - B, -3.0 * C + 3.0 * B - A, C - 3.0 * B + 3.0 * A, B - 3.0 * A, A]
+        )
+        self._dcoef = self._coef[:-1] * np.arange(5, 0, -1)[:, None] / T
+        self._ddcoef = self._dcoef[:-1] * np.arange(4, 0, -1)[:, None] / T
+        self._q = np.empty(self.nv)
+        self._v = np.empty(self.nv)
+        self._a = np.empty(self.nv)
+
+    def _delta(self, x: np.ndarray, coef: np.ndarray) -> np.ndarray:
+        """Horner's rule: ``sum coef[k] x^(n - k)`` for each row of ``x`` (shape (N, 1))."""
+        out = np.broadcast_to(coef[0], (x.shape[0], self.nv)).copy()
+        for c in coef[1:]:
+            out *= x
+            out += c
+        return out
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference at time ``t`` [s]; see :meth:`Reference.sample`."""
+        q_r, v_r, a_r = self.reference.sample(t)
+        if not 0.0 <= t < self.duration:
+            return q_r, v_r, a_r
+        x = np.array([[t / self.duration]])
+        np.add(q_r, self._delta(x, self._coef)[0], out=self._q)
+        np.add(v_r, self._delta(x, self._dcoef)[0], out=self._v)
+        np.add(a_r, self._delta(x, self._ddcoef)[0], out=self._a)
+        return self._q, self._v, self._a
+
+    def sample_many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The reference on a time grid at once, the same numbers as :meth:`sample`.
+
+        Args:
+            t: Times [s], shape (N,).
+
+        Returns:
+            New arrays ``(q_d, v_d, a_d)``, each of shape (N, nv).
+        """
+        times = np.asarray(t, dtype=float)
+        many = getattr(self.reference, "sample_many", None)
+        if many is not None:
+            q_d, v_d, a_d = (np.array(x, dtype=float) for x in many(times))
+        else:
+            rows = [tuple(x.copy() for x in self.reference.sample(float(tk))) for tk in times]
+            q_d, v_d, a_d = (np.array([r[i] for r in rows]).reshape(-1, self.nv) for i in range(3))
+        inside = (times >= 0.0) & (times < self.duration)
+        if np.any(inside):
+            x = (times[inside] / self.duration)[:, None]
+            q_d[inside] += self._delta(x, self._coef)
+            v_d[inside] += self._delta(x, self._dcoef)
+            a_d[inside] += self._delta(x, self._ddcoef)
+        return q_d, v_d, a_d
+
+    def describe(self) -> dict[str, Any]:
+        """Plain-data record: the wrapped reference's, plus the blend."""
+        return {
+            **self.reference.describe(),
+            "blend": self.duration,
+            "blend_q0": self.q0.tolist(),
+            "blend_v0": self.v0.tolist(),
+        }
+
+
+def starts_with_jump(
+    reference: Reference,
+    q0: float | Sequence[float] | np.ndarray,
+    v0: float | Sequence[float] | np.ndarray = 0.0,
+) -> bool:
+    """Whether ``reference`` starts away from ``(q0, v0)`` (by more than :data:`JUMP_TOLERANCE`)."""
+    q_r, v_r, _ = reference.sample(0.0)
+    q = _joint_vector(q0, reference.nv, "q0")
+    v = _joint_vector(v0, reference.nv, "v0")
+    return bool(
+        np.max(np.abs(q_r - q)) > JUMP_TOLERANCE or np.max(np.abs(v_r - v)) > JUMP_TOLERANCE
+    )
+
+
+def blend_in(
+    reference: Reference,
+    q0: float | Sequence[float] | np.ndarray,
+    v0: float | Sequence[float] | np.ndarray = 0.0,
+    duration: float = DEFAULT_BLEND,
+) -> Reference:
+    """Start ``reference`` at the robot's initial state, if it would start with a jump.
+
+    Args:
+        reference: Any reference.
+        q0: Initial positions [rad or m].
+        v0: Initial velocities [rad/s or m/s] (default at rest).
+        duration: Blend time [s] (:data:`DEFAULT_BLEND`); 0 turns the blend off.
+
+    Returns:
+        A :class:`BlendedReference` when ``reference`` starts away from
+        ``(q0, v0)`` in position or velocity and ``duration > 0``, else
+        ``reference`` itself.
+
+    Raises:
+        ParameterError: Wrong sizes, non-finite values or a negative duration.
+    """
+    if not (math.isfinite(duration) and duration >= 0.0):
+        raise ParameterError(f"blend: expected a finite time >= 0 [s], got {duration!r}")
+    if duration == 0.0 or not starts_with_jump(reference, q0, v0):
+        return reference
+    return BlendedReference(reference, q0, v0, duration)
