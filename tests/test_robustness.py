@@ -15,6 +15,8 @@ from stsmc_pin.errors import ParameterError
 from stsmc_pin.robustness import (
     CHATTER_BOUND,
     CONVERGED_BOUND,
+    QUICK_DAMPING,
+    QUICK_FRICTION,
     QUICK_INERTIA,
     QUICK_MONTE_CARLO_SAMPLES,
     QUICK_NOISE,
@@ -48,6 +50,7 @@ def _verdicts(cases: dict, fault: str, disc: str) -> dict[str, str]:
 @pytest.mark.slow
 def test_quick_study_runs_every_fault_and_discretization(cases: dict) -> None:
     per_disc = len(QUICK_INERTIA) + len(QUICK_NOISE) + len(QUICK_TORQUE) + 3 + 1
+    per_disc += len(QUICK_FRICTION) + len(QUICK_DAMPING)
     assert len(cases) == 3 * per_disc
     assert {d for _, _, d in cases} == {"implicit", "implicit-dc", "explicit"}
 
@@ -137,11 +140,35 @@ def test_verdict_sees_a_chattering_torque_that_tracks() -> None:
 
 
 @pytest.mark.slow
+def test_unmodeled_friction_and_damping_rows(cases: dict) -> None:
+    """Friction and damping the controller does not know act as a disturbance.
+
+    Moderate levels converge; at 500 (N m, N m s/rad) the implicit scheme is
+    left with an error above the bound while implicit-dc, which compensates
+    the measured disturbance, still converges.
+    """
+    for fault, unit in (("friction", "N m"), ("damping", "N m s/rad")):
+        for disc in ("implicit", "implicit-dc"):
+            assert _verdicts(cases, fault, disc)[f"20 {unit}"] == "converged"
+        assert _verdicts(cases, fault, "implicit")[f"500 {unit}"] == "bounded"
+        assert _verdicts(cases, fault, "implicit-dc")[f"500 {unit}"] == "converged"
+        case = cases[(fault, f"20 {unit}", "implicit")]
+        assert case["settings"] == {fault: 20.0}
+        # The error grows with the unmodeled loss: 500 leaves more than 20 does.
+        rms = {
+            level: max(cases[(fault, f"{level} {unit}", "implicit")]["metrics"]["rms_error"])
+            for level in (20, 500)
+        }
+        assert rms[500] > 5 * rms[20]
+
+
+@pytest.mark.slow
 def test_report_files_and_stdout(quick_run: tuple[Path, str], cases: dict) -> None:
     out, stdout = quick_run
     md = (out / "robustness.md").read_text()
     assert stdout == md
-    for title in ("Where each variant stops converging", "Plant inertia", "computation delay"):
+    titles = ("Where each variant stops converging", "Plant inertia", "computation delay")
+    for title in (*titles, "Unmodeled Coulomb friction", "Unmodeled viscous damping"):
         assert title in md
     # One table row per case, and a limit sentence per fault and discretization.
     faults, _, mc = md.partition("## Monte Carlo of combined uncertainties")
@@ -151,7 +178,9 @@ def test_report_files_and_stdout(quick_run: tuple[Path, str], cases: dict) -> No
     mc_rows = [line for line in mc.splitlines() if line.startswith("| ") and "---" not in line]
     assert len(mc_rows) == 1 + 2 * 2
     record = json.loads((out / "robustness.json").read_text())
-    assert set(record["limits"]) == {"inertia", "noise", "torque limit", "delay"}
+    assert set(record["limits"]) == {
+        "inertia", "noise", "torque limit", "friction", "damping", "delay"
+    }  # fmt: skip
     assert "does not converge even without a fault" in record["limits"]["noise"]["explicit"]
     assert record["converged_bound_rad"] == CONVERGED_BOUND and record["quick"] is True
     for m in record["monte_carlo"]:
@@ -206,12 +235,22 @@ def test_ctrl_c_stops_the_whole_study(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_docs_page_reports_every_level_of_the_full_study() -> None:
     # docs/robustness.md pastes a real full run: when the levels change, rerun it.
-    from stsmc_pin.robustness import DELAY_CASES, INERTIA_FACTORS, NOISE_LEVELS, RATE, _sci
+    from stsmc_pin.robustness import (
+        DAMPING_LEVELS,
+        DELAY_CASES,
+        FRICTION_LEVELS,
+        INERTIA_FACTORS,
+        NOISE_LEVELS,
+        RATE,
+        _sci,
+    )
 
     page = (Path(__file__).resolve().parents[1] / "docs" / "robustness.md").read_text()
     rows = [line.split(" | ")[0].lstrip("| ") for line in page.splitlines() if line.count("|") > 10]
     levels = [f"{f:g}x" for f in INERTIA_FACTORS]
     levels += [label for label, _, _ in DELAY_CASES]
     levels += [f"{_sci(s)} rad, {_sci(s * RATE)} rad/s" for s in NOISE_LEVELS]
+    levels += [f"{f:g} N m" for f in FRICTION_LEVELS]
+    levels += [f"{d:g} N m s/rad" for d in DAMPING_LEVELS]
     for level in levels:
         assert rows.count(level) == 3, level  # one row per discretization

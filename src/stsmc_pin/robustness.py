@@ -15,7 +15,12 @@ fault at a time:
   encoder-like to poor and ``sigma_v = sigma_q / dt`` (what a finite
   difference of such positions gives);
 * ``torque limit``: the torque clipped at a fraction of the peak the
-  unconstrained implicit run needs (per joint).
+  unconstrained implicit run needs (per joint);
+* ``friction``: Coulomb friction in the plant's joints that the controller's
+  model leaves out (:mod:`stsmc_pin.plant`: ``f tanh(v / v_s)``, ``v_s`` =
+  0.01 rad/s), the same ``f`` on both joints;
+* ``damping``: viscous damping in the plant's joints that the model leaves
+  out, the same ``d`` on both joints.
 
 Each run gets a verdict (:func:`verdict`, the same rules for the quick and
 the full study): ``converged`` (completed, every joint stays within
@@ -74,6 +79,10 @@ INERTIA_FACTORS = (0.5, 0.6, 0.7, 0.75, 0.8, 0.9, 1.25, 1.5, 2.0)
 NOISE_LEVELS = (1e-6, 1e-5, 1e-4, 1e-3)
 #: Torque limits as fractions of the unconstrained implicit run's peak, per joint.
 TORQUE_FRACTIONS = (0.5, 0.25, 0.1, 0.05)
+#: Unmodeled Coulomb friction on each joint [N m].
+FRICTION_LEVELS = (1.0, 5.0, 20.0, 100.0, 200.0, 500.0)
+#: Unmodeled viscous damping on each joint [N m s/rad].
+DAMPING_LEVELS = (1.0, 5.0, 20.0, 50.0, 100.0, 500.0)
 #: Delay cases: (label, delay in samples, delay compensation).
 DELAY_CASES = (
     ("1 sample, no compensation", 1, False),
@@ -84,6 +93,8 @@ DELAY_CASES = (
 QUICK_INERTIA = (0.5, 2.0)
 QUICK_NOISE = (1e-6, 1e-3)
 QUICK_TORQUE = (0.1,)
+QUICK_FRICTION = (20.0, 500.0)
+QUICK_DAMPING = (20.0, 500.0)
 #: Simulated time of a full study and of a quick one [s].
 FULL_DURATION = 5.0
 QUICK_DURATION = 2.0
@@ -113,12 +124,13 @@ class Case:
     """One run of the study.
 
     Attributes:
-        fault: ``"nominal"``, ``"inertia"``, ``"delay"``, ``"noise"`` or
-            ``"torque limit"``.
+        fault: ``"nominal"``, ``"inertia"``, ``"delay"``, ``"noise"``,
+            ``"torque limit"``, ``"friction"`` or ``"damping"``.
         level: The fault's level, as shown in the table.
         discretization: STA discretization.
         value: The level as a number, for ordering (factor, sigma_q [rad],
-            fraction of the peak torque; delay cases use their index).
+            fraction of the peak torque, friction [N m], damping
+            [N m s/rad]; delay cases use their index).
         verdict: ``"converged"``, ``"chattering"``, ``"bounded"`` or ``"diverged"``.
         metrics: :func:`~stsmc_pin.metrics.compute_metrics` of the run.
         settings: What was changed from the paper's case (JSON-ready).
@@ -169,7 +181,7 @@ class RobustnessReport:
     def limits(self) -> dict[str, dict[str, str]]:
         """Per fault and discretization, one sentence: where it stops converging."""
         out: dict[str, dict[str, str]] = {}
-        for fault in ("inertia", "noise", "torque limit", "delay"):
+        for fault in ("inertia", "noise", "torque limit", "friction", "damping", "delay"):
             for disc in dict.fromkeys(c.discretization for c in self.cases):
                 cases = [c for c in self.cases if c.fault == fault and c.discretization == disc]
                 if cases:
@@ -227,6 +239,8 @@ class RobustnessReport:
             "delay": "One sample of computation delay",
             "noise": "Measurement noise (sigma_v = sigma_q x rate)",
             "torque limit": "Torque limit (fraction of the unconstrained peak, per joint)",
+            "friction": "Unmodeled Coulomb friction (per joint, smoothed over 0.01 rad/s)",
+            "damping": "Unmodeled viscous damping (per joint)",
         }
         for fault, title in titles.items():
             cases = [c for c in self.cases if c.fault == fault]
@@ -319,7 +333,7 @@ def _limit_sentence(fault: str, cases: Sequence[Case], report: RobustnessReport)
         lower = sorted((c for c in cases if c.value < 1.0), key=lambda c: -c.value)
         upper = sorted((c for c in cases if c.value > 1.0), key=lambda c: c.value)
         return "; ".join([_side(lower, "lighter plant"), _side(upper, "heavier plant")])
-    if fault == "noise":
+    if fault in ("noise", "friction", "damping"):
         return _side(sorted(cases, key=lambda c: c.value))
     return _side(sorted(cases, key=lambda c: -c.value))
 
@@ -376,6 +390,8 @@ def case_changes(
     delay_compensation: bool = False,
     sigma_q: float = 0.0,
     torque_limit: Sequence[float] | None = None,
+    friction: float = 0.0,
+    damping: float = 0.0,
     seed: int = NOISE_SEED,
 ) -> dict[str, Any]:
     """The configuration keys (dotted) that one run of the study sets on the paper's case.
@@ -393,6 +409,11 @@ def case_changes(
     }
     if torque_limit is not None:
         changes["simulation.torque_limit"] = [float(x) for x in torque_limit]
+    # Only where set: the other cases' keys stay as they were.
+    if friction:
+        changes["plant.friction"] = float(friction)
+    if damping:
+        changes["plant.damping"] = float(damping)
     return changes
 
 
@@ -409,6 +430,8 @@ def run_case(
     delay_compensation: bool = False,
     sigma_q: float = 0.0,
     torque_limit: Sequence[float] | None = None,
+    friction: float = 0.0,
+    damping: float = 0.0,
     seed: int = NOISE_SEED,
 ) -> Result:
     """One run of the paper's case at :data:`RATE` with the BF-STA under one set of faults.
@@ -421,6 +444,10 @@ def run_case(
         delay_compensation: The controller's delay compensation.
         sigma_q: Position noise [rad]; velocity noise ``sigma_q * RATE`` [rad/s].
         torque_limit: Per-joint bound on the applied torque [N m]; None: none.
+        friction: Coulomb friction on each of the plant's joints, unknown
+            to the controller [N m].
+        damping: Viscous damping on each of the plant's joints, unknown to
+            the controller [N m s/rad].
         seed: Seed of the noise.
 
     Raises:
@@ -433,6 +460,8 @@ def run_case(
         delay_compensation=delay_compensation,
         sigma_q=sigma_q,
         torque_limit=torque_limit,
+        friction=friction,
+        damping=damping,
         seed=seed,
     )
     tables = _case_tables(duration)
@@ -546,7 +575,8 @@ def robustness_study(
 
     Args:
         quick: Fewer levels (inertia 0.5 and 2, noise 1e-6 and 1e-3 rad,
-            torque at 10 % of the peak) and 2 s runs instead of 5 s.
+            torque at 10 % of the peak, friction and damping 20 and 500)
+            and 2 s runs instead of 5 s.
         discretizations: The STA discretizations to run.
         duration: Simulated time per run [s]; None: 5 s, or 2 s when quick.
             At least 1.5 s, so that the error after 1 s is measured.
@@ -599,6 +629,8 @@ def _study(
     inertia = QUICK_INERTIA if quick else INERTIA_FACTORS
     noise = QUICK_NOISE if quick else NOISE_LEVELS
     fractions = QUICK_TORQUE if quick else TORQUE_FRACTIONS
+    frictions = QUICK_FRICTION if quick else FRICTION_LEVELS
+    dampings = QUICK_DAMPING if quick else DAMPING_LEVELS
     cases: list[Case] = []
 
     def run(planned: Sequence[_Planned]) -> list[Case]:
@@ -627,6 +659,7 @@ def _study(
 
     def plan(fault: str, level: str, disc: str, value: float, **settings: Any) -> _Planned:
         keys = {"mass_scale", "delay", "delay_compensation", "sigma_q", "torque_limit", "seed"}
+        keys |= {"friction", "damping"}
         fault_args = {k: v for k, v in settings.items() if k in keys}
         if "delay_samples" in settings:
             fault_args["delay"] = settings["delay_samples"]
@@ -677,6 +710,13 @@ def _study(
             level = f"{fraction:g} ({', '.join(f'{x:.0f}' for x in limit)} N m)"
             for disc in discretizations:
                 planned.append(plan("torque limit", level, disc, fraction, torque_limit=limit))
+    for friction in frictions:
+        for disc in discretizations:
+            planned.append(plan("friction", f"{friction:g} N m", disc, friction, friction=friction))
+    for damping in dampings:
+        for disc in discretizations:
+            level = f"{damping:g} N m s/rad"
+            planned.append(plan("damping", level, disc, damping, damping=damping))
     cases += run(planned)
     report = RobustnessReport(cases, dur, RATE, quick, 0.0)
     if monte_carlo:
