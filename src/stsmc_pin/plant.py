@@ -15,13 +15,16 @@ so that the plant's equation of motion is::
     (M(q) + diag(I_a)) a + C(q, v) v + G(q) + d v + f tanh(v / v_s) = tau
 
 The effects live in the Pinocchio model of a :class:`~stsmc_pin.robot.RobotModel`
-(``model.damping``, ``model.friction``, ``model.armature``, read from the
-URDF's ``<dynamics damping friction>``); Pinocchio's CRBA, RNEA and ABA
-honour the armature, and the robot's ``nle``, ``rnea`` and ``aba`` add the
-damping and friction. So a controller whose model carries the effects sees
-them in its ``mass_matrix`` and ``nle`` with no change to its law, and a
-controller whose model leaves them out (the configuration's default) does
-not know them.
+(``model.damping``, ``model.friction``, ``model.armature``), set by
+:meth:`~stsmc_pin.robot.RobotModel.with_joint_effects`; a model loaded from a
+file is rigid and keeps the file's values (the URDF's ``<dynamics damping
+friction>``) in ``file_joint_effects``. Pinocchio's CRBA, RNEA and ABA
+honour the armature (checked against ``M + diag(I_a)`` in the tests), and
+the robot's ``nle``, ``rnea`` and ``aba`` add the damping and friction. So a
+controller whose model carries the effects sees them in its
+``mass_matrix`` and ``nle`` with no change to its law, and a controller
+whose model leaves them out (the configuration's default) does not know
+them.
 
 :func:`forward_dynamics` is the one function the simulator's integrator
 calls per stage.
