@@ -143,15 +143,18 @@ def test_verdict_sees_a_chattering_torque_that_tracks() -> None:
 def test_unmodeled_friction_and_damping_rows(cases: dict) -> None:
     """Friction and damping the controller does not know act as a disturbance.
 
-    Moderate levels converge; at 500 (N m, N m s/rad) the implicit scheme is
-    left with an error above the bound while implicit-dc, which compensates
-    the measured disturbance, still converges.
+    At 20 (N m, N m s/rad) both implicit schemes track within the bound; at
+    500 the implicit scheme is left with an error above it while implicit-dc,
+    which compensates the measured disturbance, still tracks within it (its
+    torque chattering or not: the friction's steep sign change near v = 0 is
+    in the torque that cancels it).
     """
+    tracks = ("converged", "chattering")  # within CONVERGED_BOUND from 1 s on
     for fault, unit in (("friction", "N m"), ("damping", "N m s/rad")):
         for disc in ("implicit", "implicit-dc"):
-            assert _verdicts(cases, fault, disc)[f"20 {unit}"] == "converged"
+            assert _verdicts(cases, fault, disc)[f"20 {unit}"] in tracks
         assert _verdicts(cases, fault, "implicit")[f"500 {unit}"] == "bounded"
-        assert _verdicts(cases, fault, "implicit-dc")[f"500 {unit}"] == "converged"
+        assert _verdicts(cases, fault, "implicit-dc")[f"500 {unit}"] in tracks
         case = cases[(fault, f"20 {unit}", "implicit")]
         assert case["settings"] == {fault: 20.0}
         # The error grows with the unmodeled loss: 500 leaves more than 20 does.
