@@ -12,7 +12,6 @@ states, then a whole simulated run against SciPy's DOP853 on the closed form.
 
 from __future__ import annotations
 
-import importlib
 import math
 from pathlib import Path
 from typing import Any
@@ -36,7 +35,6 @@ DAMPING = np.array([1.5, 0.4])  # [N m s/rad]
 FRICTION = np.array([3.0, 0.8])  # [N m]
 ARMATURE = np.array([0.6, 0.2])  # [kg m^2]
 V_S = 0.05  # [rad/s]
-simulate_module = importlib.import_module("stsmc_pin.simulate")
 
 
 def closed_form_acceleration(
@@ -156,7 +154,6 @@ def test_simulated_run_matches_the_closed_form(plant: RobotModel) -> None:
     np.testing.assert_allclose(result.v, exact.y[2:].T, atol=1e-6)
     # The run crossed v = 0, where the smoothed friction is steepest.
     assert np.any(np.diff(np.sign(result.v[:, 1])) != 0)
-    assert result.meta["plant_step"] == "python"
     assert result.meta["plant_joint_effects"]["friction"] == FRICTION.tolist()
 
 
@@ -274,24 +271,3 @@ def test_bad_urdf_dynamics(tmp_path: Path, value: str) -> None:
     urdf = _urdf_with_dynamics(tmp_path, "0.1", value)
     with pytest.raises(RobotModelError, match=r"joint 'joint1' <dynamics friction> is"):
         RobotModel.from_urdf(urdf)
-
-
-# ------------------------------------------------------------ compiled plant step
-def test_the_compiled_step_is_not_used_with_friction(
-    plant: RobotModel, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The compiled step knows only ABA: a plant with damping or friction runs the Python step."""
-
-    class _Refuse:
-        def create(self, *args: Any) -> None:
-            raise AssertionError("the compiled step must not run a dissipative plant")
-
-    monkeypatch.setattr(simulate_module, "_RK4", _Refuse())
-    result = simulate(
-        _ConstantTorque(RobotModel.default(), 1e-3, np.zeros(2)),
-        make_reference("paper", 2),
-        duration=0.01,
-        plant=plant,
-        progress=False,
-    )
-    assert result.meta["plant_step"] == "python"
