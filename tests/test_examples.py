@@ -239,9 +239,11 @@ def test_no_example_or_default_config_starts_above_the_effort_limits(name: str) 
     peak = np.abs(result.tau).max(axis=0)
     limit = experiment.robot.effort_limit
     assert np.all(peak <= limit), f"peak |tau| {peak.round(1)} above the effort limits {limit}"
-    # It starts where the arm is, at rest.
-    np.testing.assert_allclose(result.q_ref[0], result.q[0], atol=1e-12)
-    np.testing.assert_allclose(result.v_ref[0], result.v[0], atol=1e-12)
+    # A blended (joint-space) reference starts where the arm is, at rest; the
+    # task-space kinds are solved from initial_q and not blended by default.
+    if experiment.config["trajectory"]["blend"] > 0.0:
+        np.testing.assert_allclose(result.q_ref[0], result.q[0], atol=1e-12)
+        np.testing.assert_allclose(result.v_ref[0], result.v[0], atol=1e-12)
 
 
 def test_the_paper_case_keeps_its_own_start() -> None:
