@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import base64
+import json
 import re
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -13,8 +15,13 @@ import umsgpack
 from stsmc_pin.result import Result
 from stsmc_pin.robot import RobotModel
 
-#: Page commands as written by stsmc_pin.replay: one base64 msgpack blob per call.
-COMMAND = re.compile(r'cmd\("([A-Za-z0-9+/=]*)"\);')
+#: The page's scene as stsmc_pin.replay writes it: an index of byte segments
+#: (per command, the segments it is made of) and the segments, zlib-compressed
+#: and base64-encoded.
+SCENE_INDEX = re.compile(r"var SCENE_INDEX = (\{.*?\});")
+SCENE_DATA = re.compile(r'var SCENE_DATA = "([A-Za-z0-9+/=]*)";')
+#: msgpack extension type of a float32 array (meshcat's viewer decodes it as one).
+FLOAT32_EXT = 0x17
 
 
 def synthetic_run(robot: RobotModel, duration: float = 10.0, dt: float = 1e-3) -> Result:
@@ -43,14 +50,40 @@ def synthetic_run(robot: RobotModel, duration: float = 10.0, dt: float = 1e-3) -
     )
 
 
-def page_commands(path: Path) -> list[dict[str, Any]]:
-    """Decode every meshcat command embedded in an exported page."""
+def page_command_bytes(path: Path) -> list[bytes]:
+    """The msgpack bytes of every meshcat command embedded in an exported page, in order."""
     html = path.read_text(encoding="utf-8")
-    return [umsgpack.unpackb(base64.b64decode(b64)) for b64 in COMMAND.findall(html)]
+    (index_text,) = SCENE_INDEX.findall(html)
+    (payload,) = SCENE_DATA.findall(html)
+    index = json.loads(index_text)
+    data = zlib.decompress(base64.b64decode(payload))
+    segments = index["segments"]
+    return [
+        b"".join(data[segments[k][0] : segments[k][0] + segments[k][1]] for k in parts)
+        for parts in index["commands"]
+    ]
+
+
+def page_commands(path: Path) -> list[dict[str, Any]]:
+    """Decode every meshcat command embedded in an exported page (float32 arrays as numpy)."""
+    handlers = {FLOAT32_EXT: lambda ext: np.frombuffer(ext.data, dtype=np.float32)}
+    return [umsgpack.unpackb(c, ext_handlers=handlers) for c in page_command_bytes(path)]
 
 
 def animation_of(commands: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The (single) set_animation command's list of per-node clips."""
+    """The (single) set_animation command's list of per-node clips.
+
+    Each track also gets the ``keys`` three.js builds from its ``times`` and
+    ``values`` arrays: ``{"time": frame, "value": [...]}`` per frame.
+    """
     animations = [c for c in commands if c["type"] == "set_animation"]
     assert len(animations) == 1
-    return list(animations[0]["animations"])
+    clips = list(animations[0]["animations"])
+    for clip in clips:
+        for track in clip["clip"]["tracks"]:
+            times = np.asarray(track["times"], dtype=float)
+            values = np.asarray(track["values"], dtype=float).reshape(len(times), -1)
+            track["keys"] = [
+                {"time": float(t), "value": v.tolist()} for t, v in zip(times, values, strict=True)
+            ]
+    return clips

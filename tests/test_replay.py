@@ -246,10 +246,16 @@ def test_downsampling_bounds_the_page_whatever_the_log_rate(
     slow = export_html(synthetic_run(two_link, 2.0, 1e-3), tmp_path / "a.html")
     fast = export_html(synthetic_run(two_link, 2.0, 1e-4), tmp_path / "b.html")
     assert abs(slow.stat().st_size - fast.stat().st_size) < 1_000
-    # Doubling fps adds about the animation's size again, not the whole page.
+    # Doubling fps adds about the animation's size again, not the whole page:
+    # 60 more frames of float32 tracks, 36 bytes per geometry (position,
+    # quaternion and their frame times) and 16 for the marker, base64-encoded
+    # after a compression that gains little on them.
     double = export_html(synthetic_run(two_link, 2.0, 1e-3), tmp_path / "c.html", fps=60.0)
     grown = double.stat().st_size - slow.stat().st_size
-    assert 10_000 < grown < 150_000
+    geometries = len(two_link.visual_model().geometryObjects)
+    raw = 60 * (36 * geometries + 16)
+    assert 0.3 * raw < grown < 2.0 * raw
+    assert grown < 0.05 * slow.stat().st_size
 
 
 # ---------------------------------------------------------------- command
@@ -282,3 +288,24 @@ def test_cli_needs_one_mode(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert "--html" in capsys.readouterr().err
     assert main(["replay", "x.npz", "--html", "x.html", "--zmq-url", "tcp://127.0.0.1:1"]) == 2
     assert "--zmq-url" in capsys.readouterr().err
+
+
+def test_pack_commands_stores_a_shared_mesh_once_and_rebuilds_every_command() -> None:
+    import umsgpack
+
+    from stsmc_pin.replay import SHARED_BYTES, pack_commands
+
+    mesh = "solid x\n" + "facet normal 0 0 1\n" * 2000  # a mesh file's text, 38 kB
+    other = bytes(range(256)) * 40  # a binary of 10 kB
+    commands = [
+        umsgpack.packb({"type": "set_object", "path": "/a", "object": {"data": mesh}}),
+        umsgpack.packb({"type": "set_object", "path": "/b", "object": {"data": mesh, "x": other}}),
+        umsgpack.packb({"type": "set_transform", "path": "/b", "matrix": [1.0] * 16}),
+    ]
+    data, segments, parts = pack_commands(iter(commands))
+    rebuilt = [b"".join(data[o : o + n] for o, n in (segments[k] for k in p)) for p in parts]
+    assert rebuilt == commands
+    # The mesh's bytes are in the data once, though two commands hold them.
+    assert data.count(mesh.encode()) == 1
+    assert len(data) < sum(len(c) for c in commands) - len(mesh) + 100
+    assert len(parts[2]) == 1 and len(commands[2]) < SHARED_BYTES  # small: kept whole

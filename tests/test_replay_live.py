@@ -13,6 +13,7 @@ import threading
 import urllib.request
 from pathlib import Path
 
+import numpy as np
 import pytest
 import umsgpack
 from replay_helpers import synthetic_run
@@ -116,8 +117,11 @@ def test_live_scene_reaches_a_browser_connection(two_link: RobotModel) -> None:
 
         messages = asyncio.run(receive())
     animation = next(m for m in messages if m["type"] == "set_animation")
-    keys = animation["animations"][0]["clip"]["tracks"][0]["keys"]
-    assert len(keys) == 61  # 2 s at 30 fps
+    track = animation["animations"][0]["clip"]["tracks"][0]
+    # Frame times as a float32 array (msgpack extension 0x17): 2 s at 30 fps.
+    assert track["times"].type == 0x17
+    times = np.frombuffer(track["times"].data, dtype=np.float32)
+    assert times.tolist() == list(range(61))
 
 
 def test_play_live_serves_for_a_while_then_closes(two_link: RobotModel) -> None:

@@ -21,6 +21,8 @@ Two outputs share the same scene builder:
 * :func:`export_html` records the meshcat commands in-process (no server, no
   socket) and writes one page that embeds the viewer code, meshes and
   animation: it loads no network or file resource and plays from ``file://``.
+  The commands are stored compactly (:func:`render_page`): every large value
+  once, the whole zlib-compressed.
 * :func:`play_live` starts its own meshcat server in a thread of this process,
   bound to 127.0.0.1 only (the stock server binds its web port on every
   interface), or talks to an existing server at ``zmq_url``. Every request has
@@ -31,18 +33,19 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import json
 import math
 import os
 import re
 import sys
 import threading
 import time
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, TextIO
 
 import meshcat
-import meshcat.animation
 import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
@@ -75,6 +78,12 @@ MAX_FRAMES = 108_000
 _REFERENCE_COLOR = 0x1B9E3A  # green: reference path and marker
 _ACTUAL_COLOR = 0xE07B00  # orange: path the end effector took
 _VIEWER_JS = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
+#: Size from which a value of the page's commands is stored once [bytes].
+SHARED_BYTES = 4096
+#: zlib level of the page's scene data.
+PAGE_COMPRESSION = 1
+#: msgpack extension type of a float32 array in meshcat's viewer.
+_FLOAT32_EXT = 0x17
 
 
 # ---------------------------------------------------------------- resampling
@@ -196,6 +205,57 @@ def _camera_position(points: np.ndarray) -> np.ndarray:
     return 1.9 * radius * direction
 
 
+class CompactAnimation:
+    """A meshcat ``set_animation`` command whose tracks are float32 arrays.
+
+    meshcat's own :class:`meshcat.animation.Animation` writes every keyframe
+    as a ``{"time": ..., "value": [...]}`` map of float64 numbers (about
+    125 bytes per geometry and frame); three.js reads a track just as well
+    from its ``times`` and ``values`` arrays, which msgpack carries as
+    typed arrays: 36 bytes per geometry and frame with the frame times,
+    float32 (0.1 um at 1 m, far below what the view resolves). One clip per node, one frame per
+    time unit, played at ``fps``.
+
+    Args:
+        clips: Per animated node, its meshcat path and its tracks
+            ``(".position" | ".quaternion", three.js type, values (F, 3 or 4))``.
+        fps: Frames per second of playback [1/s].
+    """
+
+    def __init__(
+        self, clips: list[tuple[str, list[tuple[str, str, np.ndarray]]]], fps: float
+    ) -> None:
+        self.clips = clips
+        self.fps = float(fps)
+
+    def lower(self) -> dict[str, Any]:
+        """The command as meshcat's ``SetAnimation`` lowers it, with typed-array tracks."""
+        animations = []
+        for path, tracks in self.clips:
+            lowered = []
+            for name, kind, values in tracks:
+                times = np.arange(values.shape[0], dtype=np.float32)
+                lowered.append(
+                    {
+                        "name": name,
+                        "type": kind,
+                        "times": umsgpack.Ext(_FLOAT32_EXT, times.tobytes()),
+                        "values": umsgpack.Ext(
+                            _FLOAT32_EXT, np.ascontiguousarray(values, dtype=np.float32).tobytes()
+                        ),
+                    }
+                )
+            animations.append(
+                {"path": path, "clip": {"fps": self.fps, "name": "default", "tracks": lowered}}
+            )
+        return {
+            "type": "set_animation",
+            "animations": animations,
+            "options": {"play": True, "repetitions": 1},
+            "path": "",
+        }
+
+
 def build_scene(
     vis: meshcat.Visualizer,
     result: Result,
@@ -247,35 +307,39 @@ def build_scene(
     viz.display(q[0])
 
     joint, tip = tracked_point(robot, visual_model, result)
-    anim = meshcat.animation.Animation(default_framerate=fps)
     names = [
         viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in visual_model.geometryObjects
     ]
-    tip_actual = np.empty((len(times), 3))
-    tip_ref = np.empty((len(times), 3))
-    points = [np.zeros((1, 3))]
-    for k in range(len(times)):
+    n_frames, n_geometries = len(times), len(names)
+    positions = np.empty((n_geometries, n_frames, 3))
+    quaternions = np.empty((n_geometries, n_frames, 4))
+    tip_actual = np.empty((n_frames, 3))
+    tip_ref = np.empty((n_frames, 3))
+    for k in range(n_frames):
         pin.forwardKinematics(model, data, q[k])
         pin.updateGeometryPlacements(model, data, visual_model, visual_data)
-        frame = anim.at_frame(vis[ROOT], k)
-        for name, placement in zip(names, visual_data.oMg, strict=True):
-            frame[name].set_transform(placement.homogeneous)
-        points.append(np.array([m.translation for m in visual_data.oMg]).reshape(-1, 3))
+        for i, placement in enumerate(visual_data.oMg):
+            positions[i, k] = placement.translation
+            quaternions[i, k] = pin.Quaternion(placement.rotation).coeffs()  # x, y, z, w
         tip_actual[k] = (data.oMi[joint] * tip).translation
         pin.forwardKinematics(model, data, q_ref[k])
         tip_ref[k] = (data.oMi[joint] * tip).translation
-        if show_reference:
-            marker = np.eye(4)
-            marker[:3, 3] = tip_ref[k]
-            frame["reference/marker"].set_transform(marker)
-    points += [tip_actual, tip_ref]
+    points = [np.zeros((1, 3)), positions.reshape(-1, 3), tip_actual, tip_ref]
 
+    clips = [
+        (vis[ROOT][name].path.lower(), [(".position", "vector3", positions[i]),
+                                        (".quaternion", "quaternion", quaternions[i])])
+        for i, name in enumerate(names)
+    ]  # fmt: skip
     if show_reference:
         _draw_reference(vis[ROOT]["reference"], tip_ref, tip_actual)
+        clips.append(
+            (vis[ROOT]["reference/marker"].path.lower(), [(".position", "vector3", tip_ref)])
+        )
     vis["/Cameras/default/rotated/<object>"].set_property(
         "position", _to_three(_camera_position(np.vstack(points)))
     )
-    vis.set_animation(anim, play=True, repetitions=1)
+    vis.window.send(CompactAnimation(clips, fps))
     return len(times)
 
 
@@ -407,14 +471,98 @@ class RecordingWindow:
         return render_page(self.commands(), title=self.title)
 
 
+def pack_commands(
+    commands: Iterator[bytes], *, shared_from: int = SHARED_BYTES
+) -> tuple[bytes, list[tuple[int, int]], list[list[int]]]:
+    """The page's scene data: unique byte segments, and each command as a list of them.
+
+    A command's large strings and binaries (a mesh file's text, a texture's
+    data URL, a typed array), from ``shared_from`` bytes on, become segments
+    of their own, stored once however many commands hold them (a mesh shared
+    by several links, the same texture in several meshes); the bytes around
+    them are segments too. Concatenating a command's segments gives back its
+    msgpack bytes exactly.
+
+    Args:
+        commands: msgpack-encoded meshcat commands, in replay order.
+        shared_from: Size from which a value is stored once [bytes].
+
+    Returns:
+        ``(data, segments, parts)``: the segments' bytes one after the other,
+        each segment's ``(offset, length)`` in it, and per command the indices
+        of its segments in order.
+    """
+    chunks: list[bytes] = []
+    segments: list[tuple[int, int]] = []
+    known: dict[bytes, int] = {}
+    size = 0
+
+    def segment(piece: bytes, share: bool) -> int:
+        nonlocal size
+        if share and piece in known:
+            return known[piece]
+        chunks.append(piece)
+        segments.append((size, len(piece)))
+        size += len(piece)
+        if share:
+            known[piece] = len(segments) - 1
+        return len(segments) - 1
+
+    parts: list[list[int]] = []
+    for packed in commands:
+        indices = []
+        start = 0
+        for value in _large_values(umsgpack.unpackb(packed), shared_from):
+            at = packed.find(value, start)
+            if at < 0:  # not verbatim in the packing (cannot happen for str, bytes, ext)
+                continue
+            if at > start:
+                indices.append(segment(packed[start:at], False))
+            indices.append(segment(value, True))
+            start = at + len(value)
+        if start < len(packed) or not indices:
+            indices.append(segment(packed[start:], False))
+        parts.append(indices)
+    return b"".join(chunks), segments, parts
+
+
+def _large_values(obj: Any, threshold: int) -> Iterator[bytes]:
+    """The bytes of every str, bytes or ext value of at least ``threshold`` bytes, in packing order."""
+    if isinstance(obj, dict):
+        for key, value in obj.items():
+            yield from _large_values(key, threshold)
+            yield from _large_values(value, threshold)
+    elif isinstance(obj, list | tuple):
+        for value in obj:
+            yield from _large_values(value, threshold)
+    else:
+        raw = (
+            obj.encode("utf-8")
+            if isinstance(obj, str)
+            else obj.data
+            if isinstance(obj, umsgpack.Ext)
+            else obj
+            if isinstance(obj, bytes)
+            else None
+        )
+        if raw is not None and len(raw) >= threshold:
+            yield raw
+
+
 def render_page(commands: Iterator[bytes], *, title: str, legend: str = "") -> str:
     """One HTML page: meshcat's viewer code and the commands, all inline.
 
-    Commands are base64 strings decoded synchronously in order (meshcat's own
-    page fetches ``data:`` URLs, whose promises may resolve out of order).
+    The commands' bytes are stored once per distinct large value
+    (:func:`pack_commands`), zlib-compressed (level 1: most of the gain of
+    higher levels at a tenth of their time) and base64-encoded in the page;
+    the page inflates them with the browser's ``DecompressionStream`` and
+    hands the commands to the viewer one after the other, in order (meshcat's
+    own page fetches ``data:`` URLs, whose promises may resolve out of order).
     """
     viewer_js = _VIEWER_JS.read_text(encoding="utf-8").replace("</script", "<\\/script")
-    calls = "\n".join(f'cmd("{base64.b64encode(c).decode("ascii")}");' for c in commands)
+    data, segments, parts = pack_commands(commands)
+    payload = base64.b64encode(zlib.compress(data, PAGE_COMPRESSION)).decode("ascii")
+    index = json.dumps({"segments": segments, "commands": parts}, separators=(",", ":"))
     title = _escape(title)
     legend_html = f'<div id="legend">{legend}</div>' if legend else ""
     return f"""<!DOCTYPE html>
@@ -437,12 +585,26 @@ body {{ margin: 0; }}
 </script>
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-function cmd(b64) {{
-  var s = atob(b64), bytes = new Uint8Array(s.length);
-  for (var i = 0; i < s.length; i++) bytes[i] = s.charCodeAt(i);
-  viewer.handle_command_bytearray(bytes);
-}}
-{calls}
+var SCENE_INDEX = {index};
+var SCENE_DATA = "{payload}";
+(function () {{
+  var s = atob(SCENE_DATA), packed = new Uint8Array(s.length);
+  for (var i = 0; i < s.length; i++) packed[i] = s.charCodeAt(i);
+  var inflated = new Blob([packed]).stream().pipeThrough(new DecompressionStream("deflate"));
+  new Response(inflated).arrayBuffer().then(function (buffer) {{
+    var data = new Uint8Array(buffer), segments = SCENE_INDEX.segments;
+    SCENE_INDEX.commands.forEach(function (parts) {{
+      var length = 0;
+      parts.forEach(function (k) {{ length += segments[k][1]; }});
+      var bytes = new Uint8Array(length), at = 0;
+      parts.forEach(function (k) {{
+        bytes.set(data.subarray(segments[k][0], segments[k][0] + segments[k][1]), at);
+        at += segments[k][1];
+      }});
+      viewer.handle_command_bytearray(bytes);
+    }});
+  }});
+}})();
 </script>
 </body>
 </html>
@@ -482,7 +644,7 @@ def export_html(
         result: The run to replay.
         path: Output ``.html`` file, written atomically.
         fps: Frames per second of playback [1/s]; the page grows by about
-            125 bytes per visual geometry per frame.
+            36 bytes per visual geometry per frame before compression.
         time_scale: Playback speed relative to real time.
         show_reference: Draw the end effector's reference and actual paths.
 
