@@ -28,11 +28,13 @@ from stsmc_pin.metrics import compute_metrics, write_metrics
 from stsmc_pin.replay import export_html
 
 ROOT = Path(__file__).resolve().parents[1]
-#: Example configurations whose replay page size is reported, with their duration [s].
-PAGE_CASES = (
+#: Runs whose replay page size is reported: an example configuration (or,
+#: for a robot with repeated meshes, a configuration table) and a duration [s].
+PAGE_CASES: tuple[tuple[str | dict, float], ...] = (
     ("examples/paper_2link.toml", 5.0),
     ("examples/ur5_sine.toml", 5.0),
     ("examples/panda_waypoints.toml", 15.0),
+    ({"robot": {"example": "allegro_right_hand"}, "controller": {"kind": "ct-pd"}}, 3.0),
 )
 
 
@@ -102,11 +104,15 @@ def main() -> None:
         page_rows = []
         with tempfile.TemporaryDirectory() as tmp:
             for config, duration in PAGE_CASES:
-                exp = Experiment.from_toml(ROOT / config).with_changes(
-                    {"simulation": {"duration": duration}}
-                )
+                if isinstance(config, str):
+                    exp = Experiment.from_toml(ROOT / config)
+                    label = config
+                else:
+                    exp = Experiment.from_dict(config)
+                    label = f"{config['robot']['example']} ({config['controller']['kind']})"
+                exp = exp.with_changes({"simulation": {"duration": duration}})
                 path = export_html(exp.run(progress=False), Path(tmp) / "replay.html")
-                page_rows.append([config, f"{duration:g}", f"{path.stat().st_size / 1e6:.2f}"])
+                page_rows.append([label, f"{duration:g}", f"{path.stat().st_size / 1e6:.2f}"])
         print_table(["configuration", "duration [s]", "replay.html [MB]"], page_rows)
 
 
