@@ -119,6 +119,20 @@ def test_cli_run_writes_the_outputs_and_a_config_that_repeats_the_run(
     np.testing.assert_array_equal(first.tau, second.tau)
 
 
+def test_cli_run_shorter_than_the_steady_window_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = _short_config(tmp_path, "paper_2link.toml", duration=0.3)
+    out = tmp_path / "out"
+    assert main(["run", str(config), "--out", str(out), "--no-replay", "--no-figures"]) == 0
+    err = capsys.readouterr().err
+    assert "no RMS error: the run ends at 0.3 s, before the steady-state window starts (1 s)" in err
+    assert "no samples after" not in err
+    longer = _short_config(tmp_path, "paper_2link.toml", duration=1.2)
+    assert main(["run", str(longer), "--out", str(out), "--no-replay", "--no-figures"]) == 0
+    assert "worst RMS error after 1 s " in capsys.readouterr().err
+
+
 def test_cli_compare_tabulates_each_controller(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

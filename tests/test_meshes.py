@@ -11,7 +11,7 @@ from pathlib import Path
 import meshcat.geometry as mg
 import pytest
 from collada_helpers import collada, png, textured_robot, urdf_with_mesh
-from replay_helpers import synthetic_run
+from replay_helpers import page_command_bytes, synthetic_run
 
 from stsmc_pin.errors import ReplayError, RobotModelError
 from stsmc_pin.meshes import check_mesh
@@ -42,8 +42,13 @@ def _stsmc(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
 
 
 def _page_text(page: Path) -> str:
-    """The page and the base64 strings in it decoded (a texture is embedded in base64)."""
+    """The page, its commands inflated, and the base64 strings in it decoded.
+
+    A texture is embedded in base64 inside a command, and the commands are
+    compressed in the page (:func:`replay_helpers.page_command_bytes`).
+    """
     text = page.read_text(encoding="utf-8")
+    text += "".join(c.decode("latin-1") for c in page_command_bytes(page))
     decoded = []
     for token in text.split('"'):
         if len(token) > 40 and token.isascii():
