@@ -234,7 +234,8 @@ def test_limit_metrics_and_the_summary_names_the_key(
     base = {
         "robot": {"example": "ur5"},
         "plant": {"mass_scale": 1.2},
-        "trajectory": {"kind": "sine"},
+        # no blend: the reference moves at t = 0 while the arm is at rest
+        "trajectory": {"kind": "sine", "blend": 0},
         "simulation": {"duration": 0.3},
     }
     run = Experiment.from_dict(base).run(progress=False)
@@ -258,7 +259,7 @@ def test_limit_metrics_and_the_summary_names_the_key(
     cfg = tmp_path / "c.toml"
     cfg.write_text(
         '[robot]\nexample = "ur5"\n[plant]\nmass_scale = 1.2\n[trajectory]\nkind = "sine"\n'
-        "[simulation]\nduration = 0.3\n"
+        "blend = 0\n[simulation]\nduration = 0.3\n"
     )
     assert main(["run", str(cfg), "--out", str(tmp_path / "o"), "--no-figures", "--no-replay"]) == 0
     err = capsys.readouterr().err

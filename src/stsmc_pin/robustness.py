@@ -114,6 +114,8 @@ MONTE_CARLO_VARY: dict[str, dict[str, Any]] = {
     "plant.mass_scale": {"uniform": [0.8, 1.25]},
     "faults.sigma_q": {"loguniform": [1e-7, 1e-4], "per_joint": False},
     "faults.sigma_v": {"loguniform": [1e-4, 1e-1], "per_joint": False},
+    # unmodeled Coulomb friction [N m] per joint, up to where the one-fault rows still converge
+    "plant.friction": {"uniform": [0.0, 5.0]},
 }
 #: Discretizations of the Monte Carlo (a grid).
 MONTE_CARLO_DISCRETIZATIONS = ("implicit", "implicit-dc")
