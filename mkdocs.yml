@@ -25,6 +25,7 @@ nav:
   - Using the controller on your robot: robot-loop.md
   - Command line: cli.md
   - Configuration files: configuration.md
+  - Adding a kind (plugins): extending.md
   - Security and failure behaviour: security.md
   - Tutorials:
       - Your own URDF: tutorials/own-urdf.md
@@ -60,6 +61,8 @@ nav:
       - stsmc_pin.robustness: api/robustness.md
       - stsmc_pin.sweep: api/sweep.md
       - stsmc_pin.config: api/config.md
+      - stsmc_pin.registry: api/registry.md
+      - stsmc_pin.fields: api/fields.md
       - stsmc_pin.cli: api/cli.md
       - stsmc_pin.errors: api/errors.md
       - stsmc_pin.interrupts: api/interrupts.md

@@ -30,7 +30,8 @@ from typing import Any
 import numpy as np
 from _common import PANDA_FINGERS, print_table
 
-from stsmc_pin.config import TRAJECTORY_KEYS, Experiment
+from stsmc_pin.config import Experiment
+from stsmc_pin.reference import REFERENCES
 from stsmc_pin.result import Result
 from stsmc_pin.simulate import DEFAULT_V_MAX, simulate
 
@@ -48,7 +49,7 @@ def _config(robot: str, kind: str, duration: float) -> dict[str, Any]:
     if robot == "panda":
         source["locked_joints"] = list(PANDA_FINGERS)
     trajectory: dict[str, Any] = {"kind": "sine"}
-    if "blend" in TRAJECTORY_KEYS["sine"]:  # once the start blend exists: off
+    if "blend" in REFERENCES["sine"].key_names():  # once the start blend exists: off
         trajectory["blend"] = 0.0
     return {
         "robot": source,

@@ -158,7 +158,10 @@ def test_paper_trajectory_needs_two_joints() -> None:
 
 def test_waypoint_errors_name_the_key() -> None:
     base = {"kind": "waypoints", "times": [0.0, 1.0], "positions": [[0.0, 0.0], [0.1, 0.1]]}
-    _expect({"trajectory": {"kind": "waypoints"}}, "trajectory.times: required")
+    _expect(
+        {"trajectory": {"kind": "waypoints", "positions": base["positions"]}},
+        "trajectory.times: required",
+    )
     _expect(
         {"trajectory": {**base, "times": [0.0, 0.0]}},
         "trajectory.times: must be strictly increasing",

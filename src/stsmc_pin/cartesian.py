@@ -44,14 +44,17 @@ import json
 import math
 from collections import OrderedDict
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 import pinocchio as pin
+from pydantic import Field, ValidationInfo, field_validator
 
 from stsmc_pin.errors import MissingDependencyError, ParameterError
+from stsmc_pin.fields import NonNegative, Point, Positive, Text, check_number, describe, fail, rows
+from stsmc_pin.reference import REFERENCES, Reference, ReferenceContext, ReferenceParams
 from stsmc_pin.robot import RobotModel, _as_joint_vector
-from stsmc_pin.task_space import frame_id
+from stsmc_pin.task_space import frame_id, frame_names
 
 #: QP solver pink uses (a qpsolvers name), installed by the ``task`` extra.
 QP_SOLVER = "daqp"
@@ -693,3 +696,112 @@ def circle_reference(
         center, radius, normal, frequency, start.translation, start.rotation, float(duration)
     )
     return TaskSpaceReference(robot, "circle", frame, path, q_init, rate, tolerance)
+
+
+# ------------------------------------------------------------- the kinds
+
+#: A ``[x, y, z]`` position [m] per waypoint time.
+_XYZ = "x, y, z [m] in the world frame"
+
+
+class _TaskParams(ReferenceParams):
+    """Keys shared by the task-space kinds; solved from ``initial_q`` at the control rate."""
+
+    default_blend: ClassVar[float] = 0.0
+    needs_robot: ClassVar[bool] = True
+
+    frame: Text | None = Field(None, description="a frame of the model (required), e.g. tool0")
+    tolerance: Positive = Field(
+        DEFAULT_TOLERANCE, description="[m and rad] largest accepted pose error"
+    )
+
+    def _robot(self, ctx: ReferenceContext) -> RobotModel:
+        if ctx.robot is None:
+            raise ParameterError(
+                f"reference '{self.kind}': needs the robot (make_reference('{self.kind}', robot, ...)), "
+                "not its number of joints"
+            )
+        if self.frame is None:
+            raise ParameterError(
+                f"frame: required for kind '{self.kind}'; frames: {', '.join(frame_names(ctx.robot.model))}"
+            )
+        return ctx.robot
+
+    def _run(self, ctx: ReferenceContext) -> dict[str, Any]:
+        run: dict[str, Any] = {"q0": ctx.q0}
+        if ctx.rate is not None:
+            run["rate"] = ctx.rate
+        return run
+
+
+@REFERENCES.register("cartesian")
+class CartesianParams(_TaskParams):
+    """:func:`cartesian_reference`: the frame through Cartesian waypoints, at rest at the ends."""
+
+    times: list[float] = Field(description="[s], at least 2, increasing")
+    positions: list[list[float]] = Field(description=f"[m], one [{_XYZ}] per time")
+    orientations: list[list[float]] | None = Field(
+        None, description="one quaternion [x, y, z, w] per time (default: the initial one)"
+    )
+    rpy: list[list[float]] | None = Field(
+        None, description="[rad] one [roll, pitch, yaw] per time, instead of orientations"
+    )
+
+    @field_validator("times", mode="before")
+    @classmethod
+    def _check_times(cls, value: object) -> list[float]:
+        if isinstance(value, np.ndarray):
+            value = value.tolist()
+        if not isinstance(value, list | tuple) or len(value) < 2:
+            fail(f"expected a list of at least 2 times [s], got {describe(value)}")
+        return [check_number(x, low=0.0, at=f"[{i}]") for i, x in enumerate(value)]
+
+    @field_validator("positions", "orientations", "rpy", mode="before")
+    @classmethod
+    def _check_rows(cls, value: object, info: ValidationInfo) -> list[list[float]]:
+        n = len(info.data["times"]) if "times" in info.data else None
+        width, what = {
+            "positions": (3, _XYZ),
+            "orientations": (4, "quaternion x, y, z, w"),
+            "rpy": (3, "roll, pitch, yaw [rad]"),
+        }[str(info.field_name)]
+        return rows(value, width, what, n)
+
+    def build(self, ctx: ReferenceContext) -> Reference:
+        robot = self._robot(ctx)
+        return cartesian_reference(
+            robot,
+            str(self.frame),
+            self.times,
+            self.positions,
+            self.orientations,
+            self.rpy,
+            tolerance=self.tolerance,
+            **self._run(ctx),
+        )
+
+
+@REFERENCES.register("circle")
+class CircleParams(_TaskParams):
+    """:func:`circle_reference`: the frame around a circle from its nearest point."""
+
+    center: Point = Field(description="[m] in the world frame")
+    radius: Positive = Field(description="[m]")
+    normal: Point = Field([0.0, 0.0, 1.0], description="normal of the circle's plane")
+    frequency: NonNegative = Field(0.5, description="[Hz] turns per second")
+
+    def build(self, ctx: ReferenceContext) -> Reference:
+        robot = self._robot(ctx)
+        run = self._run(ctx)
+        if ctx.duration is not None:
+            run["duration"] = ctx.duration
+        return circle_reference(
+            robot,
+            str(self.frame),
+            self.center,
+            self.radius,
+            self.normal,
+            self.frequency,
+            tolerance=self.tolerance,
+            **run,
+        )

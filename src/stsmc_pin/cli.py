@@ -38,17 +38,20 @@ from stsmc_pin.config import (
     run_paper_case,
     write_experiment,
 )
+from stsmc_pin.control import CONTROLLERS, DISCRETIZATIONS
 from stsmc_pin.errors import RobotModelError, StsmcError, one_line
 from stsmc_pin.meshes import parse_xml
 from stsmc_pin.metrics import comparison_table, compute_metrics
 from stsmc_pin.outputs import output_folder
+from stsmc_pin.registry import load_plugins
 from stsmc_pin.result import Result, write_text_atomic
 from stsmc_pin.robot import RobotModel, example_urdf_path, list_example_robots
 
 PROG = "stsmc-pin"
 #: Default demo output folder.
 DEMO_OUT = "stsmc-demo"
-DISCRETIZATION_CHOICES = ("implicit", "implicit-dc", "explicit")
+#: STA discretizations ``--discretization`` accepts (the registry's).
+DISCRETIZATION_CHOICES = DISCRETIZATIONS
 #: Exit status after Ctrl-C (128 + SIGINT, as a shell reports it); 143 after SIGTERM.
 EXIT_INTERRUPTED = interrupts.EXIT_SIGINT
 EXIT_TERMINATED = interrupts.EXIT_SIGTERM
@@ -276,7 +279,8 @@ def _controller_table(base: dict[str, Any], spec: str) -> tuple[str, dict[str, A
         table = dict(base)
     else:
         table = {"kind": kind, "preset": base["preset"]}
-        if kind != "ct-pd" and (discretization or "discretization" in base):
+        has_sta = kind in CONTROLLERS and CONTROLLERS[kind].has_sta()
+        if (has_sta or discretization) and (discretization or "discretization" in base):
             table["discretization"] = discretization or base["discretization"]
     label = kind if "discretization" not in table else f"{kind} {table['discretization']}"
     return label, table
@@ -305,10 +309,10 @@ def _add_compare(subparsers: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--controllers",
         type=_controller_list,
-        default=["bf-sta", "fixed-sta", "ct-pd"],
+        default=list(CONTROLLERS),
         help=(
             "comma-separated kind[:discretization], e.g. bf-sta,bf-sta:explicit,fixed-sta,ct-pd "
-            "(bf-sta,fixed-sta,ct-pd)"
+            f"(every kind: {','.join(CONTROLLERS)})"
         ),
     )
     p.add_argument(
@@ -732,9 +736,13 @@ def build_parser() -> argparse.ArgumentParser:
     common.add_argument(
         "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks"
     )
+    common.add_argument("--plugin", action="append", default=argparse.SUPPRESS, help=PLUGIN_HELP)
     parser = _Parser(prog=PROG, description="BF-STA-TSMC trajectory tracking on any URDF arm.")
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     parser.add_argument("--debug", action="store_true", default=False, help="show tracebacks")
+    parser.add_argument(
+        "--plugin", action="append", default=[], metavar="MODULE_OR_FILE", help=PLUGIN_HELP
+    )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_demo(subparsers, common)
     _add_run(subparsers, common)
@@ -746,8 +754,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+PLUGIN_HELP = (
+    "import a module or .py file that declares kinds (controllers, references, ...) "
+    "before anything else; repeatable (docs/extending.md)"
+)
+
+
+def _load_plugins(argv: Sequence[str] | None) -> str | None:
+    """Import the ``--plugin`` modules of ``argv``, before the parser lists the kinds.
+
+    Returns:
+        None, or the one-line error of a plugin that does not load.
+    """
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--plugin", action="append", default=[])
+    known, _ = pre.parse_known_args(argv)
+    try:
+        load_plugins(known.plugin)
+    except StsmcError as exc:
+        return one_line(str(exc))
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``stsmc-pin``; returns the exit status."""
+    failed = _load_plugins(argv)
+    if failed is not None:
+        print(f"{PROG}: error: {failed}", file=sys.stderr)
+        return 2
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

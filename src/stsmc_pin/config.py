@@ -144,42 +144,31 @@ import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
+from pydantic import ValidationError
 
-from stsmc_pin.cartesian import DEFAULT_TOLERANCE
 from stsmc_pin.control import (
-    CONTROLLER_KINDS,
-    DEFAULT_DISCRETIZATION,
-    DISCRETIZATIONS,
-    OVERRIDES,
+    CONTROLLERS,
     PRESETS,
-    BfStaParams,
     Controller,
-    GainSchedule,
     build_controller,
     controller_params,
-    preset_params,
 )
 from stsmc_pin.control.limits import torque_limits
-from stsmc_pin.disturbance import Disturbance, make_disturbance
+from stsmc_pin.disturbance import DISTURBANCES, Disturbance
 from stsmc_pin.errors import ConfigError, MissingDependencyError, ParameterError, RobotModelError
-from stsmc_pin.faults import ComputationDelay, MeasurementNoise
+from stsmc_pin.faults import FAULTS, FaultParams, with_faults
+from stsmc_pin.fields import Params, describe, joined, problems
 from stsmc_pin.metrics import compute_metrics, write_metrics
 from stsmc_pin.outputs import output_folder
 from stsmc_pin.plant import JOINT_EFFECTS
-from stsmc_pin.reference import (
-    DEFAULT_BLEND,
-    TASK_KINDS,
-    WAYPOINT_BOUNDARY_CONDITIONS,
-    Reference,
-    make_reference,
-)
+from stsmc_pin.reference import REFERENCES, Reference, ReferenceContext, blend_in
+from stsmc_pin.registry import Registry
 from stsmc_pin.result import JOINT_ARRAYS, Result, write_text_atomic
 from stsmc_pin.robot import STANDARD_GRAVITY, RobotModel, RobotSource
 from stsmc_pin.simulate import default_v_max, simulate
-from stsmc_pin.task_space import frame_names
 from stsmc_pin.two_link import PAPER_GRAVITY
 
 if sys.version_info >= (3, 11):
@@ -187,23 +176,10 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+ParamsT = TypeVar("ParamsT", bound=Params)
+
 #: Tables of a configuration, in file order.
 SECTIONS = ("robot", "plant", "trajectory", "controller", "disturbance", "simulation", "faults")
-#: Trajectory kinds and the keys each accepts (besides ``kind``).
-TRAJECTORY_KEYS: dict[str, tuple[str, ...]] = {
-    "paper": (),
-    "sine": ("amplitude", "frequency", "phase", "offset"),
-    "quintic": ("q0", "q1", "t0", "t1"),
-    "waypoints": ("times", "positions", "bc_type"),
-    "cartesian": ("frame", "times", "positions", "orientations", "rpy", "tolerance"),
-    "circle": ("frame", "center", "radius", "normal", "frequency", "tolerance"),
-}
-#: Disturbance kinds and the keys each accepts (besides ``kind``).
-DISTURBANCE_KEYS: dict[str, tuple[str, ...]] = {
-    "none": (),
-    "paper": ("amplitude",),
-    "sine": ("amplitude", "frequency", "phase"),
-}
 #: Default sine amplitude [rad] and frequency [Hz] for a robot other than the paper's.
 DEFAULT_SINE_AMPLITUDE = 0.3
 DEFAULT_SINE_FREQUENCY = 0.5
@@ -215,8 +191,6 @@ DEFAULT_RATE = 1000.0
 DEFAULT_PLANT_TOLERANCE = 1e-8
 #: Slack allowed on joint limits when checking a trajectory [rad or m].
 LIMIT_TOLERANCE = 1e-9
-#: Default seed of the measurement noise of ``[faults]``.
-DEFAULT_NOISE_SEED = 1
 #: Most control samples a run may log (duration x rate); 1e7 is about 2.8 h at 1 kHz.
 MAX_SAMPLES = 10_000_000
 #: Most RK4 sub-steps per control period (a 0.1 us plant step at 1 kHz).
@@ -231,17 +205,8 @@ MAX_NESTING = 16
 # ---------------------------------------------------------------- reading
 
 
-def _describe(value: object) -> str:
-    """Short description of a TOML value for an error message."""
-    if isinstance(value, bool):
-        return f"the boolean {str(value).lower()}"
-    if isinstance(value, str):
-        return f"the string {value!r}"
-    if isinstance(value, list):
-        return f"a list of {len(value)}"
-    if isinstance(value, dict):
-        return "a table"
-    return repr(value)
+#: Short description of a TOML value for an error message (kept for the sweep reader).
+_describe = describe
 
 
 class _Table:
@@ -690,13 +655,21 @@ def _check_limits(name: str, q: np.ndarray, robot: RobotModel, t: np.ndarray | N
     )
 
 
-def _resolve_faults(table: _Table) -> dict[str, Any]:
-    delay = table.integer("delay", 0, low=0)
-    sigma_q = table.vector("sigma_q", 0.0, low=0.0)
-    sigma_v = table.vector("sigma_v", 0.0, low=0.0)
-    seed = table.integer("noise_seed", DEFAULT_NOISE_SEED, low=0)
-    table.finish()
-    return {"delay": delay, "sigma_q": sigma_q, "sigma_v": sigma_v, "noise_seed": seed}
+def _resolve_faults(data: object, nv: int) -> tuple[dict[str, Any], list[FaultParams]]:
+    """The ``[faults]`` table: the keys of every fault kind of :data:`~stsmc_pin.faults.FAULTS`."""
+    table = _kind_table("faults", data)
+    owner = {key: kind for kind, record in FAULTS.items() for key in record.key_names()}
+    unknown = [k for k in table if k not in owner]
+    if unknown:
+        raise ConfigError(f"faults.{unknown[0]}: unknown key; valid keys here: {', '.join(owner)}")
+    resolved: dict[str, Any] = {}
+    faults = []
+    for kind, record_type in FAULTS.items():
+        mine = {k: v for k, v in table.items() if owner[k] == kind}
+        fault = _validated(record_type, "faults", mine, nv).resolved(nv)
+        resolved.update(fault.to_dict())
+        faults.append(fault)
+    return resolved, faults
 
 
 def _joint_effect(table: _Table, key: str, model_value: np.ndarray) -> list[float]:
@@ -723,48 +696,50 @@ def _resolve_plant(table: _Table, robot: RobotModel) -> tuple[dict[str, Any], Ro
     return {"mass_scale": scale, **effects, "friction_velocity": v_s}, plant
 
 
-def _resolve_trajectory(
-    table: _Table, robot: RobotModel, sim: _Simulation
-) -> tuple[dict[str, Any], Reference]:
-    default_kind = "paper" if _is_paper_arm(robot) else "sine"
-    kind = table.string("kind", default_kind, tuple(TRAJECTORY_KEYS))
-    nv = robot.nv
-    params: dict[str, Any] = {}
-    if kind == "paper" and nv != 2:
-        raise ConfigError(
-            f"trajectory.kind: 'paper' is defined for 2 joints, the robot has {nv}; use 'sine'"
-        )
-    if kind == "sine":
-        params["amplitude"] = table.vector("amplitude", DEFAULT_SINE_AMPLITUDE)
-        params["frequency"] = table.vector("frequency", DEFAULT_SINE_FREQUENCY, low=0.0)
-        params["phase"] = table.vector("phase", 0.0)
-        params["offset"] = table.vector("offset", robot.home())
-    elif kind == "quintic":
-        params["q0"] = table.vector("q0", sim.initial_q)
-        params["q1"] = table.vector("q1", np.array(params["q0"]) + DEFAULT_SINE_AMPLITUDE)
-        params["t0"] = table.number("t0", 0.0, low=0.0)
-        params["t1"] = table.number("t1", max(params["t0"], 0.0) + 0.5 * sim.duration)
-        if params["t1"] <= params["t0"]:
-            raise ConfigError(
-                f"trajectory.t1: must be > trajectory.t0 = {params['t0']:g}, got {params['t1']:g}"
-            )
-    elif kind == "waypoints":
-        params.update(_waypoints(table, nv))
-    elif kind in TASK_KINDS:
-        params.update(_task_path(table, kind, robot))
-    # The paper's case keeps its own start (q_d(0) = [0, 1] from q(0) = [0, 0]).
-    no_blend = kind == "paper" or kind in TASK_KINDS
-    blend = table.number("blend", 0.0 if no_blend else DEFAULT_BLEND, low=0.0)
-    table.finish()
-    # A task-space path is solved from the run's initial state, at its rate, for its duration.
-    timing: dict[str, Any] = {}
-    if kind in TASK_KINDS:
-        timing = {"q0": sim.initial_q, "rate": sim.rate}
-        if kind == "circle":
-            timing["duration"] = sim.duration
+def _kind_table(name: str, data: object) -> dict[str, Any]:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{name}: expected a table ([{name}]), got {_describe(data)}")
+    return data
+
+
+def _kind_of(name: str, table: dict[str, Any], kinds: Registry[Any], default: str) -> str:
+    """The ``kind`` key of a table: one of ``kinds``."""
+    kind = table.get("kind", default)
+    if not isinstance(kind, str):
+        raise ConfigError(f"{name}.kind: expected a string, got {_describe(kind)}")
+    if kind not in kinds:
+        raise ConfigError(f"{name}.kind: '{kind}' unknown; accepted: {', '.join(kinds)}")
+    return kind
+
+
+def _validated(model: type[ParamsT], name: str, data: object, nv: int) -> ParamsT:
+    """``model`` validated from ``data``; its problems as one ConfigError, keys prefixed with ``name``."""
     try:
-        reference = make_reference(
-            kind, robot, start=(sim.initial_q, sim.initial_v), blend=blend, **params, **timing
+        return model.model_validate(data, context={"nv": nv})
+    except ValidationError as exc:
+        raise ConfigError(joined(problems(exc, model, name))) from None
+
+
+def _resolve_trajectory(
+    data: object, robot: RobotModel, sim: _Simulation
+) -> tuple[dict[str, Any], Reference]:
+    table = _kind_table("trajectory", data)
+    kind = _kind_of("trajectory", table, REFERENCES, "paper" if _is_paper_arm(robot) else "sine")
+    rest = {k: v for k, v in table.items() if k != "kind"}
+    params = _validated(REFERENCES[kind], "trajectory", rest, robot.nv)
+    ctx = ReferenceContext(
+        nv=robot.nv,
+        robot=robot,
+        q0=sim.initial_q,
+        v0=sim.initial_v,
+        rate=sim.rate,
+        duration=sim.duration,
+        home=robot.home(),
+    )
+    try:
+        resolved = params.resolved(ctx)
+        reference = blend_in(
+            resolved.build(ctx), sim.initial_q, sim.initial_v, float(resolved.blend or 0.0)
         )
     except ParameterError as exc:
         raise _wrap("trajectory", exc) from None
@@ -773,214 +748,49 @@ def _resolve_trajectory(
     t = np.arange(int(round(sim.duration * sim.rate)) + 1) / sim.rate
     q_d = np.array([reference.sample(float(tk))[0].copy() for tk in t])
     _check_limits("trajectory", q_d, robot, t)
-    return {"kind": kind, **params, "blend": blend}, reference
+    return {"kind": kind, **resolved.to_dict()}, reference
 
 
-def _waypoints(table: _Table, nv: int) -> dict[str, Any]:
-    times = table.raw("times")
-    positions = table.raw("positions")
-    if times is None:
-        raise ConfigError("trajectory.times: required for kind 'waypoints' (a list of times [s])")
-    if positions is None:
-        raise ConfigError(
-            "trajectory.positions: required for kind 'waypoints' (one row of joint positions per time)"
-        )
-    if not isinstance(times, list) or len(times) < 2:
-        raise ConfigError(
-            f"trajectory.times: expected a list of at least 2 numbers [s], got {_describe(times)}"
-        )
-    t = [_number(f"trajectory.times[{i}]", x, low=0.0) for i, x in enumerate(times)]
-    if any(b <= a for a, b in zip(t, t[1:], strict=False)):
-        raise ConfigError(f"trajectory.times: must be strictly increasing, got {t}")
-    if not isinstance(positions, list) or len(positions) != len(t):
-        raise ConfigError(
-            f"trajectory.positions: expected {len(t)} rows (one per time), got {_describe(positions)}"
-        )
-    rows = [_vector(f"trajectory.positions[{i}]", row, nv) for i, row in enumerate(positions)]
-    bc_type = table.string("bc_type", "clamped", WAYPOINT_BOUNDARY_CONDITIONS)
-    return {"times": t, "positions": rows, "bc_type": bc_type}
-
-
-def _rows_of(table: _Table, key: str, n: int | None, width: int, what: str) -> list[list[float]]:
-    """``n`` rows (any number >= 1 when None) of ``width`` numbers each."""
-    rows = table.raw(key)
-    name = table.key(key)
-    if not isinstance(rows, list) or not rows or (n is not None and len(rows) != n):
-        count = f"{n} rows" if n is not None else "a list of rows"
-        raise ConfigError(
-            f"{name}: expected {count} of {width} numbers ({what}), got {_describe(rows)}"
-        )
-    out = []
-    for i, row in enumerate(rows):
-        if not isinstance(row, list) or len(row) != width:
-            raise ConfigError(
-                f"{name}[{i}]: expected {width} numbers ({what}), got {_describe(row)}"
-            )
-        out.append([_number(f"{name}[{i}][{j}]", x) for j, x in enumerate(row)])
-    return out
-
-
-def _point_of(table: _Table, key: str, default: list[float] | None) -> list[float]:
-    """Three numbers ``[x, y, z]``."""
-    if not table.has(key):
-        if default is None:
-            raise ConfigError(f"{table.key(key)}: required for kind 'circle' ([x, y, z] [m])")
-        return default
-    value = table.data[key]
-    if not isinstance(value, list) or len(value) != 3:
-        raise ConfigError(f"{table.key(key)}: expected 3 numbers [x, y, z], got {_describe(value)}")
-    return [_number(f"{table.key(key)}[{i}]", x) for i, x in enumerate(value)]
-
-
-def _task_path(table: _Table, kind: str, robot: RobotModel) -> dict[str, Any]:
-    """The keys of a task-space trajectory (``cartesian`` or ``circle``), checked for type."""
-    frame = table.raw("frame")
-    if frame is None:
-        raise ConfigError(
-            f"trajectory.frame: required for kind '{kind}'; frames: {', '.join(frame_names(robot.model))}"
-        )
-    params: dict[str, Any] = {"frame": table.string("frame", "")}
-    if kind == "cartesian":
-        times = table.raw("times")
-        if not isinstance(times, list) or len(times) < 2:
-            raise ConfigError(
-                f"trajectory.times: required for kind 'cartesian', a list of at least 2 times [s], "
-                f"got {_describe(times)}"
-            )
-        params["times"] = [
-            _number(f"trajectory.times[{i}]", x, low=0.0) for i, x in enumerate(times)
-        ]
-        n = len(times)
-        if table.raw("positions") is None:
-            raise ConfigError(
-                "trajectory.positions: required for kind 'cartesian' (one [x, y, z] [m] per time)"
-            )
-        params["positions"] = _rows_of(table, "positions", n, 3, "x, y, z [m] in the world frame")
-        if table.has("orientations"):
-            params["orientations"] = _rows_of(table, "orientations", n, 4, "quaternion x, y, z, w")
-        if table.has("rpy"):
-            params["rpy"] = _rows_of(table, "rpy", n, 3, "roll, pitch, yaw [rad]")
-    else:
-        params["center"] = _point_of(table, "center", None)
-        if not table.has("radius"):
-            raise ConfigError("trajectory.radius: required for kind 'circle' (a number > 0 [m])")
-        params["radius"] = table.number("radius", 0.0, low=0.0, low_open=True)
-        params["normal"] = _point_of(table, "normal", [0.0, 0.0, 1.0])
-        params["frequency"] = table.number("frequency", DEFAULT_SINE_FREQUENCY, low=0.0)
-    params["tolerance"] = table.number("tolerance", DEFAULT_TOLERANCE, low=0.0, low_open=True)
-    return params
-
-
-def _resolve_disturbance(table: _Table, robot: RobotModel) -> tuple[dict[str, Any], Disturbance]:
-    default_kind = "paper" if _is_paper_arm(robot) else "none"
-    kind = table.string("kind", default_kind, tuple(DISTURBANCE_KEYS))
-    params: dict[str, Any] = {}
-    for key in DISTURBANCE_KEYS[kind]:
-        value = table.optional_vector(key, low=0.0 if key == "frequency" else None)
-        if value is not None:
-            params[key] = value
-    table.finish()
+def _resolve_disturbance(data: object, robot: RobotModel) -> tuple[dict[str, Any], Disturbance]:
+    table = _kind_table("disturbance", data)
+    kind = _kind_of("disturbance", table, DISTURBANCES, "paper" if _is_paper_arm(robot) else "none")
+    rest = {k: v for k, v in table.items() if k != "kind"}
+    params = _validated(DISTURBANCES[kind], "disturbance", rest, robot.nv)
     try:
-        disturbance = make_disturbance(kind, robot.nv, **params)
+        disturbance = params.build(robot.nv)
     except ParameterError as exc:
         raise _wrap("disturbance", exc) from None
     # The disturbance's own record fills in the defaults it applied.
     return dict(disturbance.describe()), disturbance
 
 
-#: Controller keys holding one number or one per joint, per kind.
-_PER_JOINT_KEYS = {
-    "bf-sta": ("beta", "alpha", "e_min", "gamma", "de_min", "w0"),
-    "fixed-sta": ("beta", "alpha", "e_min", "gamma", "de_min", "w0", "k1", "k2"),
-    "ct-pd": ("kp", "kd"),
-}
-#: Keys of a gain schedule table (``[controller.k1]``, ``[controller.k2]`` of "bf-sta").
-_SCHEDULE_KEYS = ("rho", "zeta", "b", "eps")
-
-
-def _per_joint_value(name: str, value: object, nv: int) -> float | list[float]:
-    """A number or ``nv`` numbers, kept as given (a number applies to every joint)."""
-    if isinstance(value, list):
-        return _vector(name, value, nv)
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"{name}: expected a number or {nv} numbers, got {_describe(value)}")
-    return _number(name, value)
-
-
-def _flat_controller(params: Any) -> dict[str, Any]:
-    """The ``[controller]`` keys of a parameter record (``to_dict`` flattened to overrides)."""
-    data = params.to_dict()
-    flat: dict[str, Any] = {}
-    if "surface" in data:
-        surface = dict(data.pop("surface"))
-        flat["surface"] = surface.pop("surface")
-        flat.update(surface)
-    gains = data.pop("gains", None)
-    flat.update(data)
-    if isinstance(gains, Mapping):
-        flat.update(gains)
-    return flat
-
-
 def _resolve_controller(
-    table: _Table, robot: RobotModel, dt: float, tau_max: str | list[float] | None
+    data: object, robot: RobotModel, dt: float, tau_max: str | list[float] | None
 ) -> tuple[dict[str, Any], Controller]:
-    kind = table.string("kind", "bf-sta", CONTROLLER_KINDS)
-    preset = table.string("preset", "paper", PRESETS)
-    model_friction = table.raw("model_friction")
-    if model_friction is None:
-        model_friction = False
-    elif not isinstance(model_friction, bool):
+    table = _kind_table("controller", data)
+    kind = _kind_of("controller", table, CONTROLLERS, "bf-sta")
+    rest = {k: v for k, v in table.items() if k not in ("kind", "preset", "model_friction")}
+    preset = table.get("preset", "paper")
+    if not isinstance(preset, str):
+        raise ConfigError(f"controller.preset: expected a string, got {_describe(preset)}")
+    if preset not in PRESETS:
+        raise ConfigError(f"controller.preset: '{preset}' unknown; accepted: {', '.join(PRESETS)}")
+    model_friction = table.get("model_friction", False)
+    if not isinstance(model_friction, bool):
         raise ConfigError(
             f"controller.model_friction: expected true or false, got {_describe(model_friction)}"
         )
     # The controller knows the model file's joint effects only when asked.
     if model_friction:
         robot = robot.with_file_joint_effects()
-    nv = robot.nv
-    options: dict[str, Any] = {}
-    if kind != "ct-pd":
-        options["discretization"] = table.string(
-            "discretization", DEFAULT_DISCRETIZATION, DISCRETIZATIONS
-        )
-    base = preset_params(kind, preset, nv)
-    overrides: dict[str, Any] = {}
-    for key in OVERRIDES[kind]:
-        if key == "discretization" or not table.has(key):
-            continue
-        value = table.data[key]
-        name = table.key(key)
-        if key in _PER_JOINT_KEYS[kind]:
-            overrides[key] = _per_joint_value(name, value, nv)
-        elif key in ("k1", "k2"):  # bf-sta: a gain schedule table merged onto the preset's
-            sub = _Table(name, value, nv)
-            entries = {
-                k: _per_joint_value(sub.key(k), sub.raw(k), nv)
-                for k in _SCHEDULE_KEYS
-                if sub.has(k)
-            }
-            sub.finish()
-            try:
-                assert isinstance(base, BfStaParams)
-                GainSchedule.from_dict({**getattr(base.gains, key).to_dict(), **entries}, key)
-            except ParameterError as exc:
-                raise ConfigError(f"{name}.{exc}") from None
-            overrides[key] = entries
-        elif key in ("surface", "mode"):
-            overrides[key] = table.string(key, "")
-        elif key == "delay_compensation":
-            if not isinstance(value, bool):
-                raise ConfigError(f"{name}: expected true or false, got {_describe(value)}")
-            overrides[key] = value
-        else:  # t1, delta: one number
-            overrides[key] = _number(name, value)
-    table.finish()
+    entry = CONTROLLERS[kind]
+    keys = _validated(entry, "controller", rest, robot.nv)
     try:
-        params = controller_params(kind, nv, preset=preset, **options, **overrides)
+        params = controller_params(kind, robot.nv, preset=preset, **keys.to_dict())
         controller = build_controller(robot, dt, params, tau_max)
     except ParameterError as exc:
         raise _wrap("controller", exc) from None
-    flat = _flat_controller(params)
+    flat = entry.flat(params)
     head = {"kind": kind, "discretization": flat.pop("discretization", None), "preset": preset}
     resolved = {**{k: v for k, v in head.items() if v is not None}, **flat}
     return {**resolved, "model_friction": model_friction}, controller
@@ -1012,19 +822,15 @@ def _resolve_all(
     nv = robot.nv
     sim = _resolve_simulation(_Table("simulation", data.get("simulation", {}), nv), robot)
     plant_cfg, plant = _resolve_plant(_Table("plant", data.get("plant", {}), nv), robot)
-    traj_cfg, reference = _resolve_trajectory(
-        _Table("trajectory", data.get("trajectory", {}), nv), robot, sim
-    )
-    dist_cfg, disturbance = _resolve_disturbance(
-        _Table("disturbance", data.get("disturbance", {}), nv), robot
-    )
+    traj_cfg, reference = _resolve_trajectory(data.get("trajectory", {}), robot, sim)
+    dist_cfg, disturbance = _resolve_disturbance(data.get("disturbance", {}), robot)
     ctrl_cfg, controller = _resolve_controller(
-        _Table("controller", data.get("controller", {}), nv),
+        data.get("controller", {}),
         robot,
         1.0 / sim.rate,
         None if sim.torque_limit == "none" else sim.torque_limit,
     )
-    faults = _resolve_faults(_Table("faults", data.get("faults", {}), nv))
+    faults_cfg, faults = _resolve_faults(data.get("faults", {}), nv)
     config = {
         "robot": robot_cfg,
         "plant": plant_cfg,
@@ -1032,11 +838,12 @@ def _resolve_all(
         "controller": ctrl_cfg,
         "disturbance": dist_cfg,
         "simulation": sim.to_dict(),
-        "faults": faults,
+        "faults": faults_cfg,
     }
     # The controller's model: the loaded (rigid) robot, with the file's joint
     # effects when [controller] model_friction asks for them.
-    return config, _Built(controller.robot, plant, reference, controller, disturbance, sim)
+    built = _Built(controller.robot, plant, reference, controller, disturbance, sim, faults)
+    return config, built
 
 
 @dataclass
@@ -1047,6 +854,7 @@ class _Built:
     controller: Controller
     disturbance: Disturbance
     simulation: _Simulation
+    faults: list[FaultParams]
 
 
 class Experiment:
@@ -1075,6 +883,7 @@ class Experiment:
         self.controller = built.controller
         self.disturbance = built.disturbance
         self._sim = built.simulation
+        self._faults = built.faults
         self.path = path
 
     @classmethod
@@ -1154,15 +963,7 @@ class Experiment:
         The noise acts on the measurement, the delay on the torque:
         ``ComputationDelay(MeasurementNoise(controller))``.
         """
-        faults = self.config["faults"]
-        controller: Controller = self.controller
-        if any(faults["sigma_q"]) or any(faults["sigma_v"]):
-            controller = MeasurementNoise(
-                controller, faults["sigma_q"], faults["sigma_v"], seed=faults["noise_seed"]
-            )
-        if faults["delay"] > 0:
-            controller = ComputationDelay(controller, faults["delay"])
-        return controller
+        return with_faults(self.controller, self._faults)
 
     def to_toml(self) -> str:
         """The resolved configuration as TOML text, loadable with :meth:`from_toml`."""

@@ -23,13 +23,14 @@ from collections.abc import Sequence
 from typing import Any, Protocol
 
 import numpy as np
+from pydantic import Field
 
 from stsmc_pin._jit import fmax, jit
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.fields import Params, PerJoint, PerJointNonNegative
+from stsmc_pin.registry import Registry
 from stsmc_pin.robot import _as_joint_vector as _joint_vector
 
-#: Disturbance kinds accepted by :func:`make_disturbance`.
-DISTURBANCE_KINDS = ("paper", "sine", "none")
 #: Below this time the paper disturbance's argument is held [s].
 PAPER_HOLD_TIME = 1e-3
 
@@ -210,31 +211,70 @@ def _sine_many(
             out[i, j] = amplitude[j] * math.sin(omega[j] * t[i] + phase[j])
 
 
+class DisturbanceParams(Params):
+    """Base of the disturbance kinds' records: the keys of ``[disturbance]``."""
+
+    def build(self, nv: int) -> Disturbance:
+        """The disturbance on an ``nv``-joint arm."""
+        raise NotImplementedError
+
+
+DISTURBANCES: Registry[type[DisturbanceParams]] = Registry("disturbance")
+"""Disturbance kinds (``[disturbance] kind``): name to parameter record."""
+
+
+@DISTURBANCES.register("paper")
+class PaperDisturbanceParams(DisturbanceParams):
+    """:class:`PaperDisturbance`."""
+
+    amplitude: PerJoint = Field(1.0, description="[N m]")
+
+    def build(self, nv: int) -> Disturbance:
+        return PaperDisturbance(nv, self.amplitude)
+
+
+@DISTURBANCES.register("sine")
+class SineDisturbanceParams(DisturbanceParams):
+    """:class:`SineDisturbance`."""
+
+    amplitude: PerJoint = Field(1.0, description="[N m]")
+    frequency: PerJointNonNegative = Field(10.0, description="[Hz]")
+    phase: PerJoint = Field(0.0, description="[rad]")
+
+    def build(self, nv: int) -> Disturbance:
+        return SineDisturbance(nv, self.amplitude, self.frequency, self.phase)
+
+
+@DISTURBANCES.register("none")
+class NoDisturbanceParams(DisturbanceParams):
+    """:class:`NoDisturbance`."""
+
+    def build(self, nv: int) -> Disturbance:
+        return NoDisturbance(nv)
+
+
 def make_disturbance(kind: str, nv: int, **params: Any) -> Disturbance:
     """Build a disturbance by name, e.g. from a configuration file.
 
     Args:
-        kind: ``"paper"``, ``"sine"`` or ``"none"``.
+        kind: A kind of :data:`DISTURBANCES`: ``"paper"``, ``"sine"`` or ``"none"``.
         nv: Number of joints of the robot.
-        **params: Parameters of the chosen class (``amplitude``, ``frequency``,
-            ``phase``; none for ``"none"``).
+        **params: The kind's keys (``amplitude``, ``frequency``, ``phase``;
+            none for ``"none"``).
 
     Raises:
         ParameterError: Unknown kind, unknown or invalid parameter.
     """
+    record_type = DISTURBANCES.get(kind)
     try:
-        if kind == "none":
-            if params:
-                raise ParameterError(
-                    f"disturbance 'none': takes no parameters, got {sorted(params)}"
-                )
-            return NoDisturbance(nv)
-        if kind == "paper":
-            return PaperDisturbance(nv, **params)
-        if kind == "sine":
-            return SineDisturbance(nv, **params)
-    except TypeError as exc:
+        record = record_type.from_dict(params, _check_nv(nv))
+    except ParameterError as exc:
         raise ParameterError(f"disturbance '{kind}': {exc}") from None
-    raise ParameterError(
-        f"disturbance kind '{kind}' unknown; accepted: {', '.join(DISTURBANCE_KINDS)}"
-    )
+    return record.build(nv)
+
+
+def __getattr__(name: str) -> tuple[str, ...]:
+    """``DISTURBANCE_KINDS``: the kinds of :data:`DISTURBANCES` when asked."""
+    if name == "DISTURBANCE_KINDS":
+        return DISTURBANCES.names()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

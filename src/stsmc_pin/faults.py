@@ -24,10 +24,17 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from pydantic import Field
+from typing_extensions import Self
 
 from stsmc_pin.control.base import Controller, ControllerSignals
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.fields import Count, Params, PerJointNonNegative, expand
+from stsmc_pin.registry import Registry
 from stsmc_pin.robot import RobotModel
+
+#: Default seed of the measurement noise of ``[faults]``.
+DEFAULT_NOISE_SEED = 1
 
 
 def _sigma(value: float | Sequence[float] | np.ndarray, nv: int, name: str) -> np.ndarray:
@@ -226,3 +233,67 @@ class ComputationDelay(_ControllerWrapper):
         np.copyto(slot, tau)
         self._k += 1
         return self._out
+
+
+# ------------------------------------------------------------- the kinds
+
+
+class FaultParams(Params):
+    """Base of the fault kinds: each contributes its keys to the ``[faults]`` table."""
+
+    def active(self) -> bool:
+        """Whether the fault changes anything (else the controller is not wrapped)."""
+        raise NotImplementedError
+
+    def resolved(self, nv: int) -> Self:
+        """This record with per-joint values spelled out for ``nv`` joints."""
+        return self
+
+    def wrap(self, controller: Controller) -> Controller:
+        """``controller`` inside this fault."""
+        raise NotImplementedError
+
+
+FAULTS: Registry[type[FaultParams]] = Registry("fault")
+"""Fault kinds, wrapped around the controller in this order (the first innermost)."""
+
+
+@FAULTS.register("noise")
+class NoiseParams(FaultParams):
+    """:class:`MeasurementNoise`."""
+
+    sigma_q: PerJointNonNegative = Field(0.0, description="[rad] position noise deviation")
+    sigma_v: PerJointNonNegative = Field(0.0, description="[rad/s] velocity noise deviation")
+    noise_seed: Count = Field(DEFAULT_NOISE_SEED, description="seed of the noise")
+
+    def active(self) -> bool:
+        return bool(np.any(np.asarray(self.sigma_q)) or np.any(np.asarray(self.sigma_v)))
+
+    def resolved(self, nv: int) -> Self:
+        return self.model_copy(
+            update={"sigma_q": expand(self.sigma_q, nv), "sigma_v": expand(self.sigma_v, nv)}
+        )
+
+    def wrap(self, controller: Controller) -> Controller:
+        return MeasurementNoise(controller, self.sigma_q, self.sigma_v, seed=self.noise_seed)
+
+
+@FAULTS.register("delay")
+class DelayParams(FaultParams):
+    """:class:`ComputationDelay`."""
+
+    delay: Count = Field(0, description="computation delay [control samples]")
+
+    def active(self) -> bool:
+        return self.delay > 0
+
+    def wrap(self, controller: Controller) -> Controller:
+        return ComputationDelay(controller, self.delay)
+
+
+def with_faults(controller: Controller, faults: Sequence[FaultParams]) -> Controller:
+    """``controller`` wrapped in each active fault of ``faults``, the first innermost."""
+    for fault in faults:
+        if fault.active():
+            controller = fault.wrap(controller)
+    return controller

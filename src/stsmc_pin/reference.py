@@ -26,20 +26,32 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import Annotated, Any, ClassVar, Literal, Protocol
 
 import numpy as np
+from pydantic import BeforeValidator, Field, ValidationInfo, field_validator
+from typing_extensions import Self
 
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.fields import (
+    NonNegative,
+    Number,
+    Params,
+    PerJoint,
+    PerJointNonNegative,
+    check_number,
+    describe,
+    expand,
+    fail,
+    joint_values,
+)
+from stsmc_pin.registry import Registry
 from stsmc_pin.robot import RobotModel
 from stsmc_pin.robot import _as_joint_vector as _joint_vector
 
-#: Joint-space reference kinds.
-JOINT_KINDS = ("paper", "sine", "quintic", "waypoints")
-#: Task-space reference kinds (:mod:`stsmc_pin.cartesian`): they need the robot.
-TASK_KINDS = ("cartesian", "circle")
-#: Reference kinds accepted by :func:`make_reference`.
-REFERENCE_KINDS = JOINT_KINDS + TASK_KINDS
+#: Default amplitude of the sine [rad] (and the quintic's default step).
+DEFAULT_AMPLITUDE = 0.3
 #: Spline end conditions accepted by :class:`WaypointsReference`.
 WAYPOINT_BOUNDARY_CONDITIONS = ("clamped", "natural")
 #: Default time over which a reference that would start with a jump is blended in [s].
@@ -351,6 +363,200 @@ class WaypointsReference:
         }
 
 
+@dataclass(frozen=True)
+class ReferenceContext:
+    """What a reference kind may need besides its own keys.
+
+    Attributes:
+        nv: Number of joints.
+        robot: The robot (the task-space kinds need it), or None.
+        q0: The run's initial positions [rad or m], or None.
+        v0: The run's initial velocities [rad/s or m/s], or None.
+        rate: Control rate [Hz] (the task-space kinds are solved at it).
+        duration: The run's duration [s], or None.
+        home: Where a kind centres its motion by default (``robot.home()`` in
+            a configuration), or None (0).
+    """
+
+    nv: int
+    robot: RobotModel | None = None
+    q0: Sequence[float] | np.ndarray | None = None
+    v0: Sequence[float] | np.ndarray | None = None
+    rate: float | None = None
+    duration: float | None = None
+    home: Sequence[float] | np.ndarray | None = None
+
+
+class ReferenceParams(Params):
+    """Base of the reference kinds' records: the keys of ``[trajectory]``.
+
+    A kind subclasses it, declares its keys as fields, is registered in
+    :data:`REFERENCES` and implements :meth:`build` (and :meth:`resolved`
+    when a default depends on the run).
+    """
+
+    #: Default of ``blend`` [s] for this kind.
+    default_blend: ClassVar[float] = DEFAULT_BLEND
+    #: Whether the kind needs the robot (a task-space kind), not only its joint count.
+    needs_robot: ClassVar[bool] = False
+
+    blend: NonNegative | None = Field(
+        None, description="time [s] over which a start away from the initial state is blended in"
+    )
+
+    def resolved(self, ctx: ReferenceContext) -> Self:
+        """This record with every default the run decides filled in."""
+        return self.model_copy(
+            update={"blend": self.default_blend if self.blend is None else self.blend}
+        )
+
+    def build(self, ctx: ReferenceContext) -> Reference:
+        """The reference (without the blend; :func:`make_reference` adds it)."""
+        raise NotImplementedError
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data, ``blend`` last."""
+        data = super().to_dict()
+        if "blend" in data:
+            data["blend"] = data.pop("blend")
+        return data
+
+
+REFERENCES: Registry[type[ReferenceParams]] = Registry("reference")
+"""Reference kinds (``[trajectory] kind``): name to parameter record."""
+
+
+@REFERENCES.register("paper")
+class PaperParams(ReferenceParams):
+    """The paper's ``q_d = [sin(pi t), cos(pi t)]`` (2 joints); keeps its own start."""
+
+    default_blend: ClassVar[float] = 0.0
+
+    def build(self, ctx: ReferenceContext) -> Reference:
+        if ctx.nv != 2:
+            raise ParameterError(
+                f"kind: 'paper' is defined for 2 joints, the robot has {ctx.nv}; use 'sine'"
+            )
+        return PaperReference()
+
+
+@REFERENCES.register("sine")
+class SineParams(ReferenceParams):
+    """:class:`SineReference`: ``offset + amplitude sin(2 pi frequency t + phase)`` per joint."""
+
+    amplitude: PerJoint = Field(0.3, description="[rad]")
+    frequency: PerJointNonNegative = Field(0.5, description="[Hz]")
+    phase: PerJoint = Field(0.0, description="[rad]")
+    offset: PerJoint | None = Field(None, description="[rad] (home)")
+
+    def resolved(self, ctx: ReferenceContext) -> Self:
+        offset = (
+            self.offset if self.offset is not None else (ctx.home if ctx.home is not None else 0.0)
+        )
+        update = {
+            k: expand(np.asarray(v, dtype=float).tolist(), ctx.nv)
+            for k, v in (
+                ("amplitude", self.amplitude),
+                ("frequency", self.frequency),
+                ("phase", self.phase),
+                ("offset", offset),
+            )
+        }
+        return super().resolved(ctx).model_copy(update=update)
+
+    def build(self, ctx: ReferenceContext) -> Reference:
+        offset = 0.0 if self.offset is None else self.offset
+        return SineReference(self.amplitude, self.frequency, self.phase, offset, nv=ctx.nv)
+
+
+@REFERENCES.register("quintic")
+class QuinticParams(ReferenceParams):
+    """:class:`QuinticReference`: rest to rest from ``q0`` to ``q1`` over ``[t0, t1]``."""
+
+    q0: PerJoint | None = Field(None, description="[rad] (initial_q)")
+    q1: PerJoint | None = Field(None, description="[rad] (q0 + 0.3)")
+    t0: NonNegative = Field(0.0, description="[s]")
+    t1: Number | None = Field(None, description="[s] (t0 + half the duration)")
+
+    def resolved(self, ctx: ReferenceContext) -> Self:
+        q0 = self.q0 if self.q0 is not None else ctx.q0
+        if q0 is None:
+            raise ParameterError("q0: required (the start [rad])")
+        q0 = expand(np.asarray(q0, dtype=float).tolist(), ctx.nv)
+        q1 = self.q1 if self.q1 is not None else (np.array(q0) + DEFAULT_AMPLITUDE).tolist()
+        t1 = self.t1
+        if t1 is None:
+            if ctx.duration is None:
+                raise ParameterError("t1: required (the end time [s])")
+            t1 = self.t0 + 0.5 * ctx.duration
+        if t1 <= self.t0:
+            raise ParameterError(f"t1: must be > trajectory.t0 = {self.t0:g}, got {t1:g}")
+        update = {"q0": q0, "q1": expand(q1, ctx.nv), "t1": float(t1)}
+        return super().resolved(ctx).model_copy(update=update)
+
+    def build(self, ctx: ReferenceContext) -> Reference:
+        if self.q0 is None or self.q1 is None or self.t1 is None:
+            return self.resolved(ctx).build(ctx)
+        return QuinticReference(self.q0, self.q1, self.t1, self.t0, nv=ctx.nv)
+
+
+def _times(value: object) -> list[float]:
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, list | tuple) or len(value) < 2:
+        fail(f"expected a list of at least 2 numbers [s], got {describe(value)}")
+    t = [check_number(x, low=0.0, at=f"[{i}]") for i, x in enumerate(value)]
+    if any(b <= a for a, b in zip(t, t[1:], strict=False)):
+        fail(f"must be strictly increasing, got {t}")
+    return t
+
+
+#: At least two increasing times >= 0 [s].
+Times = Annotated[list[float], BeforeValidator(_times)]
+
+
+def _bc_type(value: object) -> str:
+    if not isinstance(value, str):
+        fail(f"expected a string, got {describe(value)}")
+    if value not in WAYPOINT_BOUNDARY_CONDITIONS:
+        fail(f"'{value}' unknown; accepted: {', '.join(WAYPOINT_BOUNDARY_CONDITIONS)}")
+    return value
+
+
+@REFERENCES.register("waypoints")
+class WaypointsParams(ReferenceParams):
+    """:class:`WaypointsReference`: joint positions at times, through a cubic spline."""
+
+    times: Times = Field(description="[s], at least 2, increasing")
+    positions: list[list[float]] = Field(description="[rad], one row of joint positions per time")
+    bc_type: Annotated[Literal["clamped", "natural"], BeforeValidator(_bc_type)] = Field(
+        "clamped", description="clamped: zero velocity at both ends; natural: zero acceleration"
+    )
+
+    @field_validator("positions", mode="before")
+    @classmethod
+    def _rows(cls, value: object, info: ValidationInfo) -> list[list[float]]:
+        n = len(info.data["times"]) if "times" in info.data else None
+        if isinstance(value, np.ndarray):
+            value = value.tolist()
+        if not isinstance(value, list | tuple) or (n is not None and len(value) != n):
+            fail(f"expected {n} rows (one per time), got {describe(value)}")
+        nv = (info.context or {}).get("nv")
+        out = []
+        for i, row in enumerate(value):
+            values = joint_values(row, nv, at=f"[{i}]")
+            out.append(expand(values, nv) if nv is not None else expand(values, 1))
+        return out
+
+    def build(self, ctx: ReferenceContext) -> Reference:
+        reference = WaypointsReference(self.times, self.positions, self.bc_type)
+        if reference.nv != ctx.nv:
+            raise ParameterError(
+                f"positions: rows have {reference.nv} values, the robot has {ctx.nv} joints"
+            )
+        return reference
+
+
 def make_reference(
     kind: str,
     nv: int | RobotModel,
@@ -362,12 +568,12 @@ def make_reference(
     """Build a reference by name, e.g. from a configuration file.
 
     Args:
-        kind: ``"paper"`` (no parameters, nv = 2), ``"sine"`` (parameters of
-            :class:`SineReference`), ``"quintic"`` (of :class:`QuinticReference`),
-            ``"waypoints"`` (of :class:`WaypointsReference`), or a task-space
-            kind: ``"cartesian"`` (parameters of
-            :func:`~stsmc_pin.cartesian.cartesian_reference`) or ``"circle"``
-            (of :func:`~stsmc_pin.cartesian.circle_reference`).
+        kind: A kind of :data:`REFERENCES`: ``"paper"`` (no parameters, nv =
+            2), ``"sine"`` (:class:`SineParams`), ``"quintic"``
+            (:class:`QuinticParams`), ``"waypoints"`` (:class:`WaypointsParams`),
+            or a task-space kind: ``"cartesian"``
+            (:class:`~stsmc_pin.cartesian.CartesianParams`) or ``"circle"``
+            (:class:`~stsmc_pin.cartesian.CircleParams`).
         nv: Number of joints of the robot, or the robot itself
             (:class:`~stsmc_pin.robot.RobotModel`), which the task-space
             kinds need, e.g. ``make_reference("cartesian", robot, frame="tool0", ...)``.
@@ -375,7 +581,9 @@ def make_reference(
             reference that would start away from it is blended in from it
             over ``blend`` seconds (:func:`blend_in`). None: no blend.
         blend: Blend time [s] when ``start`` is given; 0 turns it off.
-        **params: The parameters of the chosen class.
+        **params: The kind's keys; for the task-space kinds also ``q0``
+            (initial configuration), ``rate`` [Hz] and ``duration`` [s]
+            (of the run), when they are not keys of the kind.
 
     Raises:
         ParameterError: Unknown kind, unknown or invalid parameter, a size
@@ -383,52 +591,23 @@ def make_reference(
             joints, or an unreachable pose.
         MissingDependencyError: A task-space kind without pink installed.
     """
-    reference = _make_reference(kind, nv, **params)
+    record_type = REFERENCES.get(kind)
+    robot = nv if isinstance(nv, RobotModel) else None
+    n = nv.nv if isinstance(nv, RobotModel) else nv
+    run = {
+        k: params.pop(k)
+        for k in ("q0", "rate", "duration")
+        if k in params and k not in record_type.model_fields
+    }
+    try:
+        record = record_type.from_dict(params, n)
+    except ParameterError as exc:
+        raise ParameterError(f"reference '{kind}': {exc}") from None
+    ctx = ReferenceContext(nv=n, robot=robot, **run)
+    reference = record.build(ctx)
     if start is None:
         return reference
     return blend_in(reference, start[0], start[1], blend)
-
-
-def _make_reference(kind: str, nv: int | RobotModel, **params: Any) -> Reference:
-    robot = nv if isinstance(nv, RobotModel) else None
-    if isinstance(nv, RobotModel):
-        nv = nv.nv
-    if kind in TASK_KINDS:
-        if robot is None:
-            raise ParameterError(
-                f"reference '{kind}': needs the robot (make_reference('{kind}', robot, ...)), "
-                "not its number of joints"
-            )
-        from stsmc_pin.cartesian import cartesian_reference, circle_reference
-
-        build = cartesian_reference if kind == "cartesian" else circle_reference
-        try:
-            return build(robot, **params)
-        except TypeError as exc:
-            raise ParameterError(f"reference '{kind}': {exc}") from None
-    try:
-        if kind == "paper":
-            if nv != 2:
-                raise ParameterError(f"reference 'paper': defined for 2 joints, the robot has {nv}")
-            if params:
-                raise ParameterError(
-                    f"reference 'paper': takes no parameters, got {sorted(params)}"
-                )
-            return PaperReference()
-        if kind == "sine":
-            return SineReference(nv=nv, **params)
-        if kind == "quintic":
-            return QuinticReference(nv=nv, **params)
-        if kind == "waypoints":
-            reference = WaypointsReference(**params)
-            if reference.nv != nv:
-                raise ParameterError(
-                    f"positions: rows have {reference.nv} values, the robot has {nv} joints"
-                )
-            return reference
-    except TypeError as exc:
-        raise ParameterError(f"reference '{kind}': {exc}") from None
-    raise ParameterError(f"reference kind '{kind}' unknown; accepted: {', '.join(REFERENCE_KINDS)}")
 
 
 class BlendedReference:
@@ -582,3 +761,18 @@ def blend_in(
     if duration == 0.0 or not starts_with_jump(reference, q0, v0):
         return reference
     return BlendedReference(reference, q0, v0, duration)
+
+
+# The task-space kinds ("cartesian", "circle") are declared next to their code.
+from stsmc_pin import cartesian as _cartesian  # noqa: E402, F401
+
+
+def __getattr__(name: str) -> tuple[str, ...]:
+    """``JOINT_KINDS``, ``TASK_KINDS``, ``REFERENCE_KINDS``: read from :data:`REFERENCES` when asked."""
+    if name == "REFERENCE_KINDS":
+        return REFERENCES.names()
+    if name == "JOINT_KINDS":
+        return tuple(k for k, p in REFERENCES.items() if not p.needs_robot)
+    if name == "TASK_KINDS":
+        return tuple(k for k, p in REFERENCES.items() if p.needs_robot)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

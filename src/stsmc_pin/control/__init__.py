@@ -13,8 +13,7 @@ from stsmc_pin.control.bfsta import (
     SlidingStaController,
 )
 from stsmc_pin.control.factory import (
-    CONTROLLER_KINDS,
-    OVERRIDES,
+    CONTROLLERS,
     PRESETS,
     build_controller,
     controller_params,
@@ -49,6 +48,7 @@ from stsmc_pin.control.surface import (
 )
 
 __all__ = [
+    "CONTROLLERS",
     "CONTROLLER_KINDS",
     "DEFAULT_DISCRETIZATION",
     "DISCRETIZATIONS",
@@ -87,3 +87,12 @@ __all__ = [
     "preset_params",
     "surface_params_from_dict",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """``CONTROLLER_KINDS`` and ``OVERRIDES``: read from :data:`CONTROLLERS` when asked."""
+    if name in ("CONTROLLER_KINDS", "OVERRIDES"):
+        from stsmc_pin.control import factory
+
+        return getattr(factory, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

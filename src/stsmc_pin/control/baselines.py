@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
+from pydantic import Field
 
 from stsmc_pin._jit import jit
 from stsmc_pin.control._validate import (
@@ -33,8 +35,18 @@ from stsmc_pin.control.bfsta import (
     check_dt,
 )
 from stsmc_pin.control.gains import FixedGainParams
+from stsmc_pin.control.kinds import (
+    CONTROLLERS,
+    ControllerParams,
+    StaKeys,
+    override_surface,
+    paper_surface,
+    preset_gain,
+    sta_options,
+)
 from stsmc_pin.control.limits import TorqueLimit, clip_torque, torque_limits
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.fields import PerJointPositive
 from stsmc_pin.robot import RobotModel
 
 
@@ -187,3 +199,51 @@ class FixedGainSta(SlidingStaController):
 
     kind = "fixed-sta"
     params_type = FixedStaParams
+
+
+# The kinds "fixed-sta" and "ct-pd": their [controller] keys, presets and builders.
+@CONTROLLERS.register("fixed-sta")
+class FixedStaKeys(StaKeys):
+    """``[controller]`` keys of ``"fixed-sta"`` (unset: the preset's)."""
+
+    record_type: ClassVar[type] = FixedStaParams
+    controller_type: ClassVar[Any] = FixedGainSta
+
+    k1: PerJointPositive | None = Field(None, description="first STA gain")
+    k2: PerJointPositive | None = Field(None, description="second STA gain")
+
+    @classmethod
+    def preset(cls, preset: str, nv: int) -> FixedStaParams:
+        """The BF-STA preset's barrier values at ``s = 0`` (the gains it settles to)."""
+        gains = FixedGainParams(
+            k1=preset_gain("k1", 2, preset, nv), k2=preset_gain("k2", 2, preset, nv)
+        )
+        return FixedStaParams(paper_surface(nv), gains)
+
+    @classmethod
+    def merged(cls, base: Any, overrides: Mapping[str, Any], nv: int) -> FixedStaParams:
+        over = dict(overrides)
+        surface = override_surface(base.surface, over)
+        sta = sta_options(over)
+        gains = FixedGainParams(k1=over.pop("k1", base.gains.k1), k2=over.pop("k2", base.gains.k2))
+        return FixedStaParams(surface, gains, **sta)
+
+
+@CONTROLLERS.register("ct-pd")
+class CtPdKeys(ControllerParams):
+    """``[controller]`` keys of ``"ct-pd"`` (unset: the preset's)."""
+
+    record_type: ClassVar[type] = CtPdParams
+    controller_type: ClassVar[Any] = ComputedTorquePD
+
+    kp: PerJointPositive | None = Field(None, description="position gain [1/s^2] (400)")
+    kd: PerJointPositive | None = Field(None, description="velocity gain [1/s] (40)")
+
+    @classmethod
+    def preset(cls, preset: str, nv: int) -> CtPdParams:
+        """Critically damped at 20 rad/s, the bandwidth of the presets' surface."""
+        return CtPdParams(kp=400.0, kd=40.0)
+
+    @classmethod
+    def merged(cls, base: Any, overrides: Mapping[str, Any], nv: int) -> CtPdParams:
+        return CtPdParams(kp=overrides.get("kp", base.kp), kd=overrides.get("kd", base.kd))

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Generic, TypeVar
 
 import numpy as np
+from pydantic import Field
 
 from stsmc_pin._jit import jit
 from stsmc_pin.control._validate import (
@@ -63,11 +64,22 @@ from stsmc_pin.control.base import (
 )
 from stsmc_pin.control.gains import (
     GAIN_ROWS,
+    SWITCH_MODES,
     BarrierGainParams,
     FixedGainParams,
     gain_rows,
     gains_joint,
     initial_gains,
+)
+from stsmc_pin.control.kinds import (
+    CONTROLLERS,
+    ScheduleKeys,
+    StaKeys,
+    override_schedule,
+    override_surface,
+    paper_surface,
+    preset_schedule,
+    sta_options,
 )
 from stsmc_pin.control.limits import (
     TorqueLimit,
@@ -85,6 +97,7 @@ from stsmc_pin.control.surface import (
     surface_terms,
 )
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.fields import Number, choice_field
 from stsmc_pin.robot import RobotModel
 
 DEFAULT_DISCRETIZATION = "implicit"
@@ -441,3 +454,42 @@ class BfStaController(SlidingStaController):
 
     kind = "bf-sta"
     params_type = BfStaParams
+
+
+# The kind "bf-sta": its [controller] keys, its presets and its builder.
+@CONTROLLERS.register("bf-sta")
+class BfStaKeys(StaKeys):
+    """``[controller]`` keys of ``"bf-sta"`` (unset: the preset's)."""
+
+    record_type: ClassVar[type] = BfStaParams
+    controller_type: ClassVar[Any] = BfStaController
+
+    k1: ScheduleKeys | None = Field(None, description="[controller.k1]: schedule of the first gain")
+    k2: ScheduleKeys | None = Field(
+        None, description="[controller.k2]: schedule of the second gain"
+    )
+    t1: Number | None = Field(None, description="earliest switch time, >= 0 [s] (0.5)")
+    mode: choice_field(SWITCH_MODES) | None = Field(  # type: ignore[valid-type]
+        None, description="latch, time or event (latch)"
+    )
+    delta: Number | None = Field(None, description="clamp margin, in (0, 1) (0.01)")
+
+    @classmethod
+    def preset(cls, preset: str, nv: int) -> BfStaParams:
+        k1, k2 = (preset_schedule(name, preset, nv) for name in ("k1", "k2"))
+        return BfStaParams(paper_surface(nv), BarrierGainParams(k1, k2, t1=0.5))
+
+    @classmethod
+    def merged(cls, base: Any, overrides: Mapping[str, Any], nv: int) -> BfStaParams:
+        over = dict(overrides)
+        surface = override_surface(base.surface, over)
+        sta = sta_options(over)
+        g = base.gains
+        gains = BarrierGainParams(
+            k1=override_schedule(g.k1, over.pop("k1", g.k1), "k1"),
+            k2=override_schedule(g.k2, over.pop("k2", g.k2), "k2"),
+            t1=over.pop("t1", g.t1),
+            mode=over.pop("mode", g.mode),
+            delta=over.pop("delta", g.delta),
+        )
+        return BfStaParams(surface, gains, **sta)

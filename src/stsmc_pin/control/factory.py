@@ -1,10 +1,14 @@
 """Presets and :func:`make_controller`, the one way to build a controller by name.
 
-Kinds:
+Kinds are those of :data:`~stsmc_pin.control.kinds.CONTROLLERS`; the package
+declares
 
-* ``"bf-sta"``: :class:`~stsmc_pin.control.bfsta.BfStaController`;
-* ``"fixed-sta"``: :class:`~stsmc_pin.control.baselines.FixedGainSta`;
-* ``"ct-pd"``: :class:`~stsmc_pin.control.baselines.ComputedTorquePD`.
+* ``"bf-sta"``: :class:`~stsmc_pin.control.bfsta.BfStaController` (keys
+  :class:`~stsmc_pin.control.bfsta.BfStaKeys`);
+* ``"fixed-sta"``: :class:`~stsmc_pin.control.baselines.FixedGainSta`
+  (:class:`~stsmc_pin.control.baselines.FixedStaKeys`);
+* ``"ct-pd"``: :class:`~stsmc_pin.control.baselines.ComputedTorquePD`
+  (:class:`~stsmc_pin.control.baselines.CtPdKeys`).
 
 Presets (gains in acceleration units, so they apply to any arm):
 
@@ -33,118 +37,52 @@ surface, bounded by the control rate and the joint's speed), then ``b1, b2``
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 from stsmc_pin.control.base import Controller
-from stsmc_pin.control.baselines import ComputedTorquePD, CtPdParams, FixedGainSta, FixedStaParams
-from stsmc_pin.control.bfsta import BfStaController, BfStaParams
-from stsmc_pin.control.gains import BarrierGainParams, FixedGainParams, GainSchedule
+from stsmc_pin.control.baselines import CtPdParams, FixedStaParams  # declares fixed-sta, ct-pd
+from stsmc_pin.control.bfsta import BfStaParams  # declares bf-sta
+from stsmc_pin.control.kinds import CONTROLLERS, PRESETS, check_preset, record_kind
 from stsmc_pin.control.limits import TorqueLimit
-from stsmc_pin.control.surface import (
-    NonsingularSurfaceParams,
-    SurfaceParams,
-    TerminalSurfaceParams,
-)
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import RobotModel
 
-CONTROLLER_KINDS = ("bf-sta", "fixed-sta", "ct-pd")
-"""Accepted ``kind`` values of :func:`make_controller`."""
-
-PRESETS = ("paper", "paper-set2-joint2")
-"""Accepted ``preset`` values of :func:`make_controller`."""
-
-_SET1 = {"k1": (7000.0, 1.0, 600.0), "k2": (500.0, 5.0, 100.0)}  # rho, zeta, b
-_SET2 = {"k1": (1.0, 1.0, 50.0), "k2": (1.0, 1.0, 50.0)}
-_EPS = 0.1
-
-_SURFACE_KEYS = ("surface", "beta", "alpha", "e_min", "gamma", "de_min")
-_STA_KEYS = ("discretization", "delay_compensation", "w0")
-OVERRIDES = {
-    "bf-sta": (*_SURFACE_KEYS, "k1", "k2", "t1", "mode", "delta", *_STA_KEYS),
-    "fixed-sta": (*_SURFACE_KEYS, "k1", "k2", *_STA_KEYS),
-    "ct-pd": ("kp", "kd"),
-}
-"""Keyword overrides :func:`make_controller` accepts, per kind."""
+__all__ = [
+    "CONTROLLERS",
+    "PRESETS",
+    "build_controller",
+    "controller_params",
+    "make_controller",
+    "preset_params",
+]
 
 
-def _check_kind_preset(kind: str, preset: str) -> None:
-    if kind not in CONTROLLER_KINDS:
-        raise ParameterError(f"kind: expected one of {', '.join(CONTROLLER_KINDS)}; got {kind!r}")
-    if preset not in PRESETS:
-        raise ParameterError(f"preset: expected one of {', '.join(PRESETS)}; got {preset!r}")
+def __getattr__(name: str) -> Any:
+    """``CONTROLLER_KINDS`` and ``OVERRIDES``, read from :data:`CONTROLLERS` when asked."""
+    if name == "CONTROLLER_KINDS":
+        return CONTROLLERS.names()
+    if name == "OVERRIDES":
+        return {kind: entry.key_names() for kind, entry in CONTROLLERS.items()}
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def _paper_beta(nv: int) -> float | tuple[float, ...]:
-    return 17.0 if nv == 1 else (17.0, *([20.0] * (nv - 1)))
+def _kind(kind: str) -> Any:
+    if kind not in CONTROLLERS:
+        raise ParameterError(f"kind: expected one of {', '.join(CONTROLLERS)}; got {kind!r}")
+    return CONTROLLERS[kind]
 
 
-def _per_joint_set(name: str, index: int, preset: str, nv: int) -> float | tuple[float, ...]:
-    """Value ``index`` (0 rho, 1 zeta, 2 b) of gain ``name`` for every joint."""
-    first = _SET1[name][index]
-    if preset == "paper" or nv == 1:
-        return first
-    return (first, *([_SET2[name][index]] * (nv - 1)))
-
-
-def preset_params(kind: str, preset: str, nv: int) -> BfStaParams | FixedStaParams | CtPdParams:
+def preset_params(
+    kind: str, preset: str, nv: int
+) -> BfStaParams | FixedStaParams | CtPdParams | Any:
     """The parameter record of ``kind`` for ``preset`` on an ``nv``-joint arm.
 
     Raises:
         ParameterError: Unknown kind or preset (the message lists the valid ones).
     """
-    _check_kind_preset(kind, preset)
-    if kind == "ct-pd":
-        return CtPdParams(kp=400.0, kd=40.0)
-    surface = TerminalSurfaceParams(beta=_paper_beta(nv), alpha=0.9)
-    if kind == "fixed-sta":
-        return FixedStaParams(
-            surface,
-            FixedGainParams(
-                k1=_per_joint_set("k1", 2, preset, nv), k2=_per_joint_set("k2", 2, preset, nv)
-            ),
-        )
-    schedules = {
-        name: GainSchedule(
-            rho=_per_joint_set(name, 0, preset, nv),
-            zeta=_per_joint_set(name, 1, preset, nv),
-            b=_per_joint_set(name, 2, preset, nv),
-            eps=_EPS,
-        )
-        for name in ("k1", "k2")
-    }
-    return BfStaParams(surface, BarrierGainParams(schedules["k1"], schedules["k2"], t1=0.5))
-
-
-def _override_surface(base: SurfaceParams, over: dict[str, Any]) -> SurfaceParams:
-    kind = over.pop(
-        "surface", "terminal" if isinstance(base, TerminalSurfaceParams) else "nonsingular"
-    )
-    beta = over.pop("beta", base.beta)
-    if kind == "terminal":
-        if "gamma" in over or "de_min" in over:
-            raise ParameterError("gamma, de_min: only for surface='nonsingular'")
-        alpha = over.pop("alpha", getattr(base, "alpha", 0.9))
-        e_min = over.pop("e_min", getattr(base, "e_min", 1e-6))
-        return TerminalSurfaceParams(beta=beta, alpha=alpha, e_min=e_min)
-    if kind == "nonsingular":
-        if "alpha" in over or "e_min" in over:
-            raise ParameterError("alpha, e_min: only for surface='terminal'")
-        gamma = over.pop("gamma", getattr(base, "gamma", 5.0 / 3.0))
-        de_min = over.pop("de_min", getattr(base, "de_min", 1e-3))
-        return NonsingularSurfaceParams(beta=beta, gamma=gamma, de_min=de_min)
-    raise ParameterError(f"surface: expected one of terminal, nonsingular; got {kind!r}")
-
-
-def _override_schedule(base: GainSchedule, value: object, name: str) -> GainSchedule:
-    if isinstance(value, GainSchedule):
-        return value
-    if isinstance(value, Mapping):
-        return GainSchedule.from_dict({**base.to_dict(), **value}, name)
-    raise ParameterError(
-        f"{name}: expected a GainSchedule or a table with some of rho, zeta, b, eps; got {value!r}"
-    )
+    entry = _kind(kind)
+    check_preset(preset)
+    return entry.preset(preset, nv)
 
 
 def controller_params(
@@ -154,48 +92,33 @@ def controller_params(
     discretization: str | None = None,
     preset: str = "paper",
     **overrides: Any,
-) -> BfStaParams | FixedStaParams | CtPdParams:
+) -> BfStaParams | FixedStaParams | CtPdParams | Any:
     """The parameter record :func:`make_controller` would build (same arguments).
 
     Raises:
         ParameterError: Unknown kind, preset or override key (the message
             lists the valid ones), or an invalid value.
     """
-    params = preset_params(kind, preset, nv)
-    over = dict(overrides)
-    unknown = sorted(set(over) - set(OVERRIDES[kind]))
+    entry = _kind(kind)
+    base = preset_params(kind, preset, nv)
+    accepted = entry.key_names()
+    unknown = sorted(set(overrides) - set(accepted))
     if unknown:
         raise ParameterError(
-            f"{kind}: unknown parameter(s) {', '.join(unknown)}; accepted: {', '.join(OVERRIDES[kind])}"
+            f"{kind}: unknown parameter(s) {', '.join(unknown)}; accepted: {', '.join(accepted)}"
         )
-    if isinstance(params, CtPdParams):
-        if discretization is not None:
-            raise ParameterError("discretization: ct-pd has no STA; leave it unset")
-        return CtPdParams(kp=over.get("kp", params.kp), kd=over.get("kd", params.kd))
+    over = dict(overrides)
     if discretization is not None:
+        if not entry.has_sta():
+            raise ParameterError(f"discretization: {kind} has no STA; leave it unset")
         over["discretization"] = discretization
-    surface = _override_surface(params.surface, over)
-    sta = {k: over.pop(k) for k in _STA_KEYS if k in over}
-    if isinstance(params, FixedStaParams):
-        gains = FixedGainParams(
-            k1=over.pop("k1", params.gains.k1), k2=over.pop("k2", params.gains.k2)
-        )
-        return FixedStaParams(surface, gains, **sta)
-    g = params.gains
-    barrier = BarrierGainParams(
-        k1=_override_schedule(g.k1, over.pop("k1", g.k1), "k1"),
-        k2=_override_schedule(g.k2, over.pop("k2", g.k2), "k2"),
-        t1=over.pop("t1", g.t1),
-        mode=over.pop("mode", g.mode),
-        delta=over.pop("delta", g.delta),
-    )
-    return BfStaParams(surface, barrier, **sta)
+    return entry.merged(base, over, nv)
 
 
 def build_controller(
     robot: RobotModel,
     dt: float,
-    params: BfStaParams | FixedStaParams | CtPdParams,
+    params: BfStaParams | FixedStaParams | CtPdParams | Any,
     tau_max: TorqueLimit = None,
 ) -> Controller:
     """The controller for a parameter record (its type selects the kind).
@@ -210,15 +133,7 @@ def build_controller(
         ParameterError: Invalid ``dt``, unknown record type, a per-joint
             parameter whose length is not ``robot.nv``, or invalid ``tau_max``.
     """
-    if isinstance(params, BfStaParams):
-        return BfStaController(robot, dt, params, tau_max)
-    if isinstance(params, FixedStaParams):
-        return FixedGainSta(robot, dt, params, tau_max)
-    if isinstance(params, CtPdParams):
-        return ComputedTorquePD(robot, dt, params, tau_max)
-    raise ParameterError(
-        f"params: expected BfStaParams, FixedStaParams or CtPdParams; got {params!r}"
-    )
+    return record_kind(params).build(robot, dt, params, tau_max)
 
 
 def make_controller(
@@ -234,25 +149,28 @@ def make_controller(
     """Build a controller by name from a preset and keyword overrides.
 
     Args:
-        kind: ``"bf-sta"``, ``"fixed-sta"`` or ``"ct-pd"``.
+        kind: A kind of :data:`~stsmc_pin.control.kinds.CONTROLLERS`:
+            ``"bf-sta"``, ``"fixed-sta"`` or ``"ct-pd"``, or one declared
+            by a plugin.
         robot: Nominal model the controller uses (M0, C0, G0).
         dt: Sample period [s].
         discretization: STA scheme, ``"explicit"``, ``"implicit"`` or
             ``"implicit-dc"``; None: ``DEFAULT_DISCRETIZATION``. Must be None
-            for ``"ct-pd"``.
+            for a kind without an STA (``"ct-pd"``).
         preset: ``"paper"`` or ``"paper-set2-joint2"`` (module docstring).
         tau_max: Actuator torque limits: None, ``"urdf"`` (the URDF effort
             limits), one bound or one per joint [N m]; the controller returns
             torques within them (control/limits.py).
-        **overrides: Parameters replacing the preset's, per kind (see
-            :data:`OVERRIDES`). Surface: ``surface`` (``"terminal"`` or
-            ``"nonsingular"``), ``beta``, ``alpha``, ``e_min`` (terminal),
-            ``gamma``, ``de_min`` (nonsingular). STA: ``delay_compensation``,
-            ``w0``. ``"bf-sta"``: ``k1``, ``k2`` (a :class:`GainSchedule` or a
-            dict of some of rho, zeta, b, eps, merged onto the preset's),
-            ``t1``, ``mode``, ``delta``. ``"fixed-sta"``: ``k1``, ``k2``
-            (numbers or per-joint lists). ``"ct-pd"``: ``kp``, ``kd``.
-            Per-joint values are a scalar or a list of ``robot.nv`` values.
+        **overrides: Parameters replacing the preset's: the keys of the
+            kind (its fields; :data:`OVERRIDES`). Surface: ``surface``
+            (``"terminal"`` or ``"nonsingular"``), ``beta``, ``alpha``,
+            ``e_min`` (terminal), ``gamma``, ``de_min`` (nonsingular). STA:
+            ``delay_compensation``, ``w0``. ``"bf-sta"``: ``k1``, ``k2`` (a
+            :class:`GainSchedule` or a dict of some of rho, zeta, b, eps,
+            merged onto the preset's), ``t1``, ``mode``, ``delta``.
+            ``"fixed-sta"``: ``k1``, ``k2`` (numbers or per-joint lists).
+            ``"ct-pd"``: ``kp``, ``kd``. Per-joint values are a scalar or a
+            list of ``robot.nv`` values.
 
     Returns:
         A fresh controller (state reset).

@@ -36,12 +36,37 @@ joints, m instead of rad.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from stsmc_pin._jit import fmax, jit, sign
+from stsmc_pin.registry import Registry
 
-DISCRETIZATIONS = ("explicit", "implicit", "implicit-dc")
+
+@dataclass(frozen=True)
+class Discretization:
+    """An STA discretization (the compiled law implements each; see its module).
+
+    Attributes:
+        name: Its ``discretization`` value.
+        summary: What it does, one line.
+    """
+
+    name: str
+    summary: str
+
+
+SCHEMES: Registry[Discretization] = Registry("discretization")
+"""STA discretizations, in the order of the compiled law's codes."""
+for _scheme in (
+    Discretization("explicit", "forward Euler (the paper's eq. 19 sampled)"),
+    Discretization("implicit", "backward Euler, set-valued Sign (no chattering from the step)"),
+    Discretization("implicit-dc", "implicit, compensating the measured disturbance"),
+):
+    SCHEMES.add(_scheme.name, _scheme)
+
+DISCRETIZATIONS = SCHEMES.names()
 """Names of the STA discretizations."""
 
 _TINY = float(np.finfo(float).tiny)
