@@ -96,6 +96,10 @@ CONFIG_CASES: dict[str, tuple[str, str]] = {
     "inf": ("[simulation]\nduration = inf\n", "simulation.duration: expected a finite number"),
     "negative_rate": ("[simulation]\nrate = -5.0\n", "simulation.rate: expected a number > 0"),
     "zero_duration": ("[simulation]\nduration = 0\n", "simulation.duration: expected a number > 0"),
+    "tiny_plant_tolerance": (
+        "[simulation]\nplant_tolerance = 1e-20\n",
+        "simulation.plant_tolerance: expected a number >= 1e-14, got 1e-20",
+    ),
     "missing_package_dir": (
         '[robot]\nurdf = "URDF"\npackage_dirs = ["nothere"]\n',
         "robot.package_dirs[0]: no such folder ",

@@ -192,9 +192,55 @@ def test_non_finite_torque_leaves_the_state(two_link: RobotModel) -> None:
         assert integrator.period(0.0, DT, np.array([1.0, 0.0])) == 0
 
 
+def test_a_period_stops_at_the_step_cap(two_link: RobotModel) -> None:
+    """Beyond ``max_steps`` tries a period ends short of its sample, with the state reached."""
+    fd = _pinocchio_fd(two_link)
+    tau = _stiff_torques(1)[0]
+    x0 = np.array([0.1, 0.2, 12.0, -15.0])
+    free = AdaptiveRK(1e-12)
+    free.reset(fd, x0)
+    assert free.period(0.0, DT, tau) == 0 and free.t_reached == DT
+    reached = []
+    for cap in range(1, 50):
+        capped = AdaptiveRK(1e-12, max_steps=cap)
+        capped.reset(fd, x0)
+        if capped.period(0.0, DT, tau) == 0:
+            break
+        assert 0.0 <= capped.t_reached < DT and capped.aba_calls <= 7 * cap
+        # The state is the closed form's at the time reached: no step is half taken.
+        x = _solve_period(x0, 0.0, capped.t_reached, tau) if capped.t_reached > 0 else x0
+        np.testing.assert_allclose(capped.x, x, rtol=0, atol=1e-9)
+        reached.append(capped.t_reached)
+    else:
+        pytest.fail("the period never completed")
+    assert len(reached) >= 2 and max(reached) > 0.0  # stopped mid-period at least once
+    np.testing.assert_allclose(capped.x, free.x, rtol=0, atol=0)  # the cap changes nothing else
+
+
+def test_a_run_that_cannot_meet_its_tolerance_stops_with_time_and_state(
+    two_link: RobotModel,
+) -> None:
+    """A tolerance below the arithmetic's reach ends the run at the cap, not after hours."""
+    ctrl = make_controller("ct-pd", two_link, DT)
+    result = simulate(
+        ctrl,
+        SineReference(0.3, 0.5, nv=2),
+        duration=0.05,
+        integrator=AdaptiveRK(1e-300, max_steps=200),
+        progress=False,
+    )
+    assert result.status == "step_limit"
+    assert result.t.shape == (1,)  # the first sample is logged, the plant never reached the next
+    assert result.meta["aba_calls"] <= 200 * 7
+    assert result.message.startswith("stopped at t = ")
+    assert "q = [" in result.message and "v = [" in result.message
+    assert "raise simulation.plant_tolerance" in result.message
+
+
 @pytest.mark.parametrize(
     ("make", "match"),
     [
+        (lambda: AdaptiveRK(1e-8, max_steps=0), "max_steps: expected an integer >= 1"),
         (lambda: AdaptiveRK(0.0), "plant_tolerance: expected a finite number > 0"),
         (lambda: AdaptiveRK(math.nan), "plant_tolerance"),
         (lambda: AdaptiveRK(1e-8, RK4), "'rk4' has no error estimate"),
@@ -237,6 +283,7 @@ def test_config_plant_tolerance_and_substeps(tmp_path: Path) -> None:
     ("simulation", "message"),
     [
         ({"plant_tolerance": 0.0}, "simulation.plant_tolerance: "),
+        ({"plant_tolerance": 1e-15}, "simulation.plant_tolerance: expected a number >= 1e-14"),
         ({"plant_tolerance": "tight"}, "simulation.plant_tolerance: "),
         ({"plant_tolerance": 1e-8, "substeps": 2}, "simulation.substeps: give substeps"),
     ],

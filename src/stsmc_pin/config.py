@@ -85,7 +85,8 @@ joint's range):
 - ``[simulation]``: ``duration`` [s] (5), ``rate`` [Hz] (1000),
   ``plant_tolerance`` [rad and rad/s] (1e-8: the plant integrated by
   Dormand-Prince 5(4) steps whose estimated local error is at most this on
-  every q and v) or instead ``substeps`` (that many classic RK4 steps per
+  every q and v; at least 1e-14; a run that cannot meet it within 10,000
+  steps between two samples stops with status "step_limit") or instead ``substeps`` (that many classic RK4 steps per
   control period, for comparison), ``initial_q`` [rad] (home; [0, 0] on the 2-link arm),
   ``initial_v`` [rad/s] (0), ``torque_limit`` ("none", "urdf" for the URDF
   effort limits, or a bound [N m]: the controller knows it, returns torques
@@ -189,6 +190,9 @@ DEFAULT_RATE = 1000.0
 #: Default local error bound of the plant's adaptive integration [rad and rad/s]
 #: (``[simulation] plant_tolerance``; docs/performance.md shows what it costs).
 DEFAULT_PLANT_TOLERANCE = 1e-8
+#: Smallest ``plant_tolerance`` accepted [rad and rad/s]: below it the rounding
+#: of the steps themselves (about 1e-16 of the state per step) exceeds it.
+MIN_PLANT_TOLERANCE = 1e-14
 #: Slack allowed on joint limits when checking a trajectory [rad or m].
 LIMIT_TOLERANCE = 1e-9
 #: Most control samples a run may log (duration x rate); 1e7 is about 2.8 h at 1 kHz.
@@ -611,7 +615,9 @@ def _resolve_simulation(table: _Table, robot: RobotModel) -> _Simulation:
                 f"{MAX_PLANT_STEPS:.0e} plant steps, got {duration:g} s x {rate:g} Hz x {substeps}"
             )
     else:
-        tolerance = table.number("plant_tolerance", DEFAULT_PLANT_TOLERANCE, low=0.0, low_open=True)
+        tolerance = table.number(
+            "plant_tolerance", DEFAULT_PLANT_TOLERANCE, low=MIN_PLANT_TOLERANCE
+        )
     q0 = table.vector("initial_q", robot.home())
     v0 = table.vector("initial_v", 0.0)
     _check_limits("simulation.initial_q", np.array(q0), robot)

@@ -44,6 +44,9 @@ _SAFETY, _GROW_MAX, _SHRINK_MAX = 0.9, 5.0, 0.2
 # Shortest step AdaptiveRK takes, relative to the control period; a step this
 # short is accepted whatever its error (a discontinuous input cannot stall the run).
 _MIN_STEP = 1e-9
+#: Most steps :class:`AdaptiveRK` takes in one control period (accepted and
+#: rejected); beyond it the period ends unfinished (code 3).
+MAX_STEPS_PER_PERIOD = 10_000
 
 
 @dataclass(frozen=True)
@@ -412,16 +415,26 @@ class AdaptiveRK(RungeKutta):
     on the samples: the step that would pass the sample is shortened, and the
     next period starts from the step proposed before that.
 
+    A period that needs more than ``max_steps`` attempts (a tolerance the
+    arithmetic cannot meet, a plant too stiff for it) stops there: ``x`` is
+    the state reached at :attr:`t_reached`, and :meth:`period` returns 3.
+
     Args:
         tolerance: Local error bound per step [rad and rad/s], > 0.
         tableau: An embedded pair; default Dormand-Prince 5(4).
+        max_steps: Most steps tried in one period (accepted or rejected), >= 1.
 
     Raises:
-        ParameterError: ``tolerance`` not a finite number > 0, or a tableau
-            without an error estimate.
+        ParameterError: ``tolerance`` not a finite number > 0, a tableau
+            without an error estimate, or ``max_steps`` not an integer >= 1.
     """
 
-    def __init__(self, tolerance: float, tableau: ButcherTableau = DORMAND_PRINCE_54) -> None:
+    def __init__(
+        self,
+        tolerance: float,
+        tableau: ButcherTableau = DORMAND_PRINCE_54,
+        max_steps: int = MAX_STEPS_PER_PERIOD,
+    ) -> None:
         if isinstance(tolerance, bool) or not (
             isinstance(tolerance, float | int) and math.isfinite(tolerance) and tolerance > 0
         ):
@@ -432,8 +445,17 @@ class AdaptiveRK(RungeKutta):
             raise ParameterError(
                 f"tableau: '{tableau.name}' has no error estimate (an embedded pair is needed)"
             )
+        if (
+            isinstance(max_steps, bool)
+            or not isinstance(max_steps, int | np.integer)
+            or max_steps < 1
+        ):
+            raise ParameterError(f"max_steps: expected an integer >= 1, got {max_steps!r}")
         super().__init__(tableau)
         self.tolerance = float(tolerance)
+        self.max_steps = int(max_steps)
+        #: Where the last period stopped [s] (its end, unless it returned 3).
+        self.t_reached = 0.0
         self._exponent = -1.0 / tableau.error_order
         self._h = math.inf
 
@@ -445,14 +467,24 @@ class AdaptiveRK(RungeKutta):
         self._h = math.inf  # the first period tries one step
 
     def period(self, t0: float, t1: float, tau: np.ndarray) -> int:
-        """As :meth:`RungeKutta.period`: steps adapted to the tolerance, the last ending at ``t1``."""
+        """As :meth:`RungeKutta.period`: steps adapted to the tolerance, the last ending at ``t1``.
+
+        Returns:
+            As :meth:`RungeKutta.period`, or 3 when :attr:`max_steps` steps
+            did not reach ``t1`` (``x`` is the state at :attr:`t_reached`).
+        """
         span = t1 - t0
         h_min, tol, fsal, expo = _MIN_STEP * span, self.tolerance, self.tableau.fsal, self._exponent
         stages, s, calls = self._stages, self._s, 0
         t, h = t0, min(self._h, span)
         reuse = False  # a new torque: stage 0 is evaluated afresh
-        code = 0
+        code, tries = 0, 0
         while True:
+            if tries == self.max_steps:
+                self.t_reached, self._h = t, h
+                self.aba_calls += calls
+                return 3
+            tries += 1
             proposed = h
             remaining = t1 - t
             last = h >= remaining * (1.0 - 1e-12)
@@ -478,5 +510,6 @@ class AdaptiveRK(RungeKutta):
                 h = max(step * max(_SHRINK_MAX, _SAFETY * err**expo), h_min)
                 reuse = True
         self._h = h
+        self.t_reached = t1
         self.aba_calls += calls
         return code

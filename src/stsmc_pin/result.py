@@ -35,7 +35,7 @@ from stsmc_pin.run_file import (
 #: Names of the (N, nv) arrays of a result, in file order.
 JOINT_ARRAYS = ("q", "v", "q_ref", "v_ref", "tau", "s", "k1", "k2")
 #: Run status values.
-STATUSES = ("completed", "diverged", "limit_exceeded", "interrupted")
+STATUSES = ("completed", "diverged", "limit_exceeded", "step_limit", "interrupted")
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -124,7 +124,8 @@ class Result:
         joint_names: Names of the joints, length nv.
         robot: How to rebuild the controller's robot model.
         status: ``"completed"``, ``"diverged"``, ``"limit_exceeded"`` (the
-            plant left its URDF position or velocity limits) or ``"interrupted"``.
+            plant left its URDF position or velocity limits), ``"step_limit"``
+            (the adaptive plant's step cap) or ``"interrupted"``.
         message: Human-readable reason when not completed (time and state).
         meta: Free-form record (controller, rate, configuration, clamp hits...).
 

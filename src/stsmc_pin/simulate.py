@@ -22,7 +22,10 @@ non-finite state, ``|v| > v_max``, or a non-finite torque from the
 controller), leaves the plant's URDF position or velocity limits, or is
 interrupted with Ctrl-C stops there and returns what it computed, with
 ``status`` ``"diverged"``, ``"limit_exceeded"`` or ``"interrupted"`` and a
-message giving the time and the state.
+message giving the time and the state; so does a run whose adaptive plant
+cannot reach the next sample in
+:data:`~stsmc_pin.integrators.MAX_STEPS_PER_PERIOD` steps (a tolerance too
+small for the arithmetic or the plant), with status ``"step_limit"``.
 """
 
 from __future__ import annotations
@@ -225,6 +228,20 @@ def _integrator_meta(stepper: RungeKutta, dt: float) -> dict[str, Any]:
     }
 
 
+def _step_limit_message(
+    stepper: RungeKutta, t: float, t_next: float, q: np.ndarray, v: np.ndarray
+) -> str:
+    """Why a run stopped at the adaptive plant's step cap: where, and what to change."""
+    tolerance = getattr(stepper, "tolerance", math.nan)
+    return (
+        f"stopped at t = {getattr(stepper, 't_reached', t):.6g} s, q = {_fmt(q)}, "
+        f"v = {_fmt(v)}: the plant took {getattr(stepper, 'max_steps', '?')} steps after the "
+        f"sample at t = {t:.6g} s without reaching the next one, at plant_tolerance = "
+        f"{tolerance:g} [rad and rad/s], which this run cannot meet: raise "
+        "simulation.plant_tolerance"
+    )
+
+
 def _integrator(
     integrator: RungeKutta | None, substeps: int | None, plant_tolerance: float | None
 ) -> RungeKutta:
@@ -312,7 +329,9 @@ def simulate(
         logs stop at the last good sample; ``message`` gives the time and
         state), ``"limit_exceeded"`` (the logs end with the first sample
         outside the limits; ``message`` gives the time, joint, value and
-        limit) or ``"interrupted"`` (Ctrl-C). ``meta`` records the
+        limit), ``"step_limit"`` (the adaptive plant needed more than its
+        step cap between two samples; the logs end with the sample before)
+        or ``"interrupted"`` (Ctrl-C). ``meta`` records the
         controller, rates, plant mass scale, clamp and limit hits and the
         wall time.
 
@@ -416,6 +435,10 @@ def simulate(
                     f"diverged at t = {t:.6g} s: the controller returned a non-finite torque "
                     f"{_fmt(tau_c)} at q = {_fmt(q)}, v = {_fmt(v)}"
                 )
+                break
+            if code == 3:  # the adaptive plant's step cap: the state is short of t_k+1
+                status = "step_limit"
+                message = _step_limit_message(stepper, t, (k + 1) * dt, q, v)
                 break
             if code == 2:  # the cheap test fired: the exact one decides
                 t_next = (k + 1) * dt
