@@ -13,21 +13,31 @@ locked, default sine, plant mass scale drawn per joint in [0.9, 1.2]):
 - ``dask, 2 workers``: a Dask ``LocalCluster`` of 2 worker processes (one
   thread each) on 127.0.0.1, through its ``Client``.
 
+- ``machine, 1 / 2 processes``: the machine's own ceiling, measured in the
+  same run: ``--runs`` times the same pure-Python arithmetic (about as long
+  as one run, no I/O, no memory traffic), one after another in this process,
+  then split over a pool of 2 processes. Its ratio is what 2 processes can
+  give here, whatever the executor: the 2-worker rows are judged against it.
+
 Pools and the cluster are started, and warmed by one untimed sweep, before
 the timed repeats (their start-up is printed apart); the modes' repeats are
 interleaved so the machine's load hits them alike, and each figure is the
 median over repeats. The per-run overhead of an executor is the worker
 time not spent inside the runs: ``(wall x workers - sum of the runs' own
 wall_s) / runs`` (submitting, pickling, the result's trip back, idle
-workers at the end of a sweep).
+workers at the end of a sweep). The load average (``os.getloadavg``) is
+printed before and after: on a shared machine the ratios mean something
+only when it stays well below the number of cores.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from _common import PANDA_FINGERS, print_table
@@ -52,6 +62,23 @@ def panda_sweep(runs: int, duration: float) -> Sweep:
     )
 
 
+#: Loop length of :func:`spin`: about 0.3 s of one core, as long as one 5 s Panda run.
+SPIN_LOOPS = 3_000_000
+
+
+def spin(loops: int = SPIN_LOOPS) -> int:
+    """Pure-Python integer arithmetic: CPU only, no I/O, no memory traffic."""
+    total = 0
+    for i in range(loops):
+        total += i * i % 7
+    return total
+
+
+def _load() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"{one:.2f}, {five:.2f}, {fifteen:.2f} (1, 5, 15 min)"
+
+
 def plain_loop(sweep: Sweep) -> None:
     for i in range(sweep.n_runs):
         result = Experiment.from_dict(sweep.run_tables(sweep.values(i)), sweep.base_dir).run(
@@ -68,6 +95,7 @@ def main() -> None:
     parser.add_argument("--no-dask", action="store_true", help="skip the Dask cluster")
     args = parser.parse_args()
 
+    load_before = _load()
     sweep = panda_sweep(args.runs, args.duration)
     tiny = panda_sweep(4, 0.01)  # starts and warms pools and workers
     closers: list[Callable[[], Any]] = []
@@ -102,6 +130,14 @@ def main() -> None:
         startup["dask, 2 workers"] = time.perf_counter() - t0
         closers += [client.close, cluster.close]
         modes["dask, 2 workers"] = (2, lambda s: run_sweep(s, executor=client, progress=False))
+    spinners = ProcessPoolExecutor(2)
+    list(spinners.map(spin, [1000, 1000]))  # started before the timed repeats
+    closers.append(spinners.shutdown)
+    ceiling = {
+        "machine, 1 process": (1, lambda s: [spin() for _ in range(s.n_runs)]),
+        "machine, 2 processes": (2, lambda s: list(spinners.map(spin, [SPIN_LOOPS] * s.n_runs))),
+    }
+    modes.update(ceiling)
     plain_loop(tiny)  # warms this process too
 
     walls: dict[str, list[float]] = {name: [] for name in modes}
@@ -114,17 +150,24 @@ def main() -> None:
                 wall = time.perf_counter() - t0
                 walls[name].append(wall)
                 # Worker time beyond the runs themselves (their own wall_s), per run.
-                inside = sum(r.wall_s for r in out.records.values()) if out else wall
+                records = getattr(out, "records", None)
+                inside = sum(r.wall_s for r in records.values()) if records else wall
                 overheads[name].append((wall * workers - inside) / sweep.n_runs)
     finally:
         for close in reversed(closers):
             close()
 
+    load_after = _load()
     median = {name: statistics.median(w) for name, w in walls.items()}
+    machine = median["machine, 1 process"] / median["machine, 2 processes"]
     one = median["local pool, 1 workers"]
     plain = median["plain loop"]
     rows = []
     for name, (workers, _) in modes.items():
+        if name in ceiling:
+            ratio = median["machine, 1 process"] / median[name]
+            rows.append([name, workers, "-", "-", f"{ratio:.3g} (x 1 process)", "-", "-", "-"])
+            continue
         rows.append(
             [
                 name,
@@ -132,13 +175,17 @@ def main() -> None:
                 sweep.n_runs / median[name],
                 plain / median[name],
                 one / median[name],
-                statistics.median(overheads[name]) * 1e3 if name != "plain loop" else "-",
+                f"{one / median[name] / machine:.2f}" if workers == 2 else "-",
+                statistics.median(overheads[name]) * 1e3
+                if name not in ("plain loop", *ceiling)
+                else "-",
                 f"{startup[name]:.2f}" if name in startup else "-",
             ]
         )
     print(
         f"{sweep.n_runs} runs of {args.duration:g} s on the Panda at 1 kHz, median of "
-        f"{args.repeat} repeats"
+        f"{args.repeat} repeats; {os.cpu_count()} CPUs; load average before {load_before}, "
+        f"after {load_after}"
     )
     print_table(
         [
@@ -147,6 +194,7 @@ def main() -> None:
             "runs/s",
             "x plain loop",
             "x 1-worker pool",
+            "of the machine's 2-process ratio",
             "overhead per run [ms]",
             "start-up [s]",
         ],
