@@ -9,13 +9,20 @@ the same run.
 from __future__ import annotations
 
 import gc
+import math
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from stsmc_pin import RobotModel
+from stsmc_pin.config import Experiment
+from stsmc_pin.disturbance import PAPER_HOLD_TIME
+from stsmc_pin.integrators import FixedStepRK, RungeKutta
+from stsmc_pin.result import Result
+from stsmc_pin.simulate import simulate
 
 #: The Panda's fingers are locked out of the model (7 arm joints remain).
 PANDA_FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
@@ -125,3 +132,41 @@ def print_table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> Non
     print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
     for row in cells:
         print("| " + " | ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) + " |")
+
+
+class ResolvingRK(FixedStepRK):
+    """RK4 steps of at most ``h0`` and at most ``1 / per_period`` of the paper disturbance's period.
+
+    Args:
+        h0: Longest step [s].
+        per_period: Steps per local period of ``sin(20 / (pi t))``, ``pi^2 t^2 / 10`` [s].
+    """
+
+    def __init__(self, h0: float, per_period: float) -> None:
+        super().__init__(1)
+        self.h0, self.per_period = h0, per_period
+
+    def period(self, t0: float, t1: float, tau: np.ndarray) -> int:
+        h = self.h0
+        if t1 > PAPER_HOLD_TIME:
+            h = min(h, math.pi**2 * max(t0, PAPER_HOLD_TIME) ** 2 / 10.0 / self.per_period)
+        self.substeps = max(1, math.ceil((t1 - t0) / h - 1e-9))
+        return super().period(t0, t1, tau)
+
+
+def run_with(config: dict[str, Any], integrator: RungeKutta) -> Result:
+    """The configuration's run with ``integrator`` as its plant."""
+    e = Experiment.from_dict(config)
+    sim = e._sim
+    return simulate(
+        e.faulty_controller(),
+        e.reference,
+        duration=sim.duration,
+        plant=e.plant,
+        disturbance=e.disturbance,
+        integrator=integrator,
+        q0=sim.initial_q,
+        v0=sim.initial_v,
+        v_max=sim.v_max,
+        progress=False,
+    )

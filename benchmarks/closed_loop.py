@@ -11,7 +11,7 @@ interleaved so the machine's load hits them alike:
 - ``package``: :func:`stsmc_pin.simulate.simulate` with the package's
   computed-torque PD (same gains) or its default BF-STA, logging everything it
   logs; ``rk4`` is its plant with one classic RK4 step per sample (as the
-  other loops), ``dp54 1e-8`` its error-controlled plant at the
+  other loops), ``dp54 <tolerance>`` its error-controlled plant at the
   configuration's default tolerance (Dormand-Prince 5(4), 7 ABA calls per
   sample where one step meets the tolerance);
 - ``mujoco rk4``: MuJoCo stepping the same URDF with its RK4 integrator

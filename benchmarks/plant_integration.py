@@ -15,9 +15,10 @@ Its plant is integrated
 
 runs interleaved (serial ``Experiment.run``, medians of process CPU and wall
 time). ``max |q - q_ref|`` is the largest gap of the logged positions from a
-reference run with 0.01 ms RK4 steps (``substeps = 100``); ``... t >= 0.5 s``
-the same after the first half second (the paper's disturbance
-``sin(20 / (pi t))`` turns faster than any of these steps near t = 0).
+reference run with 0.01 ms RK4 steps (``substeps = 100``; for the paper's
+case steps also at most 1/40 of its disturbance's local period, which
+0.01 ms steps do not resolve near t = 0: benchmarks/paper_start.py);
+``... t >= 0.5 s`` the same after the first half second.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import statistics
 from typing import Any
 
 import numpy as np
-from _common import PANDA_FINGERS, print_table, timed
+from _common import PANDA_FINGERS, ResolvingRK, print_table, run_with, timed
 
 from stsmc_pin.config import DEFAULT_PLANT_TOLERANCE, Experiment
 
@@ -59,7 +60,13 @@ def main() -> None:
             f"dp54 {DEFAULT_PLANT_TOLERANCE:g} (default)": _with(config),
             **{f"dp54 {tol:g}": _with(config, plant_tolerance=tol) for tol in args.tolerances},
         }
-        reference = _with(config, substeps=100).run(progress=False)
+        # The paper's disturbance turns faster than 0.01 ms steps resolve near t = 0:
+        # its reference also resolves the disturbance's period (benchmarks/paper_start.py).
+        reference = (
+            run_with(_with(config).config, ResolvingRK(1e-5, 40.0))
+            if case == "paper"
+            else _with(config, substeps=100).run(progress=False)
+        )
         late = reference.t >= 0.5
         wall: dict[str, list[float]] = {label: [] for label in experiments}
         cpu: dict[str, list[float]] = {label: [] for label in experiments}

@@ -108,7 +108,7 @@ def track_sine(
         reference,
         duration=duration,
         plant=plant,
-        plant_tolerance=1e-8,
+        plant_tolerance=1e-9,
         q0=home + amplitude,
     )
     steady = result.t >= 1.0

@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
         reference,
         duration=args.duration,
         plant=robot.perturbed(1.2),  # the true arm is 20 % heavier than the model
-        plant_tolerance=1e-8,  # the plant integrated to the default tolerance
+        plant_tolerance=1e-9,  # the plant integrated to the default tolerance
         q0=home,
         torque_limit="urdf",
     )

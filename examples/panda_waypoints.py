@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
         reference,
         duration=args.duration,
         plant=plant,
-        plant_tolerance=1e-8,
+        plant_tolerance=1e-9,
         q0=home,
         torque_limit="urdf",
     )

@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         PaperReference(),
         duration=args.duration,
         disturbance=PaperDisturbance(robot.nv),
-        plant_tolerance=1e-8,  # the plant's local error per step [rad, rad/s]
+        plant_tolerance=1e-9,  # the plant's local error per step [rad, rad/s]
         q0=[0.0, 0.0],
         v0=[0.0, 0.0],
     )

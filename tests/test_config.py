@@ -200,7 +200,7 @@ def test_empty_config_is_the_papers_case() -> None:
     assert cfg["robot"]["gravity"] == 9.8
     assert cfg["controller"]["kind"] == "bf-sta" and cfg["controller"]["preset"] == "paper"
     # The plant integrated to a tolerance by default, not with fixed steps.
-    assert cfg["simulation"]["plant_tolerance"] == 1e-8 and "substeps" not in cfg["simulation"]
+    assert cfg["simulation"]["plant_tolerance"] == 1e-9 and "substeps" not in cfg["simulation"]
 
 
 def test_other_robots_default_to_a_sine_about_home_inside_the_limits(panda: Any) -> None:

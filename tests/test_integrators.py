@@ -20,7 +20,7 @@ from scipy.integrate import solve_ivp
 from stsmc_pin.cli import DEMO_VARIANTS
 from stsmc_pin.config import DEFAULT_PLANT_TOLERANCE, Experiment, paper_case_config
 from stsmc_pin.control import make_controller
-from stsmc_pin.disturbance import make_disturbance
+from stsmc_pin.disturbance import PAPER_HOLD_TIME, make_disturbance
 from stsmc_pin.errors import ConfigError, ParameterError
 from stsmc_pin.integrators import (
     BOGACKI_SHAMPINE_32,
@@ -293,26 +293,79 @@ def test_config_refuses_bad_plant_keys(simulation: dict[str, Any], message: str)
         Experiment.from_dict({"simulation": simulation})
 
 
-@pytest.mark.slow
-def test_paper_case_table_unchanged_by_the_adaptive_plant() -> None:
-    """The demo's comparison rows at 1 kHz print the same digits as with 0.1 ms RK4 steps.
+class DisturbanceResolvingRK(FixedStepRK):
+    """Classic RK4 with steps of at most ``h0`` and at most 1/``per_period`` of the paper
+    disturbance's local period.
 
-    0.1 ms RK4 steps (10 per sample) were the default before the adaptive
-    plant. The 10 kHz explicit row is left out: its chattering has several
-    nearby limit cycles, and which one the run reaches depends on the first
-    milliseconds, where the paper's disturbance ``sin(20 / (pi t))`` turns
-    faster than any of these integrators resolves (RK4 with 0.05 ms steps
-    moves its q2 RMS by 3 %; docs/performance.md).
+    ``sin(20 / (pi t))`` turns at ``20 / (pi t^2)`` rad/s, a period of
+    ``pi^2 t^2 / 10`` (1 us at t = 1 ms, below which its argument is held):
+    fixed steps longer than that sample it at arbitrary phases. This
+    reference resolves it wherever it turns, at some 20,000 extra steps.
     """
-    rows: dict[str, list[tuple[str, dict[str, Any]]]] = {"rk4": [], "adaptive": []}
+
+    def __init__(self, h0: float, per_period: float) -> None:
+        super().__init__(1)
+        self.h0, self.per_period = h0, per_period
+
+    def period(self, t0: float, t1: float, tau: np.ndarray) -> int:
+        period = math.pi**2 * max(t0, PAPER_HOLD_TIME) ** 2 / 10.0
+        h = min(self.h0, period / self.per_period)
+        self.substeps = max(1, math.ceil((t1 - t0) / h - 1e-9))
+        return super().period(t0, t1, tau)
+
+
+def _paper_run(config: dict[str, Any], integrator: RungeKutta | None = None) -> Any:
+    """The configuration's run, with ``integrator`` as its plant if given."""
+    experiment = Experiment.from_dict(config)
+    if integrator is None:
+        return experiment.run(progress=False)
+    return simulate(
+        experiment.controller,
+        experiment.reference,
+        duration=config["simulation"]["duration"],
+        plant=experiment.plant,
+        disturbance=experiment.disturbance,
+        integrator=integrator,
+        v_max=experiment.config["simulation"]["v_max"],
+        progress=False,
+    )
+
+
+def test_default_plant_within_1e9_rad_of_a_plant_resolving_the_disturbance() -> None:
+    """The paper case's first 0.2 s, where its disturbance turns fastest.
+
+    Fixed 0.1 ms RK4 steps (the former default) alias it and end 6e-6 rad
+    away; the default adaptive plant stays within 1e-9 rad of a reference
+    that resolves it, and that reference agrees with itself at twice as
+    many steps per period.
+    """
+    config = paper_case_config("bf-sta", 1000.0, "implicit", duration=0.2)
+    reference = _paper_run(config, DisturbanceResolvingRK(1e-4, 20.0)).q
+    finer = _paper_run(config, DisturbanceResolvingRK(5e-5, 40.0)).q
+    assert np.max(np.abs(finer - reference)) < 1e-11
+    default = _paper_run(config)
+    assert default.meta["plant_tolerance"] == DEFAULT_PLANT_TOLERANCE
+    assert np.max(np.abs(default.q - reference)) < 1e-9
+    former = _paper_run(config, FixedStepRK(10)).q
+    assert np.max(np.abs(former - reference)) > 1e-6
+
+
+@pytest.mark.slow
+def test_paper_case_table_prints_the_digits_of_a_plant_resolving_the_disturbance() -> None:
+    """The demo's comparison rows, every rate, with the default plant and with the reference.
+
+    The reference is :class:`DisturbanceResolvingRK` (RK4, at most 0.1 ms
+    and 1/20 of the disturbance's period per step). The explicit 10 kHz row
+    chatters in one of several nearby limit cycles which the first
+    milliseconds select: fixed 0.1 ms steps print its q2 RMS error as
+    9.22e-07 where the reference and the default plant print 9.26e-07.
+    """
+    rows: dict[str, list[tuple[str, dict[str, Any]]]] = {"reference": [], "default": []}
     for label, kind, discretization, rate in DEMO_VARIANTS:
-        if rate != 1000.0:
-            continue
-        for name in rows:
-            config = paper_case_config(kind, rate, discretization)
-            if name == "rk4":
-                config["simulation"]["substeps"] = 10
-            result = Experiment.from_dict(config).run(progress=False)
-            rows[name].append((label, compute_metrics(result)))
-    assert len(rows["rk4"]) == 5
-    assert comparison_table(rows["adaptive"]) == comparison_table(rows["rk4"])
+        config = paper_case_config(kind, rate, discretization)
+        rows["default"].append((label, compute_metrics(_paper_run(config))))
+        reference = _paper_run(config, DisturbanceResolvingRK(1e-4, 20.0))
+        rows["reference"].append((label, compute_metrics(reference)))
+    assert len(rows["default"]) == len(DEMO_VARIANTS) == 6
+    table = comparison_table(rows["default"], paper_case=True)
+    assert table == comparison_table(rows["reference"], paper_case=True)

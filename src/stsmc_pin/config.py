@@ -83,7 +83,7 @@ joint's range):
   "paper": ``amplitude`` [N m] (1); "sine": ``amplitude`` [N m] (1),
   ``frequency`` [Hz] (10), ``phase`` [rad] (0).
 - ``[simulation]``: ``duration`` [s] (5), ``rate`` [Hz] (1000),
-  ``plant_tolerance`` [rad and rad/s] (1e-8: the plant integrated by
+  ``plant_tolerance`` [rad and rad/s] (1e-9: the plant integrated by
   Dormand-Prince 5(4) steps whose estimated local error is at most this on
   every q and v; at least 1e-14; a run that cannot meet it within 10,000
   steps between two samples stops with status "step_limit") or instead ``substeps`` (that many classic RK4 steps per
@@ -189,7 +189,7 @@ DEFAULT_DURATION = 5.0
 DEFAULT_RATE = 1000.0
 #: Default local error bound of the plant's adaptive integration [rad and rad/s]
 #: (``[simulation] plant_tolerance``; docs/performance.md shows what it costs).
-DEFAULT_PLANT_TOLERANCE = 1e-8
+DEFAULT_PLANT_TOLERANCE = 1e-9
 #: Smallest ``plant_tolerance`` accepted [rad and rad/s]: below it the rounding
 #: of the steps themselves (about 1e-16 of the state per step) exceeds it.
 MIN_PLANT_TOLERANCE = 1e-14
