@@ -14,6 +14,7 @@ Subcommands:
     replay: a run.npz in meshcat, as a self-contained page or live.
     robustness: the paper's case under faults, where each variant stops converging.
     sweep: a parameter sweep or Monte Carlo study, on local processes or a Dask cluster.
+    tune: robust gain tuning with Optuna, each trial a robust set on the sweep engine.
 """
 
 from __future__ import annotations
@@ -726,6 +727,83 @@ def _count_rows(path: Path) -> int:
         return 0
 
 
+# --------------------------------------------------------------------- tune
+
+#: Default output folder of ``tune``: ``<TUNES_OUT>/<tune file name>``.
+TUNES_OUT = "stsmc-tunes"
+
+
+def _add_tune(subparsers: Any, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "tune",
+        parents=[common],
+        help="robust gain tuning with Optuna (TPE), each trial a robust set of runs",
+        description=(
+            "Search the [tune.vary] parameters of a tune file (an experiment configuration "
+            "plus a [tune] table) with Optuna's TPE sampler; each trial runs its gains on the "
+            "[tune.robust] set on the sweep engine. Writes tune.toml, study.journal (Optuna's "
+            "storage: rerunning the same file continues), trials.csv, best.toml (run it with "
+            "stsmc-pin run), history.png, importance.png and report.md (the preset against "
+            "the tuned gains on a held-out robust set). Needs the extra 'tune'. Exit status 0, "
+            "1 if no trial met the constraints or runs were lost, 2 on a bad tune file, 130 "
+            "after Ctrl-C and 143 after SIGTERM."
+        ),
+    )
+    p.add_argument("tune", type=Path, help="tune file (TOML)")
+    p.add_argument(
+        "--out", type=_out_dir, default=None, help=f"output folder ({TUNES_OUT}/<tune name>)"
+    )
+    _add_executor_options(p)
+    p.set_defaults(func=cmd_tune)
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    """``stsmc-pin tune TUNE.toml``: a resumable Optuna study over robust sets."""
+    from stsmc_pin.errors import ConfigError, SweepError
+    from stsmc_pin.tune import TuneSpec, run_tune
+    from stsmc_pin.tune.study import completed, import_optuna
+
+    if args.scheduler is not None and args.workers is not None:
+        raise ConfigError("--workers: the Dask cluster's workers run the trials; omit --workers")
+    import_optuna()
+    spec = TuneSpec.from_toml(args.tune)
+    out = args.out if args.out is not None else Path(TUNES_OUT) / args.tune.stem
+    client = dask_client(args.scheduler) if args.scheduler is not None else None
+    try:
+        result = run_tune(spec, out, executor=client, workers=args.workers)
+    except SweepError as exc:
+        print(f"{PROG} tune: {one_line(str(exc))}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM
+        print(
+            f"{PROG} tune: interrupted; the finished trials are kept in {out / 'study.journal'}; "
+            "rerun the same command to continue",
+            file=sys.stderr,
+        )
+        return interrupts.exit_status(exc)
+    finally:
+        if client is not None:
+            client.close()
+    done = len(completed(result.study))
+    if result.best is None:
+        print(
+            f"{PROG} tune: no trial of {done} met the constraints; see {out / 'trials.csv'}",
+            file=sys.stderr,
+        )
+        return 1
+    print(
+        f"best trial {result.best.number}: {spec.objective} q{spec.quantile:g} = "
+        f"{result.best.value:.4g}; "
+        + ", ".join(f"{k} = {v:.4g}" for k, v in result.best.params.items())
+    )
+    print(
+        f"{PROG} tune: {result.ran} trials in {result.wall_time:.1f} s ({done - result.ran} "
+        f"already done); wrote {len(result.files)} files to {out}",
+        file=sys.stderr,
+    )
+    return 0
+
+
 # ------------------------------------------------------------------- main
 
 
@@ -751,6 +829,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_replay(subparsers, common)
     _add_robustness(subparsers, common)
     _add_sweep(subparsers, common)
+    _add_tune(subparsers, common)
     return parser
 
 
