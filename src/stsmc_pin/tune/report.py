@@ -32,6 +32,7 @@ import numpy as np
 from stsmc_pin.config import Experiment, to_toml
 from stsmc_pin.result import write_text_atomic
 from stsmc_pin.sweep.runs import METRIC_COLUMNS
+from stsmc_pin.sweep.spec import _lookup
 from stsmc_pin.tune.evaluate import Evaluation, evaluate
 from stsmc_pin.tune.spec import TuneSpec
 
@@ -311,9 +312,7 @@ def _report(result: TuneResult, preset: Evaluation | None, tuned: Evaluation | N
     config = Experiment.from_dict(spec.tables, spec.base_dir).config
     for p in spec.params:
         for j, name in enumerate(p.names):
-            value: Any = config
-            for part in p.key.split("."):
-                value = value.get(part) if isinstance(value, Mapping) else None
+            _, value = _lookup(config, p.key)
             if isinstance(value, list):
                 shown = f"{value[j]:.4g}" if p.width else ", ".join(f"{v:.4g}" for v in value)
             else:

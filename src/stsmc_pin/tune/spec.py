@@ -37,7 +37,6 @@ configuration built at both ends of every range, and the robust set.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,7 +45,7 @@ from typing import Any
 from stsmc_pin.config import SECTIONS, Experiment, _describe, _Table, read_toml, to_toml
 from stsmc_pin.errors import ConfigError
 from stsmc_pin.sweep.runs import METRIC_COLUMNS
-from stsmc_pin.sweep.spec import Sweep, set_key
+from stsmc_pin.sweep.spec import Sweep, _is_number, _lookup, set_key
 
 #: Distributions of ``[tune.vary]``.
 TUNE_KINDS = ("uniform", "loguniform")
@@ -57,10 +56,6 @@ DEFAULT_TRIALS = 30
 DEFAULT_OBJECTIVE = "rms_error_max"
 DEFAULT_QUANTILE = 0.9
 DEFAULT_ROBUST_SAMPLES = 8
-
-
-def _finite(x: object) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(float(x))
 
 
 @dataclass(frozen=True)
@@ -125,7 +120,7 @@ def _parse_param(key: object, entry: object, nv: int) -> TuneParam:
     kind = kinds[0]
     bounds = entry[kind]
     where = f"{name}.{kind}"
-    if not isinstance(bounds, list) or len(bounds) != 2 or not all(_finite(b) for b in bounds):
+    if not isinstance(bounds, list) or len(bounds) != 2 or not all(_is_number(b) for b in bounds):
         raise ConfigError(f"{where}: expected [lo, hi], two finite numbers, got {bounds!r}")
     low, high = float(bounds[0]), float(bounds[1])
     if not low < high:
@@ -136,15 +131,6 @@ def _parse_param(key: object, entry: object, nv: int) -> TuneParam:
     if not isinstance(per_joint, bool):
         raise ConfigError(f"{name}.per_joint: expected true or false, got {_describe(per_joint)}")
     return TuneParam(key, kind, low, high, nv if per_joint else 0)
-
-
-def _lookup(config: Mapping[str, Any], key: str) -> Any:
-    node: Any = config
-    for part in key.split("."):
-        if not isinstance(node, Mapping) or part not in node:
-            return None
-        node = node[part]
-    return node
 
 
 @dataclass(frozen=True)
@@ -315,9 +301,9 @@ class TuneSpec:
         config = Experiment.from_dict(self.tables, self.base_dir).config
         out: dict[str, float] = {}
         for p in self.params:
-            value = _lookup(config, p.key)
+            _, value = _lookup(config, p.key)
             values = value if isinstance(value, list) else [value] * max(p.width, 1)
-            if not all(_finite(v) for v in values):
+            if not all(_is_number(v) for v in values):
                 return None
             if p.width == 0 and len(set(values)) != 1:
                 return None
