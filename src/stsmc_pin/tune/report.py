@@ -321,7 +321,14 @@ def _report(result: TuneResult, preset: Evaluation | None, tuned: Evaluation | N
                 f"| `{name}` | {p.kind} [{p.low:g}, {p.high:g}] | {shown} | {best.params[name]:.4g} |\n"
             )
     if preset_params is not None:
-        out.write("\nTrial 0 ran the preset's values.\n")
+        from stsmc_pin.tune.study import PRESET_ATTR
+
+        ran = [t for t in trials if t.user_attrs.get(PRESET_ATTR)]
+        if ran:
+            out.write(
+                f"\nTrial {ran[0].number} ran the preset's values: objective "
+                f"{_fmt(ran[0].value)} on the robust set.\n"
+            )
     assert preset is not None and tuned is not None
     out.write(
         f"\n## Held-out robust set\n\nThe preset and the tuned gains on {spec.holdout.n_runs} "

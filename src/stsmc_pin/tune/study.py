@@ -168,7 +168,20 @@ def _progress(total: int, initial: int, enabled: bool | None) -> Any:
     return tqdm(total=total, initial=initial, disable=not show, unit="trial", file=sys.stderr)
 
 
-def _run_trial(study: Any, spec: TuneSpec, executor: Any, preset: bool) -> Evaluation:
+def _enqueue_preset(study: Any, spec: TuneSpec) -> None:
+    """Queue the preset's values, unless a completed or waiting trial has them."""
+    from optuna.trial import TrialState
+
+    preset = spec.preset_params()
+    if preset is None or any(t.user_attrs.get(PRESET_ATTR) for t in completed(study)):
+        return
+    if not study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+        study.enqueue_trial(preset)
+
+
+def _run_trial(
+    study: Any, spec: TuneSpec, executor: Any, preset: dict[str, float] | None
+) -> Evaluation:
     from optuna.trial import TrialState
 
     trial = study.ask()
@@ -183,7 +196,7 @@ def _run_trial(study: Any, spec: TuneSpec, executor: Any, preset: bool) -> Evalu
         study.tell(trial, state=TrialState.FAIL)
         raise
     trial.set_user_attr(EVALUATION_ATTR, evaluation.to_dict())
-    trial.set_user_attr(PRESET_ATTR, preset)
+    trial.set_user_attr(PRESET_ATTR, params == preset)
     for name, value in evaluation.constraints.items():
         trial.set_constraint(name, value)
     study.tell(trial, evaluation.value)
@@ -232,10 +245,7 @@ def run_tune(
     prepare(out, spec)
     study = open_study(out, spec)
     start = len(completed(study))
-    if not study.trials:
-        preset = spec.preset_params()
-        if preset is not None:
-            study.enqueue_trial(preset)
+    _enqueue_preset(study, spec)
     pool: LocalPool | None = None
     if executor is None and (workers is None or workers > 1):
         pool = LocalPool(workers)
@@ -260,12 +270,12 @@ def _run_trials(
     """Trials until the study holds ``spec.trials`` completed ones; trials.csv after each."""
     from stsmc_pin.tune.report import write_trials_csv
 
-    preset = spec.preset_params() is not None
+    preset = spec.preset_params()
     bar = _progress(spec.trials, min(start, spec.trials), progress)
     ran = 0
     try:
         while len(completed(study)) < spec.trials:
-            _run_trial(study, spec, executor, preset and not study.trials)
+            _run_trial(study, spec, executor, preset)
             ran += 1
             write_trials_csv(study, spec, out)
             best = best_trial(study)
