@@ -60,6 +60,7 @@ nav:
       - stsmc_pin.replay: api/replay.md
       - stsmc_pin.robustness: api/robustness.md
       - stsmc_pin.sweep: api/sweep.md
+      - stsmc_pin.tune: api/tune.md
       - stsmc_pin.config: api/config.md
       - stsmc_pin.registry: api/registry.md
       - stsmc_pin.fields: api/fields.md

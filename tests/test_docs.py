@@ -61,6 +61,7 @@ _SLOW_COMMANDS = (
     "stsmc-pin compare",
     "stsmc-pin robustness",
     "stsmc-pin sweep",
+    "stsmc-pin tune",
 )
 
 
@@ -210,9 +211,10 @@ def _run_commands(snippet: Snippet, cwd: Path) -> None:
 
 def _check_toml(snippet: Snippet, cwd: Path) -> None:
     # A config fragment is a whole config (every key is optional): it must validate;
-    # with a [sweep] table it is a sweep file.
+    # with a [sweep] table it is a sweep file, with a [tune] table a tune file.
     from stsmc_pin.config import Experiment
     from stsmc_pin.sweep import Sweep
+    from stsmc_pin.tune import TuneSpec
 
     where = f"{_rel(snippet.page)}:{snippet.line}"
     try:
@@ -222,6 +224,8 @@ def _check_toml(snippet: Snippet, cwd: Path) -> None:
     try:
         if "sweep" in data:
             Sweep.from_dict(data, base_dir=cwd)
+        elif "tune" in data:
+            TuneSpec.from_dict(data, base_dir=cwd)
         else:
             Experiment.from_dict(data, base_dir=cwd)
     except StsmcError as exc:
