@@ -75,7 +75,7 @@ def test_a_collada_texture_naming_a_private_file_is_refused(
     ref = str(secret) if form == "absolute" else os.path.relpath(secret, meshes)
     urdf = textured_robot(robot_dir, texture=ref)
     with pytest.raises(RobotModelError) as info:
-        robot = RobotModel.from_urdf(urdf)
+        robot = RobotModel.from_urdf(urdf).visual_model()
         # Without the check the texture is read and embedded: show it.
         export_html(synthetic_run(robot, duration=0.5), tmp_path / "replay.html")
     message = str(info.value)
@@ -107,14 +107,14 @@ def test_the_crafted_collada_stops_the_run_before_it_simulates(
 def test_a_texture_from_a_url_is_refused(tmp_path: Path, url: str) -> None:
     urdf = textured_robot(tmp_path / "robot", texture=url)
     with pytest.raises(RobotModelError, match="is a URL; a replay page embeds its textures"):
-        RobotModel.from_urdf(urdf)
+        RobotModel.from_urdf(urdf).visual_model()
 
 
 def test_a_texture_that_is_no_image_is_refused(tmp_path: Path) -> None:
     urdf = textured_robot(tmp_path / "robot", texture="notes.png")
     (tmp_path / "robot" / "meshes" / "notes.png").write_text(SECRET)
     with pytest.raises(RobotModelError, match="is not a PNG, JPEG, GIF or BMP image"):
-        RobotModel.from_urdf(urdf)
+        RobotModel.from_urdf(urdf).visual_model()
 
 
 def test_a_mesh_symlinked_to_a_private_file_is_refused(tmp_path: Path, secret: Path) -> None:
@@ -123,7 +123,7 @@ def test_a_mesh_symlinked_to_a_private_file_is_refused(tmp_path: Path, secret: P
     (robot_dir / "meshes" / "link.obj").symlink_to(secret)
     (robot_dir / "arm.urdf").write_text(urdf_with_mesh("meshes/link.obj"))
     with pytest.raises(RobotModelError) as info:
-        RobotModel.from_urdf(robot_dir / "arm.urdf")
+        RobotModel.from_urdf(robot_dir / "arm.urdf").visual_model()
     assert "mesh 'meshes/link.obj' resolves to " + str(secret) in str(info.value)
     assert "outside the robot's folders" in str(info.value)
 
@@ -134,7 +134,6 @@ def test_a_mesh_symlinked_to_a_private_file_is_refused(tmp_path: Path, secret: P
         ("box.stl", b"this is not a mesh\n" * 10, "not an STL mesh"),
         ("box.obj", b"root:x:0:0:root:/root:/bin/bash\n", "not an OBJ mesh"),
         ("box.dae", b"<html><body/></html>", "root element is <html>"),
-        ("box.ply", b"ply\nformat ascii 1.0\n", "format '.ply' not supported"),
     ],
 )
 def test_a_mesh_that_is_not_a_mesh_is_refused_when_the_robot_loads(

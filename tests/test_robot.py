@@ -323,14 +323,6 @@ _SECRET = "top-secret-line"
 
 BAD_URDFS: dict[str, tuple[str, str]] = {
     # case: (URDF text, fragment the message must contain)
-    "missing_mesh": (
-        _robot(_link("l1", _mesh_visual("meshes/nothing.stl")), _joint("j1", "base", "l1")),
-        "mesh 'meshes/nothing.stl' not found",
-    ),
-    "missing_package_mesh": (
-        _robot(_link("l1", _mesh_visual("package://nopkg/a.stl")), _joint("j1", "base", "l1")),
-        "mesh 'package://nopkg/a.stl' not found",
-    ),
     "unknown_parent": (
         _robot(_link("l1"), _joint("j1", "ghost", "l1")),
         "parent link 'ghost', which does not exist",
@@ -341,10 +333,6 @@ BAD_URDFS: dict[str, tuple[str, str]] = {
     "floating": (
         _robot(_link("l1"), _joint("j1", "base", "l1", kind="floating", extra="")),
         "type 'floating'",
-    ),
-    "continuous": (
-        _robot(_link("l1"), _joint("j1", "base", "l1", kind="continuous", extra="")),
-        "type 'continuous'",
     ),
     "planar": (
         _robot(_link("l1"), _joint("j1", "base", "l1", kind="planar", extra="")),
@@ -372,7 +360,7 @@ BAD_URDFS: dict[str, tuple[str, str]] = {
     "two_roots": (_robot(_link("l1"), _link("l2"), _joint("j1", "base", "l1")), "one root"),
     "bad_mass": (
         _robot(_link("l1").replace('value="1"', 'value="heavy"'), _joint("j1", "base", "l1")),
-        "mass is 'heavy'",
+        "<mass value='heavy'> in link 'l1' is not a number",
     ),
     "no_inertia": (
         _robot(
@@ -501,8 +489,9 @@ def test_mesh_paths_resolve(tmp_path: Path, filename: str, user_dirs: bool) -> N
     dirs = [str(tmp_path)] if user_dirs else None
     if not user_dirs and not filename.startswith("package://"):
         # Outside the URDF's folder and not through a package: not the robot's own file.
+        robot = RobotModel.from_urdf(path, package_dirs=dirs)  # the dynamics read no mesh
         with pytest.raises(RobotModelError, match="outside the robot's folders"):
-            RobotModel.from_urdf(path, package_dirs=dirs)
+            robot.visual_model()
         return
     robot = RobotModel.from_urdf(path, package_dirs=dirs)
     geom = robot.visual_model()

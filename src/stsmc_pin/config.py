@@ -1029,6 +1029,8 @@ def write_experiment(
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    if replay:  # a mesh the page cannot embed stops the run before it simulates
+        _check_replay_geometry(experiment)
     result = experiment.run(progress=progress)
     files: dict[str, Path] = {}
     files["config"] = write_text_atomic(out / "config.toml", experiment.to_toml())
@@ -1046,6 +1048,15 @@ def write_experiment(
 
         files["replay"] = export_html(result, out / "replay.html")
     return RunOutputs(result, metrics, files)
+
+
+def _check_replay_geometry(experiment: Experiment) -> None:
+    """Build the replay's geometry now; a refusal names the ``[robot]`` key."""
+    keys = [k for k in ("urdf", "mjcf", "example") if k in experiment.config.get("robot", {})]
+    try:
+        experiment.robot.visual_model()
+    except RobotModelError as exc:
+        raise ConfigError(f"robot.{keys[0] if keys else 'urdf'}: {exc}") from None
 
 
 def run_experiment(

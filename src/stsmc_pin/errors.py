@@ -19,6 +19,40 @@ class RobotModelError(StsmcError):
     """
 
 
+class ModelChangedError(RobotModelError):
+    """A run's model file changed since the run was made (a replay would show another robot)."""
+
+
+class ModelProblemsError(RobotModelError):
+    """Several problems of one model file or config, reported at once.
+
+    ``str(error)`` is one line (``"URDF arm.urdf: 3 problems: ...; ...; ..."``);
+    :attr:`problems` holds them one per entry (at most
+    :data:`MAX_PROBLEMS`), which the CLI prints one per line.
+
+    Attributes:
+        where: The file or key the problems belong to.
+        problems: One sentence per problem.
+        more: How many further problems were found and not listed.
+    """
+
+    def __init__(self, where: str, problems: list[str], more: int = 0) -> None:
+        self.where = where
+        self.problems = list(problems)
+        self.more = more
+        tail = f" (and {more} more)" if more else ""
+        if len(self.problems) == 1 and not more:
+            text = f"{where}: {self.problems[0]}"
+        else:
+            count = len(self.problems) + more
+            text = f"{where}: {count} problems: {'; '.join(self.problems)}{tail}"
+        super().__init__(text)
+
+
+#: Problems of one model file or config listed at most, one line each.
+MAX_PROBLEMS = 10
+
+
 class ParameterError(StsmcError, ValueError):
     """A parameter has the wrong size, sign, type or a non-finite value."""
 
@@ -69,3 +103,7 @@ class SweepError(StsmcError):
 
 class MissingDependencyError(StsmcError, ImportError):
     """A feature needs an optional dependency that is not installed; the message says which extra."""
+
+
+class ModelWarning(UserWarning):
+    """Something about a model file that does not stop it (a missing limit, a missing mesh)."""

@@ -5,14 +5,17 @@ CRBA, ``C`` the Christoffel Coriolis matrix, ``C v + G`` from
 ``nonLinearEffects``, ``G`` from ``computeGeneralizedGravity`` and forward
 dynamics from ABA.
 
-Scope: fixed-base arms whose moving joints are revolute (with limits) or
-prismatic. Floating bases, continuous joints (``nq != nv``), planar or
-floating joints, mimic joints not locked together with their leader, unreadable
-or negative inertials and moving bodies without mass (singular ``M``) are
-refused with a :class:`~stsmc_pin.errors.RobotModelError`, never silently
-modelled wrong. URDFs and COLLADA (.dae) meshes are parsed with
-:mod:`defusedxml` and refused if they hold a DOCTYPE (entities); every mesh
-must lie inside the robot's folders and be a mesh (:mod:`stsmc_pin.meshes`).
+Scope: fixed-base arms whose moving joints are revolute (with limits),
+continuous (unlimited angles, see :mod:`stsmc_pin.models.continuous`) or
+prismatic, read from a URDF, a xacro file, an MJCF file, example-robot-data
+or a Pinocchio model in memory (the readers are in :mod:`stsmc_pin.models`).
+Floating bases, planar, ball or floating joints, mimic joints not locked
+together with their leader, unreadable or negative inertials and moving
+bodies without mass (singular ``M``) are refused with a
+:class:`~stsmc_pin.errors.RobotModelError` listing every problem of the file
+at once, never silently modelled wrong. Model files are parsed with
+:mod:`defusedxml` and refused if they hold a DOCTYPE (entities). Meshes are
+read only for a replay (:meth:`RobotModel.visual_model`).
 
 Joint effects: a model may carry each joint's viscous damping, Coulomb
 friction (smoothed) and armature (in ``model.damping``, ``model.friction``,
@@ -34,9 +37,10 @@ from __future__ import annotations
 
 import copy
 import importlib.resources
+import json
 import math
 import os
-import xml.etree.ElementTree as ET
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -45,14 +49,16 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from stsmc_pin.errors import ParameterError, RobotModelError
-from stsmc_pin.meshes import check_mesh, parse_xml
+from stsmc_pin.errors import ModelChangedError, ModelWarning, ParameterError, RobotModelError
+from stsmc_pin.models.continuous import angle_model, is_unbounded
+from stsmc_pin.models.problems import Problems
+from stsmc_pin.models.urdf import UrdfInfo, default_package_dirs, read_urdf
+from stsmc_pin.models.xacro import expand_xacro, is_xacro
 from stsmc_pin.plant import DEFAULT_FRICTION_VELOCITY, JOINT_EFFECTS, joint_loss
 from stsmc_pin.two_link import PAPER_GRAVITY
 
 #: Gravity used for every URDF unless told otherwise [m/s^2].
 STANDARD_GRAVITY = 9.81
-_SUPPORTED_JOINTS = {"revolute", "prismatic", "fixed"}
 
 
 def default_urdf_path() -> Path:
@@ -66,11 +72,19 @@ class RobotSource:
     """Where a robot model came from, enough to rebuild it (e.g. for a replay).
 
     Attributes:
-        kind: ``"default"`` (the packaged 2-link arm), ``"urdf"`` or ``"example"``.
-        name: URDF path (kind ``"urdf"``) or example-robot-data name.
+        kind: ``"default"`` (the packaged 2-link arm), ``"urdf"``,
+            ``"xacro"``, ``"mjcf"``, ``"example"``, or ``"pinocchio"`` (a
+            model given in memory: not rebuildable).
+        name: Model file path, example-robot-data name, or the Pinocchio
+            model's name.
         locked_joints: Names of the joints locked out of the model.
-        package_dirs: Extra folders searched for ``package://`` meshes.
+        package_dirs: Extra folders searched for ``package://`` meshes and
+            ``$(find PKG)``.
         gravity: Magnitude of gravity along ``-z`` [m/s^2].
+        xacro_args: The xacro arguments, ``(name, value)`` pairs.
+        files: Each model file the model was built from (a xacro's includes
+            too) and its SHA-256, ``(path, hex)`` pairs; a replay refuses a
+            file that changed since.
     """
 
     kind: str = "default"
@@ -78,242 +92,66 @@ class RobotSource:
     locked_joints: tuple[str, ...] = ()
     package_dirs: tuple[str, ...] = ()
     gravity: float = PAPER_GRAVITY
+    xacro_args: tuple[tuple[str, str], ...] = ()
+    files: tuple[tuple[str, str], ...] = ()
 
     def to_dict(self) -> dict[str, object]:
         """Plain-data form, for configs and result files."""
-        return {
+        out: dict[str, object] = {
             "kind": self.kind,
             "name": self.name,
             "locked_joints": list(self.locked_joints),
             "package_dirs": list(self.package_dirs),
             "gravity": self.gravity,
         }
+        if self.xacro_args:
+            out["xacro_args"] = dict(self.xacro_args)
+        if self.files:
+            out["files"] = dict(self.files)
+        return out
 
     @classmethod
     def from_dict(cls, data: Mapping[str, object]) -> RobotSource:
         """Inverse of :meth:`to_dict`."""
         locked = data.get("locked_joints", ())
         dirs = data.get("package_dirs", ())
+        args = data.get("xacro_args", {})
+        files = data.get("files", {})
         return cls(
             kind=str(data.get("kind", "default")),
             name=str(data.get("name", "")),
             locked_joints=tuple(str(j) for j in locked),  # type: ignore[attr-defined]
             package_dirs=tuple(str(d) for d in dirs),  # type: ignore[attr-defined]
             gravity=float(data.get("gravity", PAPER_GRAVITY)),  # type: ignore[arg-type]
+            xacro_args=tuple((str(k), str(v)) for k, v in dict(args).items()),  # type: ignore[call-overload]
+            files=tuple((str(k), str(v)) for k, v in dict(files).items()),  # type: ignore[call-overload]
         )
+
+    def without_files(self) -> RobotSource:
+        """The same source without the file hashes (what to compare two loads by)."""
+        return replace(self, files=())
 
 
 @dataclass
-class _UrdfInfo:
-    xml: str
-    path: Path
-    package_dirs: list[str]
+class _Loaded:
+    """A model read from its file, before the checks and locks common to every format."""
+
+    full: pin.Model
+    where: str
     mimic: dict[str, str] = field(default_factory=dict)
-    #: Mimic joint -> (multiplier, offset): q = multiplier q_leader + offset.
     mimic_affine: dict[str, tuple[float, float]] = field(default_factory=dict)
-    #: Real paths of the mesh files checked (:func:`stsmc_pin.meshes.check_mesh`).
-    meshes: frozenset[Path] = frozenset()
-    #: The robot's folders given besides the URDF's (where meshes may lie).
-    roots: tuple[str, ...] = ()
+    files: dict[str, str] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    urdf: UrdfInfo | None = None
 
 
-def _default_package_dirs(path: Path) -> list[str]:
-    """The URDF's folder and its parents, so relative and package:// meshes resolve."""
-    dirs = [str(path.parent)]
-    dirs += [str(p) for p in path.parent.parents]
-    return dirs
-
-
-def _resolve_mesh(
-    filename: str, urdf_dir: Path, package_dirs: Sequence[str]
-) -> tuple[Path | None, Path | None]:
-    """The file a mesh reference names, and for ``package://NAME/...`` the folder NAME found.
-
-    Returns:
-        ``(file or None if not found, package folder or None)``.
-    """
-    if filename.startswith("package://"):
-        rel = filename[len("package://") :]
-        package = rel.split("/", 1)[0]
-        for d in package_dirs:
-            candidate = Path(d) / rel
-            if candidate.is_file():
-                # The package's own folder is one of the robot's folders; ".."
-                # or an empty name would make a parent of it one.
-                root = Path(d) / package if package not in ("", ".", "..") else None
-                return candidate, root
-        return None, None
-    if filename.startswith("file://"):
-        filename = filename[len("file://") :]
-    candidate = Path(filename)
-    if not candidate.is_absolute():
-        candidate = urdf_dir / candidate
-    return (candidate if candidate.is_file() else None), None
-
-
-def _read_urdf(
-    path: Path, package_dirs: Sequence[str] | None, mesh_roots: Sequence[str] | None = None
-) -> _UrdfInfo:
-    """Read and check a URDF before Pinocchio sees it; errors name file and reason.
-
-    Args:
-        path: The URDF (resolved).
-        package_dirs: Folders searched for meshes; None: the URDF's folder
-            and its parents.
-        mesh_roots: The robot's folders, where every mesh must lie besides
-            the URDF's folder and the package folders found; None: the
-            given ``package_dirs``.
-    """
-    if not path.exists():
-        raise RobotModelError(f"URDF {path}: no such file")
-    if not path.is_file():
-        raise RobotModelError(f"URDF {path}: not a file")
-    raw = path.read_bytes()
-    # defusedxml refuses entities outright: no external entity (XXE) can reach a file.
-    root = parse_xml(raw, f"URDF {path}")
-    if root.tag != "robot":
-        raise RobotModelError(f"URDF {path}: root element is <{root.tag}>, expected <robot>")
-    if package_dirs is None:
-        dirs = _default_package_dirs(path)
-    else:
-        # Pinocchio resolves a relative mesh only through package_dirs: keep the
-        # URDF's folder first so the mesh checked here is the mesh it loads.
-        dirs = [str(path.parent), *(str(d) for d in package_dirs if str(d) != str(path.parent))]
+def _urdf_loaded(info: UrdfInfo) -> _Loaded:
+    where = f"{'xacro' if is_xacro(info.path) else 'URDF'} {info.path}"
     try:
-        xml = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise RobotModelError(f"URDF {path}: not UTF-8 text ({exc})") from None
-
-    links = {link.get("name") for link in root.findall("link")}
-    if not links:
-        raise RobotModelError(f"URDF {path}: no <link> element")
-    mimic: dict[str, str] = {}
-    mimic_affine: dict[str, tuple[float, float]] = {}
-    children = set()
-    for joint in root.findall("joint"):
-        name = joint.get("name", "?")
-        jtype = joint.get("type", "")
-        if jtype not in _SUPPORTED_JOINTS:
-            hint = (
-                " (an unbounded joint has nq != nv; make it revolute with limits)"
-                if jtype == "continuous"
-                else ""
-            )
-            raise RobotModelError(
-                f"URDF {path}: joint '{name}' has type '{jtype}'; supported: "
-                f"{', '.join(sorted(_SUPPORTED_JOINTS))}{hint}"
-            )
-        for role in ("parent", "child"):
-            element = joint.find(role)
-            link = element.get("link") if element is not None else None
-            if link not in links:
-                raise RobotModelError(
-                    f"URDF {path}: joint '{name}' names {role} link '{link}', which does not exist"
-                )
-        children.add(joint.find("child").get("link"))  # type: ignore[union-attr]
-        if jtype != "fixed" and joint.find("limit") is None:
-            # urdfdom rejects it too, but only prints why on stderr.
-            raise RobotModelError(
-                f"URDF {path}: {jtype} joint '{name}' has no <limit> element "
-                "(lower, upper, effort and velocity are required)"
-            )
-        _check_dynamics(path, name, joint.find("dynamics"))
-        m = joint.find("mimic")
-        if m is not None:
-            mimic[name] = m.get("joint", "?")
-            try:
-                mimic_affine[name] = (
-                    float(m.get("multiplier", "1")),
-                    float(m.get("offset", "0")),
-                )
-            except ValueError:
-                raise RobotModelError(
-                    f"URDF {path}: mimic joint '{name}' has a non-numeric multiplier or offset"
-                ) from None
-    for link_element in root.findall("link"):
-        _check_inertial(path, link_element)
-    roots = links - children
-    if len(roots) != 1:
-        raise RobotModelError(
-            f"URDF {path}: expected one root link, found {len(roots)}: {sorted(str(r) for r in roots)}"
-        )
-    given = package_dirs if mesh_roots is None else mesh_roots
-    robot_dirs = [path.parent, *(Path(d) for d in (given or ()))]
-    checked: dict[Path, Path] = {}
-    for mesh in root.iter("mesh"):
-        filename = mesh.get("filename", "")
-        mesh_path, package_root = _resolve_mesh(filename, path.parent, dirs)
-        if mesh_path is None:
-            raise RobotModelError(
-                f"URDF {path}: mesh '{filename}' not found (searched the URDF folder and "
-                f"package_dirs {dirs})"
-            )
-        if mesh_path not in checked:
-            # The replay page embeds meshes and their textures: each must be the
-            # robot's own file and a real mesh, found now rather than after a run.
-            allowed = robot_dirs if package_root is None else [*robot_dirs, package_root]
-            checked[mesh_path] = check_mesh(mesh_path, filename, allowed, f"URDF {path}")
-    return _UrdfInfo(
-        xml=xml,
-        path=path,
-        package_dirs=dirs,
-        mimic=mimic,
-        mimic_affine=mimic_affine,
-        meshes=frozenset(checked.values()),
-        roots=tuple(str(d) for d in (given or ())),
-    )
-
-
-def _check_dynamics(path: Path, joint: str, dynamics: ET.Element | None) -> None:
-    """Refuse a ``<dynamics>`` damping or friction that is not a finite number >= 0."""
-    if dynamics is None:
-        return
-    for key in ("damping", "friction"):
-        text = dynamics.get(key)
-        if text is None:
-            continue
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
-        if not (math.isfinite(value) and value >= 0.0):
-            raise RobotModelError(
-                f"URDF {path}: joint '{joint}' <dynamics {key}> is {text!r}, "
-                "expected a finite number >= 0"
-            )
-
-
-def _check_inertial(path: Path, link: ET.Element) -> None:
-    """Refuse an unreadable or negative mass/inertia (urdfdom would read it as zero)."""
-    inertial = link.find("inertial")
-    if inertial is None:
-        return
-    name = link.get("name")
-    values: dict[str, str | None] = {}
-    mass = inertial.find("mass")
-    values["mass"] = mass.get("value") if mass is not None else None
-    inertia = inertial.find("inertia")
-    for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
-        values[key] = inertia.get(key) if inertia is not None else None
-    numbers: dict[str, float] = {}
-    for key, text in values.items():
-        if text is None:
-            element = "mass value" if key == "mass" else f"inertia {key}"
-            raise RobotModelError(f"URDF {path}: link '{name}' <inertial> has no {element}")
-        try:
-            numbers[key] = float(text)
-        except ValueError:
-            raise RobotModelError(
-                f"URDF {path}: link '{name}' inertial {key} is {text!r}, expected a number"
-            ) from None
-        if not np.isfinite(numbers[key]):
-            raise RobotModelError(
-                f"URDF {path}: link '{name}' inertial {key} is {text!r}, expected a finite number"
-            )
-    if numbers["mass"] < 0.0:
-        raise RobotModelError(
-            f"URDF {path}: link '{name}' has mass {numbers['mass']} [kg], expected >= 0"
-        )
+        full = pin.buildModelFromXML(info.xml)
+    except (RuntimeError, ValueError) as exc:
+        raise RobotModelError(f"{where}: Pinocchio could not build a model ({exc})") from None
+    return _Loaded(full, where, info.mimic, info.mimic_affine, info.files, info.warnings, urdf=info)
 
 
 def _joint_names(locked_joints: Sequence[str]) -> tuple[str, ...]:
@@ -371,6 +209,15 @@ class RobotModel:
         self.package_dirs = package_dirs
         #: Folders besides the URDF's where its meshes may lie.
         self.mesh_roots: tuple[str, ...] = ()
+        #: The URDF text the model was built from (a xacro's expansion); "" for MJCF or memory.
+        self.urdf_xml = ""
+        #: Which joints are continuous (unlimited angles; errors wrap across +-pi).
+        self.continuous = np.zeros(model.nv, dtype=bool)
+        #: What the model file lacks that did not stop it (missing limits), stated once.
+        self.model_warnings: tuple[str, ...] = ()
+        #: Mimic joint -> the joint it follows, and -> (multiplier, offset).
+        self.mimic: dict[str, str] = {}
+        self.mimic_affine: dict[str, tuple[float, float]] = {}
         self.mass_scale = np.ones(model.nv)
         self.friction_velocity = DEFAULT_FRICTION_VELOCITY
         self.file_joint_effects = _read_only_effects(model)
@@ -391,25 +238,37 @@ class RobotModel:
         package_dirs: Sequence[str] | None = None,
         locked_joints: Sequence[str] = (),
         gravity: float = STANDARD_GRAVITY,
+        xacro_args: Mapping[str, str] | None = None,
     ) -> RobotModel:
-        """Load a fixed-base arm from a URDF file.
+        """Load a fixed-base arm from a URDF file (or a xacro file, by its ending).
+
+        No mesh is read: the dynamics need none (the replay's
+        :meth:`visual_model` reads them).
 
         Args:
-            path: URDF file.
+            path: URDF file; a ``.xacro`` / ``.urdf.xacro`` file is expanded
+                as by :meth:`from_xacro`.
             package_dirs: Folders searched for ``package://`` and relative
-                meshes; default: the URDF's folder and all its parents. The
-                URDF's folder is always searched first.
+                meshes (and ``$(find PKG)`` of a xacro); default: the file's
+                folder and all its parents. The file's folder is always
+                searched first.
             locked_joints: Joints to lock at their neutral position (clipped
                 into their limits), e.g. a gripper's fingers; a locked mimic
                 joint follows its locked leader (``multiplier q + offset``).
             gravity: Magnitude of gravity along the URDF's ``-z`` [m/s^2].
+            xacro_args: Arguments of a xacro file (ignored for a URDF).
 
         Raises:
-            RobotModelError: Missing file, malformed XML, unknown link, missing
-                mesh, unsupported joint, unknown locked joint, or a model
-                outside the scope (see the module docstring).
+            ModelProblemsError: Every problem of the file at once (at most
+                ten listed): malformed XML, unknown links, unsupported joints,
+                missing limits, unlocked mimic joints, unknown locked joints.
+            RobotModelError: A missing file, or a model outside the scope
+                (see the module docstring).
         """
-        info = _read_urdf(Path(path).resolve(), package_dirs)
+        resolved = Path(path).resolve()
+        if is_xacro(resolved):
+            return cls.from_xacro(resolved, xacro_args, package_dirs, locked_joints, gravity)
+        info = read_urdf(resolved, package_dirs)
         source = RobotSource(
             kind="urdf",
             name=str(info.path),
@@ -417,7 +276,119 @@ class RobotModel:
             package_dirs=tuple(package_dirs) if package_dirs is not None else (),
             gravity=gravity,
         )
-        return cls._build(info, source)
+        return cls._build(_urdf_loaded(info), source)
+
+    @classmethod
+    def from_xacro(
+        cls,
+        path: str | os.PathLike[str],
+        xacro_args: Mapping[str, str] | None = None,
+        package_dirs: Sequence[str] | None = None,
+        locked_joints: Sequence[str] = (),
+        gravity: float = STANDARD_GRAVITY,
+    ) -> RobotModel:
+        """Load a fixed-base arm from a xacro file, expanded in this process (no ROS).
+
+        Args:
+            path: The xacro file.
+            xacro_args: Values of its ``<xacro:arg>`` arguments.
+            package_dirs: Folders ``$(find PKG)`` and ``package://PKG/...``
+                search (``DIR/PKG``); default: the file's folder and its parents.
+            locked_joints: As :meth:`from_urdf`.
+            gravity: Magnitude of gravity along ``-z`` [m/s^2].
+
+        Raises:
+            RobotModelError: As :meth:`from_urdf`, and what xacro reports (see
+                :mod:`stsmc_pin.models.xacro`).
+        """
+        resolved = Path(path).resolve()
+        args = {str(k): str(v) for k, v in (xacro_args or {}).items()}
+        from stsmc_pin.models.urdf import read_model_bytes
+
+        read_model_bytes(resolved, "xacro")
+        text, files = expand_xacro(resolved, args, package_dirs)
+        info = read_urdf(
+            resolved, package_dirs, raw=text.encode("utf-8"), what="xacro", files=files
+        )
+        source = RobotSource(
+            kind="xacro",
+            name=str(resolved),
+            locked_joints=_joint_names(locked_joints),
+            package_dirs=tuple(package_dirs) if package_dirs is not None else (),
+            gravity=gravity,
+            xacro_args=tuple(sorted(args.items())),
+        )
+        return cls._build(_urdf_loaded(info), source)
+
+    @classmethod
+    def from_mjcf(
+        cls,
+        path: str | os.PathLike[str],
+        locked_joints: Sequence[str] = (),
+        gravity: float = STANDARD_GRAVITY,
+    ) -> RobotModel:
+        """Load a fixed-base arm from an MJCF (MuJoCo XML) file.
+
+        Position limits come from the joints' ``range``, effort limits from
+        their actuators (``forcerange``, or ``ctrlrange`` of a motor); the
+        joints' damping, ``frictionloss`` and armature are kept in
+        :attr:`file_joint_effects` for the plant. Joints coupled by an
+        equality constraint are handled like URDF mimic joints. Needs MuJoCo
+        (``pip install "stsmc_pin[mujoco]"``).
+
+        Raises:
+            RobotModelError: As :meth:`from_urdf`, and a free or ball joint.
+            MissingDependencyError: MuJoCo is not installed.
+        """
+        from stsmc_pin.models.mjcf import read_mjcf
+
+        info = read_mjcf(Path(path).resolve())
+        loaded = _Loaded(
+            info.model,
+            f"MJCF {info.path}",
+            mimic=info.coupled,
+            files=info.files,
+            warnings=info.warnings,
+        )
+        source = RobotSource(
+            kind="mjcf",
+            name=str(info.path),
+            locked_joints=_joint_names(locked_joints),
+            gravity=gravity,
+        )
+        return cls._build(loaded, source)
+
+    @classmethod
+    def from_pinocchio(
+        cls,
+        model: pin.Model,
+        locked_joints: Sequence[str] = (),
+        gravity: float | None = None,
+    ) -> RobotModel:
+        """Wrap a Pinocchio model a user already has (a copy; the model is not changed).
+
+        The model's damping, friction and armature are kept in
+        :attr:`file_joint_effects`. A model given in memory cannot be rebuilt
+        from a run file: its runs are not replayable.
+
+        Args:
+            model: A fixed-base arm (revolute, continuous or prismatic joints).
+            locked_joints: As :meth:`from_urdf`.
+            gravity: Magnitude of gravity along ``-z`` [m/s^2]; None: the
+                model's own ``|gravity|``.
+
+        Raises:
+            RobotModelError: As :meth:`from_urdf`.
+        """
+        g = float(np.linalg.norm(model.gravity.linear)) if gravity is None else float(gravity)
+        loaded = _Loaded(model.copy(), f"Pinocchio model '{model.name}'")
+        source = RobotSource(
+            kind="pinocchio",
+            name=str(model.name),
+            locked_joints=_joint_names(locked_joints),
+            gravity=g,
+        )
+        return cls._build(loaded, source)
 
     @classmethod
     def from_example(
@@ -443,69 +414,91 @@ class RobotModel:
                 f"example robot '{name}' has a floating base; only fixed-base arms are supported"
             )
         urdf_path, package_dir = example_urdf_path(name)
-        info = _read_urdf(
+        info = read_urdf(
             urdf_path.resolve(),
-            [package_dir, *_default_package_dirs(urdf_path)],
+            [package_dir, *default_package_dirs(urdf_path)],
             mesh_roots=[package_dir],
         )
         source = RobotSource(
             kind="example", name=name, locked_joints=_joint_names(locked_joints), gravity=gravity
         )
-        return cls._build(info, source)
+        return cls._build(_urdf_loaded(info), source)
 
     @classmethod
     def default(cls) -> RobotModel:
         """The paper's 2-link arm, shipped with the package (gravity 9.8 m/s^2)."""
-        info = _read_urdf(default_urdf_path(), None)
-        return cls._build(info, RobotSource(kind="default", gravity=PAPER_GRAVITY))
+        info = read_urdf(default_urdf_path(), None)
+        return cls._build(_urdf_loaded(info), RobotSource(kind="default", gravity=PAPER_GRAVITY))
 
     @classmethod
-    def from_source(cls, source: RobotSource) -> RobotModel:
+    def from_source(cls, source: RobotSource, allow_changed_model: bool = True) -> RobotModel:
         """Rebuild a model from a :class:`RobotSource` (e.g. read from a result).
 
         Args:
-            source: How the model was built: kind ``default``, ``urdf`` or
-                ``example``, with its name, locked joints, package folders and
-                gravity [m/s^2].
+            source: How the model was built: its kind, name, locked joints,
+                package folders, xacro arguments and gravity [m/s^2], and the
+                files' hashes.
+            allow_changed_model: False: refuse a model file whose content
+                differs from the hash ``source.files`` records.
 
         Raises:
-            RobotModelError: Unknown ``source.kind``, or any refusal of
-                :meth:`from_urdf` / :meth:`from_example` (the URDF file is
-                gone, changed or broken, the example name is unknown, a
-                locked joint no longer exists).
+            ModelChangedError: ``allow_changed_model`` is False and a model
+                file changed (the message names it).
+            RobotModelError: Unknown or in-memory ``source.kind``, or any
+                refusal of the constructors (the file is gone or broken, the
+                example name is unknown, a locked joint no longer exists).
         """
         if source.kind == "default":
             robot = cls.default()
-            if robot.source != source:
-                robot = cls._build(_read_urdf(default_urdf_path(), None), source)
-            return robot
-        if source.kind == "urdf":
+            if robot.source.without_files() != source.without_files():
+                robot = cls._build(_urdf_loaded(read_urdf(default_urdf_path(), None)), source)
+        elif source.kind in ("urdf", "xacro"):
             dirs = list(source.package_dirs) or None
-            return cls.from_urdf(source.name, dirs, source.locked_joints, source.gravity)
-        if source.kind == "example":
-            return cls.from_example(source.name, source.locked_joints, source.gravity)
-        raise RobotModelError(
-            f"robot source kind '{source.kind}' unknown; accepted: default, urdf, example"
-        )
+            robot = cls.from_urdf(
+                source.name, dirs, source.locked_joints, source.gravity, dict(source.xacro_args)
+            )
+        elif source.kind == "mjcf":
+            robot = cls.from_mjcf(source.name, source.locked_joints, source.gravity)
+        elif source.kind == "example":
+            robot = cls.from_example(source.name, source.locked_joints, source.gravity)
+        elif source.kind == "pinocchio":
+            raise RobotModelError(
+                f"robot: built from the Pinocchio model '{source.name}' in memory, which a run "
+                "file cannot rebuild; load it from its file (urdf, xacro or mjcf) to replay"
+            )
+        else:
+            raise RobotModelError(
+                f"robot source kind '{source.kind}' unknown; accepted: default, urdf, xacro, "
+                "mjcf, example"
+            )
+        if not allow_changed_model and source.kind != "default":
+            check_unchanged(source, robot.source)
+        return robot
 
     @classmethod
-    def _build(cls, info: _UrdfInfo, source: RobotSource) -> RobotModel:
-        try:
-            full = pin.buildModelFromXML(info.xml)
-        except (RuntimeError, ValueError) as exc:
-            raise RobotModelError(
-                f"URDF {info.path}: Pinocchio could not build a model ({exc})"
-            ) from None
-        if full.nq != full.nv:
-            raise RobotModelError(
-                f"URDF {info.path}: nq = {full.nq} != nv = {full.nv}; only revolute/prismatic joints"
-            )
+    def _build(cls, loaded: _Loaded, source: RobotSource) -> RobotModel:
+        where = loaded.where
+        problems = Problems(where)
+        full = loaded.full
+        for i in range(1, full.njoints):
+            joint = full.joints[i]
+            if joint.nv != 1 or (joint.nq != 1 and not is_unbounded(joint)):
+                problems.add(
+                    f"joint '{full.names[i]}' is a {joint.shortname()} (nq = {joint.nq}, "
+                    f"nv = {joint.nv}); a fixed-base arm has revolute, continuous or prismatic joints"
+                )
+        problems.raise_if_any()
+        full, continuous = angle_model(full)
         names = list(full.names)
         # Pinocchio refuses a joint listed twice; the set of locked joints is what matters.
-        source = replace(source, locked_joints=tuple(dict.fromkeys(source.locked_joints)))
+        source = replace(
+            source,
+            locked_joints=tuple(dict.fromkeys(source.locked_joints)),
+            files=tuple(sorted(loaded.files.items())),
+        )
         unknown = [j for j in source.locked_joints if j not in names[1:]]
         if unknown:
-            raise RobotModelError(
+            problems.add(
                 f"locked_joints: {unknown} not in the model; joints: {', '.join(names[1:])}"
             )
         # A mimic pair is modelled only when both joints are locked: locking one
@@ -513,36 +506,51 @@ class RobotModel:
         locked = set(source.locked_joints)
         unlocked_mimic = {
             j: leader
-            for j, leader in info.mimic.items()
+            for j, leader in loaded.mimic.items()
             if j in names and not (j in locked and leader in locked)
         }
         if unlocked_mimic:
-            raise RobotModelError(
-                f"URDF {info.path}: mimic joints are not supported; lock each mimic joint "
-                f"together with the joint it follows (locked_joints), here {unlocked_mimic}"
+            line = _locked_joints_line(source.locked_joints, loaded.mimic, unlocked_mimic)
+            pairs = ", ".join(f"'{j}' follows '{leader}'" for j, leader in unlocked_mimic.items())
+            problems.add(
+                f"mimic joints ({pairs}) move with the joint they follow, which the controller "
+                f"does not model; lock them with it (a gripper), in [robot]: {line}"
             )
+        problems.raise_if_any()
         if not np.isfinite(source.gravity):
             raise ParameterError(f"gravity: expected a finite number [m/s^2], got {source.gravity}")
         model = full
         if source.locked_joints:
-            model = pin.buildReducedModel(full, *_lock_arguments(full, source.locked_joints, info))
+            model = pin.buildReducedModel(
+                full,
+                *_lock_arguments(full, source.locked_joints, loaded.mimic, loaded.mimic_affine),
+            )
         if model.nv == 0:
-            raise RobotModelError(f"URDF {info.path}: the model has no moving joint")
+            raise RobotModelError(f"{where}: the model has no moving joint")
         model.gravity.linear = np.array([0.0, 0.0, -source.gravity])
         file_effects = _read_only_effects(model)
         for name in JOINT_EFFECTS:  # loaded rigid: the effects are the plant's to choose
             setattr(model, name, np.zeros(model.nv))
-        robot = cls(model, source, info.path, info.package_dirs)
-        robot.mesh_roots = info.roots
+        info = loaded.urdf
+        robot = cls(model, source, info.path if info is not None else Path(source.name), [])
+        if info is not None:
+            robot.package_dirs = info.package_dirs
+            robot.mesh_roots = info.roots
+            robot.urdf_xml = info.xml
         robot.file_joint_effects = file_effects
+        robot.mimic, robot.mimic_affine = dict(loaded.mimic), dict(loaded.mimic_affine)
+        robot.continuous = np.array([j in continuous for j in robot.joint_names], dtype=bool)
+        robot.model_warnings = tuple(loaded.warnings)
         # A moving body with no mass or inertia makes M singular and ABA return NaN.
         try:
             np.linalg.cholesky(robot.mass_matrix(robot.home()))
         except np.linalg.LinAlgError:
             raise RobotModelError(
-                f"URDF {info.path}: the mass matrix is not positive definite at the home "
+                f"{where}: the mass matrix is not positive definite at the home "
                 "configuration; every moving body needs mass or inertia about its joint"
             ) from None
+        for text in loaded.warnings:
+            warnings.warn(text, ModelWarning, stacklevel=3)
         return robot
 
     # ------------------------------------------------------------ description
@@ -767,55 +775,38 @@ class RobotModel:
         other.mass_scale = self.mass_scale * factors
         return other
 
-    def with_source(self, **changes: object) -> RobotModel:
-        """Same model with an updated :class:`RobotSource` record."""
-        other = self.copy()
-        other.source = replace(self.source, **changes)  # type: ignore[arg-type]
-        return other
-
     # ------------------------------------------------------------- geometry
     def visual_model(self) -> pin.GeometryModel:
-        """The visual geometry from the URDF, placed on this (reduced) model.
+        """The visual geometry, placed on this (reduced) model: what a replay draws.
 
-        The URDF is read again from :attr:`urdf_path` with the same package
-        folders, so that the meshes are resolved as when the model was built.
+        The only place meshes are read (see :mod:`stsmc_pin.models.geometry`):
+        a mesh not found or unreadable is drawn as its link's collision shape
+        or a sphere, with one :class:`~stsmc_pin.errors.ModelWarning` naming
+        them all and the lookup rule.
 
         Raises:
-            RobotModelError: The URDF can no longer be read (missing file,
-                malformed XML, entities, missing mesh), or Pinocchio cannot
-                build its visual geometry.
+            RobotModelError: A mesh outside the robot's folders or that is not
+                a mesh, or Pinocchio cannot build the visual geometry.
         """
-        info = _read_urdf(self.urdf_path, self.package_dirs, self._roots())
-        xml = info.xml
-        try:
-            full = pin.buildModelFromXML(xml)
-            geom = pin.buildGeomFromUrdfString(
-                full,
-                xml,
-                pin.GeometryType.VISUAL,
-                package_dirs=self.package_dirs,
-                **_display_mesh_loader(),
-            )
-        except (RuntimeError, ValueError) as exc:
-            raise RobotModelError(
-                f"URDF {self.urdf_path}: Pinocchio could not build the visual model ({exc})"
-            ) from None
-        for g in geom.geometryObjects:
-            # Pinocchio resolves the meshes itself: it must have found the files checked.
-            if Path(g.meshPath).suffix and Path(g.meshPath).resolve() not in info.meshes:
-                raise RobotModelError(
-                    f"URDF {self.urdf_path}: geometry '{g.name}' loads {g.meshPath}, which is "
-                    "not a mesh file the URDF names inside the robot's folders"
-                )
-        if self.source.locked_joints:
-            _, geom = pin.buildReducedModel(
-                full, geom, *_lock_arguments(full, self.source.locked_joints, info)
-            )
-        return geom
+        from stsmc_pin.models.geometry import visual_geometry
 
-    def _roots(self) -> list[str]:
-        """The robot's folders besides the URDF's (see :mod:`stsmc_pin.meshes`)."""
-        return list(self.mesh_roots)
+        return visual_geometry(
+            self,
+            _display_mesh_loader(),
+            lambda full: _lock_arguments(
+                full, self.source.locked_joints, self.mimic, self.mimic_affine
+            ),
+        )
+
+    def urdf_text(self) -> str:
+        """The URDF the model was built from (a xacro's expansion).
+
+        Raises:
+            RobotModelError: The model was not built from a URDF or xacro.
+        """
+        if not self.urdf_xml:
+            raise RobotModelError(f"robot {self.source.name}: not built from a URDF or xacro")
+        return self.urdf_xml
 
 
 def _read_only_effects(model: pin.Model) -> dict[str, np.ndarray]:
@@ -842,7 +833,10 @@ def _display_mesh_loader() -> dict[str, Any]:
 
 
 def _lock_arguments(
-    full: pin.Model, locked_joints: Sequence[str], info: _UrdfInfo
+    full: pin.Model,
+    locked_joints: Sequence[str],
+    mimic: Mapping[str, str],
+    mimic_affine: Mapping[str, tuple[float, float]],
 ) -> tuple[list[int], np.ndarray]:
     """Joint ids and the full-model configuration at which ``locked_joints`` are frozen.
 
@@ -852,16 +846,52 @@ def _lock_arguments(
     """
     ids = [int(full.getJointId(j)) for j in locked_joints]
     q_lock = np.clip(pin.neutral(full), full.lowerPositionLimit, full.upperPositionLimit)
-    for name, (multiplier, offset) in info.mimic_affine.items():
+    for name, (multiplier, offset) in mimic_affine.items():
         if name in locked_joints:
             i = full.idx_qs[full.getJointId(name)]
-            leader = full.idx_qs[full.getJointId(info.mimic[name])]
+            leader = full.idx_qs[full.getJointId(mimic[name])]
             q_lock[i] = np.clip(
                 multiplier * q_lock[leader] + offset,
                 full.lowerPositionLimit[i],
                 full.upperPositionLimit[i],
             )
     return ids, q_lock
+
+
+def _locked_joints_line(
+    locked: Sequence[str], mimic: Mapping[str, str], unlocked: Mapping[str, str]
+) -> str:
+    """The ``locked_joints = [...]`` line that locks each unlocked mimic joint with its leader.
+
+    A leader is locked with all of its followers (a gripper's fingers move together).
+    """
+    names = list(locked)
+    for follower, leader in unlocked.items():
+        group = [leader, *(j for j, lead in mimic.items() if lead == leader), follower]
+        names += [j for j in group if j not in names]
+    return "locked_joints = [" + ", ".join(json.dumps(n) for n in names) + "]"
+
+
+def check_unchanged(recorded: RobotSource, rebuilt: RobotSource) -> None:
+    """Refuse a model file whose content is not what ``recorded`` hashed.
+
+    Raises:
+        ModelChangedError: A file changed or is gone (named), or the rebuilt
+            model reads files the recorded one did not.
+    """
+    now = dict(rebuilt.files)
+    for path, digest in recorded.files:
+        if path not in now:
+            raise ModelChangedError(
+                f"robot: model file {path} was read when the run was made and is not now; "
+                "pass --allow-changed-model to replay on the current model"
+            )
+        if now[path] != digest:
+            raise ModelChangedError(
+                f"robot: model file {path} changed since the run was made (SHA-256 "
+                f"{digest[:12]}... then, {now[path][:12]}... now); pass --allow-changed-model "
+                "to replay on the current model"
+            )
 
 
 def example_urdf_path(name: str) -> tuple[Path, str]:

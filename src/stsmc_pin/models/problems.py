@@ -1,0 +1,36 @@
+"""Collect every problem of a model file before refusing it, so one run shows them all."""
+
+from __future__ import annotations
+
+from stsmc_pin.errors import MAX_PROBLEMS, ModelProblemsError
+
+
+class Problems:
+    """The problems found so far in one model file or config.
+
+    Args:
+        where: The file or key, for the message (``"URDF /a/arm.urdf"``).
+    """
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+        self.items: list[str] = []
+
+    def add(self, text: str) -> None:
+        """Record one problem (one sentence, no newline)."""
+        self.items.append(text)
+
+    def __bool__(self) -> bool:
+        return bool(self.items)
+
+    def raise_if_any(self) -> None:
+        """Raise every problem recorded, at most :data:`MAX_PROBLEMS` listed.
+
+        Raises:
+            ModelProblemsError: At least one problem was recorded.
+        """
+        if self.items:
+            unique = list(dict.fromkeys(self.items))
+            raise ModelProblemsError(
+                self.where, unique[:MAX_PROBLEMS], max(0, len(unique) - MAX_PROBLEMS)
+            )
