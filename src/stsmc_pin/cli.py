@@ -25,6 +25,7 @@ import math
 import sys
 import time
 import traceback
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -40,8 +41,13 @@ from stsmc_pin.config import (
     write_experiment,
 )
 from stsmc_pin.control import CONTROLLERS, DISCRETIZATIONS
-from stsmc_pin.errors import RobotModelError, StsmcError, one_line
-from stsmc_pin.meshes import parse_xml
+from stsmc_pin.errors import (
+    ModelProblemsError,
+    ModelWarning,
+    RobotModelError,
+    StsmcError,
+    one_line,
+)
 from stsmc_pin.metrics import comparison_table, compute_metrics
 from stsmc_pin.outputs import output_folder
 from stsmc_pin.registry import load_plugins
@@ -379,13 +385,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def _mimic_pairs(urdf: Path) -> dict[str, str]:
     """Mimic joint -> the joint it follows, read from a URDF."""
-    root = parse_xml(urdf.read_bytes(), f"URDF {urdf}")
-    pairs = {}
-    for joint in root.iter("joint"):
-        mimic = joint.find("mimic")
-        if mimic is not None:
-            pairs[joint.get("name", "?")] = mimic.get("joint", "?")
-    return pairs
+    from stsmc_pin.models.urdf import read_urdf
+
+    return read_urdf(urdf.resolve(), None).mimic
 
 
 def example_robot_status(name: str) -> tuple[RobotModel | None, tuple[str, ...], str]:
@@ -479,6 +481,11 @@ def _add_replay(subparsers: Any, common: argparse.ArgumentParser) -> None:
         "--timeout", type=_positive_float, default=5.0, help="server reply timeout [s] (5)"
     )
     p.add_argument("--no-reference", action="store_true", help="do not draw the reference")
+    p.add_argument(
+        "--allow-changed-model",
+        action="store_true",
+        help="replay even if a model file changed since the run (run.npz records their hashes)",
+    )
     p.set_defaults(func=cmd_replay)
 
 
@@ -513,6 +520,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.zmq_url is not None and not args.live:
         raise ParameterError("--zmq-url: only with --live")
     result = Result.load(args.run)
+    # The run recorded each model file's hash: replaying another robot needs consent.
+    RobotModel.from_source(result.robot, allow_changed_model=args.allow_changed_model)
     options = dict(fps=args.fps, time_scale=args.time_scale, show_reference=not args.no_reference)
     if args.live:
         play_live(result, zmq_url=args.zmq_url, timeout=args.timeout, **options)
@@ -801,6 +810,57 @@ def cmd_tune(args: argparse.Namespace) -> int:
         f"already done); wrote {len(result.files)} files to {out}",
         file=sys.stderr,
     )
+
+
+# -------------------------------------------------------------------- check
+
+
+def _add_check(subparsers: Any, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "check",
+        parents=[common],
+        help="what a model file (URDF, xacro, MJCF) holds, and a config to run it",
+        description=(
+            "Load a model file as a run would and print its moving joints (type, limits, "
+            "masses), frames, meshes found and missing, mimic joints and a suggested [robot] "
+            "table. Every problem of the file is reported at once (exit status 2)."
+        ),
+    )
+    p.add_argument("model", type=Path, help="URDF, .xacro / .urdf.xacro, or MJCF (.xml) file")
+    p.add_argument(
+        "--package-dir",
+        action="append",
+        default=None,
+        metavar="DIR",
+        help="folder searched for package:// meshes and $(find PKG) (repeatable)",
+    )
+    p.add_argument(
+        "--xacro-arg",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a xacro argument (repeatable)",
+    )
+    p.add_argument(
+        "--locked-joint", action="append", default=[], metavar="JOINT", help="lock a joint"
+    )
+    p.set_defaults(func=cmd_check)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    """``stsmc-pin check MODEL``: print what the model file holds."""
+    from stsmc_pin.errors import ParameterError
+    from stsmc_pin.models.check import describe, load_for_check
+
+    xacro_args = {}
+    for item in args.xacro_arg:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ParameterError(f"--xacro-arg: expected NAME=VALUE, got {item!r}")
+        xacro_args[name] = value
+    dirs = [str(Path(d).resolve()) for d in args.package_dir] if args.package_dir else None
+    robot = load_for_check(args.model, dirs, args.locked_joint, xacro_args)
+    print(describe(robot, args.model), end="")
     return 0
 
 
@@ -830,6 +890,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_robustness(subparsers, common)
     _add_sweep(subparsers, common)
     _add_tune(subparsers, common)
+    _add_check(subparsers, common)
     return parser
 
 
@@ -855,6 +916,31 @@ def _load_plugins(argv: Sequence[str] | None) -> str | None:
     return None
 
 
+def _error_lines(exc: StsmcError) -> list[str]:
+    """An error as terminal lines: one, or a header and one per problem of a model file."""
+    if isinstance(exc, ModelProblemsError) and (len(exc.problems) > 1 or exc.more):
+        count = len(exc.problems) + exc.more
+        lines = [f"{one_line(exc.where)}: {count} problems:"]
+        lines += [f"  {one_line(p)}" for p in exc.problems]
+        if exc.more:
+            lines.append(f"  ... and {exc.more} more")
+        return lines
+    return [one_line(str(exc))]
+
+
+def _show_warning(command: str) -> Any:
+    """``warnings.showwarning`` that prints a model's warnings as one line of the command's."""
+    default = warnings.showwarning
+
+    def show(message: Any, category: Any, filename: str, lineno: int, *rest: Any) -> None:
+        if isinstance(category, type) and issubclass(category, ModelWarning):
+            print(f"{PROG} {command}: warning: {one_line(str(message))}", file=sys.stderr)
+        else:
+            default(message, category, filename, lineno, *rest)
+
+    return show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``stsmc-pin``; returns the exit status."""
     failed = _load_plugins(argv)
@@ -863,6 +949,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     parser = build_parser()
     args = parser.parse_args(argv)
+    warnings.showwarning = _show_warning(args.command)
     try:
         # SIGTERM (timeout, systemd, schedulers) is handled like Ctrl-C everywhere.
         with interrupts.interrupt_on_signals():
@@ -870,7 +957,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except StsmcError as exc:
         if args.debug:
             traceback.print_exc()
-        print(f"{PROG} {args.command}: error: {one_line(str(exc))}", file=sys.stderr)
+        for line in _error_lines(exc):
+            print(f"{PROG} {args.command}: error: {line}", file=sys.stderr)
         return 2
     except OSError as exc:  # an output or input path the system refuses
         if args.debug:

@@ -40,6 +40,8 @@ class ModelProblemsError(RobotModelError):
         self.where = where
         self.problems = list(problems)
         self.more = more
+        #: ``locked_joints`` that would lock the mimic joints with their leaders, if needed.
+        self.suggested_locked_joints: tuple[str, ...] | None = None
         tail = f" (and {more} more)" if more else ""
         if len(self.problems) == 1 and not more:
             text = f"{where}: {self.problems[0]}"
@@ -59,6 +61,10 @@ class ParameterError(StsmcError, ValueError):
 
 class ConfigError(StsmcError):
     """An experiment configuration (TOML) is invalid; the message names the key."""
+
+
+class ConfigProblemsError(ModelProblemsError, ConfigError):
+    """The problems of a config's model file, named by its key (``robot.urdf: URDF ...``)."""
 
 
 class ResultFileError(StsmcError):

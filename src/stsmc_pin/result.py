@@ -23,6 +23,7 @@ from typing import IO, Any
 import numpy as np
 
 from stsmc_pin.errors import ParameterError, ResultFileError
+from stsmc_pin.models.continuous import wrap_error
 from stsmc_pin.robot import RobotSource
 from stsmc_pin.run_file import (
     MAX_RESULT_BYTES,
@@ -171,8 +172,16 @@ class Result:
 
     @property
     def e(self) -> np.ndarray:
-        """Position error ``q - q_ref`` [rad or m], shape (N, nv)."""
-        return self.q - self.q_ref
+        """Position error ``q - q_ref`` [rad or m], shape (N, nv).
+
+        On a continuous joint (``meta["continuous_joints"]``) the short way,
+        wrapped into ``[-pi, pi)``.
+        """
+        continuous = set(self.meta.get("continuous_joints", ()))
+        if not continuous:
+            return self.q - self.q_ref
+        mask = np.array([j in continuous for j in self.joint_names], dtype=bool)
+        return wrap_error(self.q - self.q_ref, mask)
 
     @property
     def de(self) -> np.ndarray:

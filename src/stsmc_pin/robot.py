@@ -509,14 +509,17 @@ class RobotModel:
             for j, leader in loaded.mimic.items()
             if j in names and not (j in locked and leader in locked)
         }
+        suggested = None
         if unlocked_mimic:
-            line = _locked_joints_line(source.locked_joints, loaded.mimic, unlocked_mimic)
+            line, suggested = _locked_joints_line(
+                source.locked_joints, loaded.mimic, unlocked_mimic
+            )
             pairs = ", ".join(f"'{j}' follows '{leader}'" for j, leader in unlocked_mimic.items())
             problems.add(
                 f"mimic joints ({pairs}) move with the joint they follow, which the controller "
                 f"does not model; lock them with it (a gripper), in [robot]: {line}"
             )
-        problems.raise_if_any()
+        problems.raise_if_any(suggested)
         if not np.isfinite(source.gravity):
             raise ParameterError(f"gravity: expected a finite number [m/s^2], got {source.gravity}")
         model = full
@@ -622,7 +625,8 @@ class RobotModel:
         """A home configuration: the middle of each joint's range [rad or m]."""
         lo, hi = self.lower_position_limit, self.upper_position_limit
         finite = np.isfinite(lo) & np.isfinite(hi)
-        return np.where(finite, 0.5 * (lo + hi), 0.0)
+        # A continuous (unlimited) joint's home is 0.
+        return np.where(finite, 0.5 * (np.where(finite, lo, 0.0) + np.where(finite, hi, 0.0)), 0.0)
 
     def __repr__(self) -> str:
         return f"RobotModel({self.source.kind} {self.source.name!r}, nv={self.nv}, joints={self.joint_names})"
@@ -860,7 +864,7 @@ def _lock_arguments(
 
 def _locked_joints_line(
     locked: Sequence[str], mimic: Mapping[str, str], unlocked: Mapping[str, str]
-) -> str:
+) -> tuple[str, tuple[str, ...]]:
     """The ``locked_joints = [...]`` line that locks each unlocked mimic joint with its leader.
 
     A leader is locked with all of its followers (a gripper's fingers move together).
@@ -869,7 +873,7 @@ def _locked_joints_line(
     for follower, leader in unlocked.items():
         group = [leader, *(j for j, lead in mimic.items() if lead == leader), follower]
         names += [j for j in group if j not in names]
-    return "locked_joints = [" + ", ".join(json.dumps(n) for n in names) + "]"
+    return "locked_joints = [" + ", ".join(json.dumps(n) for n in names) + "]", tuple(names)
 
 
 def check_unchanged(recorded: RobotSource, rebuilt: RobotSource) -> None:
@@ -913,24 +917,45 @@ def list_example_robots() -> list[str]:
     return sorted(n for n, c in robots_loader.ROBOTS.items() if not getattr(c, "free_flyer", False))
 
 
+#: File name endings read as MJCF.
+MJCF_SUFFIXES = (".xml", ".mjcf")
+
+
 def load_robot(
     urdf: str | os.PathLike[str] | None = None,
     example: str | None = None,
     locked_joints: Sequence[str] = (),
     package_dirs: Sequence[str] | None = None,
+    *,
+    mjcf: str | os.PathLike[str] | None = None,
+    xacro_args: Mapping[str, str] | None = None,
 ) -> RobotModel:
-    """One entry point: a URDF path, an example name, or (neither) the default arm.
+    """One entry point: a URDF/xacro path, an MJCF path, an example name, or the default arm.
 
     Raises:
-        ParameterError: Both ``urdf`` and ``example`` given.
+        ParameterError: More than one of ``urdf``, ``mjcf`` and ``example`` given.
         RobotModelError: As the constructors.
     """
-    if urdf is not None and example is not None:
-        raise ParameterError("load_robot: give urdf or example, not both")
+    if sum(x is not None for x in (urdf, example, mjcf)) > 1:
+        raise ParameterError("load_robot: give one of urdf, mjcf or example, not both")
     if urdf is not None:
-        return RobotModel.from_urdf(urdf, package_dirs, locked_joints)
+        return RobotModel.from_urdf(urdf, package_dirs, locked_joints, xacro_args=xacro_args)
+    if mjcf is not None:
+        return RobotModel.from_mjcf(mjcf, locked_joints)
     if example is not None:
         return RobotModel.from_example(example, locked_joints)
     if locked_joints:
         raise ParameterError("locked_joints: the default 2-link arm has no joint to lock")
     return RobotModel.default()
+
+
+def load_model_file(
+    path: str | os.PathLike[str],
+    package_dirs: Sequence[str] | None = None,
+    locked_joints: Sequence[str] = (),
+    xacro_args: Mapping[str, str] | None = None,
+) -> RobotModel:
+    """A model file of any format, chosen by its ending (MJCF: ``.xml``, ``.mjcf``)."""
+    if str(path).lower().endswith(MJCF_SUFFIXES):
+        return RobotModel.from_mjcf(path, locked_joints)
+    return RobotModel.from_urdf(path, package_dirs, locked_joints, xacro_args=xacro_args)

@@ -38,7 +38,7 @@ MAX_RESULT_BYTES = 1 << 30
 #: Deepest nesting of lists and objects accepted in ``meta``.
 MAX_META_DEPTH = 64
 #: Robot source kinds a run file may name (as :class:`~stsmc_pin.robot.RobotSource`).
-ROBOT_KINDS = ("default", "urdf", "example")
+ROBOT_KINDS = ("default", "urdf", "xacro", "mjcf", "example", "pinocchio")
 
 
 def _header(handle: Any) -> tuple[tuple[int, ...], np.dtype[Any]]:
@@ -213,6 +213,10 @@ def parse_meta(path: Path, text: str, statuses: Sequence[str]) -> dict[str, Any]
     for key in ("locked_joints", "package_dirs"):
         if not _strings(robot.get(key, [])):
             raise ResultFileError(f"{where}.robot.{key}: expected a list of strings")
+    for key in ("xacro_args", "files"):
+        table = robot.get(key, {})
+        if not (isinstance(table, dict) and _strings(list(table.values()))):
+            raise ResultFileError(f"{where}.robot.{key}: expected an object of strings")
     gravity = robot.get("gravity", 9.81)
     if (
         isinstance(gravity, bool)

@@ -44,6 +44,7 @@ from stsmc_pin.control.limits import TorqueLimit, torque_limits
 from stsmc_pin.disturbance import Disturbance
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.integrators import AdaptiveRK, FixedStepRK, RungeKutta
+from stsmc_pin.models.continuous import nearest_winding
 from stsmc_pin.plant import forward_dynamics
 from stsmc_pin.reference import Reference
 from stsmc_pin.result import Result
@@ -388,6 +389,9 @@ def simulate(
     n_done = 0
     bar = _Progress(sys.stderr, float(t_grid[-1]), progress)
     wall0 = time.perf_counter()
+    # Continuous joints: the reference moved by whole turns to the state's, so that
+    # the law's q - q_ref is the short way across +-pi (q and q_ref stay angles).
+    winding = robot.continuous if np.any(robot.continuous) else None
     controller.reset()
     try:
         for k in range(n_samples):
@@ -403,6 +407,8 @@ def simulate(
                     log_qd[block0:next_block] = q_blk
                     log_vd[block0:next_block] = v_blk
                 q_d, v_d, a_d = log_qd[k], log_vd[k], a_block[k - block0]
+            if winding is not None:
+                q_d = nearest_winding(q_d, q, winding)
             tau_c = control(t, q, v, q_d, v_d, a_d)
             last = k == n_samples - 1
             # The plant step tests the torque (code 1); test it here when the
@@ -488,6 +494,9 @@ def simulate(
         "model_joint_effects": robot.joint_effects(),
         "reference": reference.describe() if hasattr(reference, "describe") else {},
         "disturbance": disturbance.describe() if disturbance is not None else {"kind": "none"},
+        "continuous_joints": [
+            j for j, c in zip(robot.joint_names, robot.continuous, strict=True) if c
+        ],
         "q0": q_init.tolist(),
         "v0": v_init.tolist(),
         "torque_limit": None if limit is None else _plain(limit),

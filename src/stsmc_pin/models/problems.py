@@ -23,14 +23,21 @@ class Problems:
     def __bool__(self) -> bool:
         return bool(self.items)
 
-    def raise_if_any(self) -> None:
+    def raise_if_any(self, suggested_locked_joints: tuple[str, ...] | None = None) -> None:
         """Raise every problem recorded, at most :data:`MAX_PROBLEMS` listed.
+
+        Args:
+            suggested_locked_joints: The ``locked_joints`` that would lock
+                the model's mimic joints with their leaders, if that is a
+                problem (kept on the error for ``stsmc-pin check``).
 
         Raises:
             ModelProblemsError: At least one problem was recorded.
         """
         if self.items:
             unique = list(dict.fromkeys(self.items))
-            raise ModelProblemsError(
+            error = ModelProblemsError(
                 self.where, unique[:MAX_PROBLEMS], max(0, len(unique) - MAX_PROBLEMS)
             )
+            error.suggested_locked_joints = suggested_locked_joints
+            raise error
