@@ -92,10 +92,14 @@ def _macro() -> str:
     parts = ['<?xml version="1.0"?>', '<robot xmlns:xacro="http://www.ros.org/wiki/xacro">']
     parts.append('  <xacro:macro name="load_arm" params="prefix parent">')
     parts.append(
-        f"    <xacro:property name=\"limits\" value=\"${{xacro.load_yaml('$(find {PACKAGE})"
+        f'    <xacro:property name="limits" value="${{xacro.load_yaml(\'$(find {PACKAGE})'
         "/arms/gen3/config/joint_limits.yaml')}\"/>"
     )
-    parts.append(_link("base_link", 1.70, "base_link").replace('<link name="${prefix}', '<link name="${prefix}'))
+    parts.append(
+        _link("base_link", 1.70, "base_link").replace(
+            '<link name="${prefix}', '<link name="${prefix}'
+        )
+    )
     parts.append(
         '    <joint name="${prefix}base_joint" type="fixed"><parent link="${parent}"/>'
         '<child link="${prefix}base_link"/></joint>'

@@ -40,7 +40,6 @@ import importlib.resources
 import json
 import math
 import os
-import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -49,9 +48,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from stsmc_pin.errors import ModelChangedError, ModelWarning, ParameterError, RobotModelError
+from stsmc_pin.errors import ModelChangedError, ParameterError, RobotModelError
 from stsmc_pin.models.continuous import angle_model, is_unbounded
-from stsmc_pin.models.problems import Problems
+from stsmc_pin.models.problems import Problems, warn_once
 from stsmc_pin.models.urdf import UrdfInfo, default_package_dirs, read_urdf
 from stsmc_pin.models.xacro import expand_xacro, is_xacro
 from stsmc_pin.plant import DEFAULT_FRICTION_VELOCITY, JOINT_EFFECTS, joint_loss
@@ -151,6 +150,10 @@ def _urdf_loaded(info: UrdfInfo) -> _Loaded:
         full = pin.buildModelFromXML(info.xml)
     except (RuntimeError, ValueError) as exc:
         raise RobotModelError(f"{where}: Pinocchio could not build a model ({exc})") from None
+    for name, keys in info.no_limit.items():
+        iv = full.joints[full.getJointId(name)].idx_v
+        for key in keys:  # no limit given: none (the text held a placeholder)
+            getattr(full, f"{key}Limit")[iv] = math.inf
     return _Loaded(full, where, info.mimic, info.mimic_affine, info.files, info.warnings, urdf=info)
 
 
@@ -553,7 +556,7 @@ class RobotModel:
                 "configuration; every moving body needs mass or inertia about its joint"
             ) from None
         for text in loaded.warnings:
-            warnings.warn(text, ModelWarning, stacklevel=3)
+            warn_once(text)
         return robot
 
     # ------------------------------------------------------------ description
@@ -872,7 +875,7 @@ def _locked_joints_line(
     names = list(locked)
     for follower, leader in unlocked.items():
         group = [leader, *(j for j, lead in mimic.items() if lead == leader), follower]
-        names += [j for j in group if j not in names]
+        names = list(dict.fromkeys([*names, *group]))
     return "locked_joints = [" + ", ".join(json.dumps(n) for n in names) + "]", tuple(names)
 
 

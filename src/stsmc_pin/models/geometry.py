@@ -16,7 +16,6 @@ read).
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -25,9 +24,10 @@ from xml.etree.ElementTree import Element, SubElement, tostring
 import numpy as np
 import pinocchio as pin
 
-from stsmc_pin.errors import ModelWarning, RobotModelError
+from stsmc_pin.errors import RobotModelError
 from stsmc_pin.meshes import MESH_SUFFIXES, check_mesh, parse_xml
 from stsmc_pin.models.continuous import angle_model
+from stsmc_pin.models.problems import warn_once
 from stsmc_pin.models.urdf import MESH_RULE, resolve_mesh
 
 if TYPE_CHECKING:
@@ -151,7 +151,7 @@ def visual_geometry(robot: RobotModel, mesh_loader: dict[str, Any], lock: Any) -
             f"URDF {robot.urdf_path}: Pinocchio could not build the visual model ({exc})"
         ) from None
     if failures:
-        warnings.warn(missing_meshes_warning(robot, failures), ModelWarning, stacklevel=3)
+        warn_once(missing_meshes_warning(robot, failures))
     if robot.source.locked_joints:
         _, geom = pin.buildReducedModel(full, geom, *lock(full))
     return geom

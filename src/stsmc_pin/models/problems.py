@@ -2,7 +2,20 @@
 
 from __future__ import annotations
 
-from stsmc_pin.errors import MAX_PROBLEMS, ModelProblemsError
+import warnings
+
+from stsmc_pin.errors import MAX_PROBLEMS, ModelProblemsError, ModelWarning
+
+#: The warnings stated so far in this process (a model is loaded several times per run).
+_STATED: set[str] = set()
+
+
+def warn_once(text: str) -> None:
+    """Warn (:class:`~stsmc_pin.errors.ModelWarning`) unless this text was stated already."""
+    if text in _STATED:
+        return
+    _STATED.add(text)
+    warnings.warn(text, ModelWarning, stacklevel=3)
 
 
 class Problems:

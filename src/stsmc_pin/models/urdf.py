@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-from xml.etree.ElementTree import Element
+from xml.etree.ElementTree import Element, tostring
 
 from stsmc_pin.meshes import parse_xml
 from stsmc_pin.models.problems import Problems
@@ -87,6 +87,8 @@ class UrdfInfo:
         joint_types: Moving joint -> its URDF type.
         warnings: Statements about the file that do not stop it (stated once).
         files: The files the model was built from -> their SHA-256.
+        no_limit: Joint -> the limits (``"effort"``, ``"velocity"``) it lacks:
+            infinite in the model.
     """
 
     xml: str
@@ -99,6 +101,7 @@ class UrdfInfo:
     joint_types: dict[str, str] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     files: dict[str, str] = field(default_factory=dict)
+    no_limit: dict[str, set[str]] = field(default_factory=dict)
 
 
 def default_package_dirs(path: Path) -> list[str]:
@@ -221,7 +224,23 @@ def read_urdf(
     _check_links(robot, problems)
     _check_joints(robot, info, problems)
     problems.raise_if_any()
+    if info.no_limit:
+        info.xml = _placeholder_limits(root, info.no_limit)
     return info
+
+
+def _placeholder_limits(root: Element, missing: dict[str, set[str]]) -> str:
+    """The URDF with a 0 where a ``<limit>`` lacks effort or velocity (urdfdom refuses it).
+
+    The model then gets an infinite limit there (:attr:`UrdfInfo.no_limit`).
+    """
+    for joint in root.findall("joint"):
+        keys = missing.get(joint.get("name", ""), set())
+        limit = joint.find("limit")
+        if limit is not None:
+            for key in keys:
+                limit.set(key, "0")
+    return tostring(root, encoding="unicode")
 
 
 def _numbers(text: str) -> list[float]:
@@ -338,8 +357,10 @@ def _check_joints(robot: Any, info: UrdfInfo, problems: Problems) -> None:
             )
         if limit is None or limit.effort is None:
             no_effort.append(name)
+            info.no_limit.setdefault(name, set()).add("effort")
         if limit is None or limit.velocity is None:
             no_velocity.append(name)
+            info.no_limit.setdefault(name, set()).add("velocity")
         if joint.mimic is not None:
             info.mimic[name] = joint.mimic.joint
             info.mimic_affine[name] = (
