@@ -860,7 +860,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         xacro_args[name] = value
     dirs = [str(Path(d).resolve()) for d in args.package_dir] if args.package_dir else None
     robot = load_for_check(args.model, dirs, args.locked_joint, xacro_args)
-    print(describe(robot, args.model), end="")
+    print(describe(robot, args.model, args.locked_joint), end="")
     return 0
 
 

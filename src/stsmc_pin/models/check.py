@@ -55,8 +55,17 @@ def load_for_check(
             return load_model_file(path, package_dirs, suggested, xacro_args)
 
 
-def describe(robot: RobotModel, path: str | os.PathLike[str]) -> str:
-    """The report ``stsmc-pin check`` prints for a loaded model."""
+def describe(
+    robot: RobotModel, path: str | os.PathLike[str], asked_locked: Sequence[str] = ()
+) -> str:
+    """The report ``stsmc-pin check`` prints for a loaded model.
+
+    Args:
+        robot: The model, as :func:`load_for_check` loaded it.
+        path: The model file as given (for the suggested config).
+        asked_locked: The joints the user asked to lock (to say which the
+            report locked besides).
+    """
     model = robot.model
     lines = [f"model: {robot.source.kind} {robot.source.name}"]
     files = dict(robot.source.files)
@@ -80,7 +89,8 @@ def describe(robot: RobotModel, path: str | os.PathLike[str]) -> str:
         )
     widths = [max(len(r[c]) for r in rows) for c in range(len(header))]
     lines += [
-        "  " + "  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)) for r in rows
+        ("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True))).rstrip()
+        for r in rows
     ]
     lines.append("  (limits [rad or m], effort [N m or N], velocity [rad/s or m/s]; - : none)")
     frames = [str(f.name) for f in model.frames][1:]
@@ -88,7 +98,13 @@ def describe(robot: RobotModel, path: str | os.PathLike[str]) -> str:
     lines += _meshes(robot)
     if robot.mimic:
         pairs = ", ".join(f"{j} follows {leader}" for j, leader in robot.mimic.items())
-        lines.append(f"mimic joints: {pairs} (locked: {', '.join(robot.source.locked_joints)})")
+        lines.append(f"mimic joints: {pairs}")
+        added = [j for j in robot.source.locked_joints if j not in asked_locked]
+        if added:
+            lines.append(
+                f"  locked here with the joints they follow: {', '.join(added)} (the model "
+                "does not load with them moving; the suggested config locks them)"
+            )
     for text in robot.model_warnings:
         lines.append(f"warning: {text}")
     lines += ["suggested config:", *("  " + line for line in _suggested(robot, path))]
