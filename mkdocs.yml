@@ -29,6 +29,7 @@ nav:
   - Security and failure behaviour: security.md
   - Tutorials:
       - Your own URDF: tutorials/own-urdf.md
+      - Bringing your own robot: tutorials/own-robot.md
       - Tuning the gains: tutorials/tuning.md
       - Model uncertainty and disturbances: tutorials/uncertainty.md
       - Replay in the browser: tutorials/replay.md
@@ -40,6 +41,7 @@ nav:
   - API reference:
       - Overview: api/index.md
       - stsmc_pin.robot: api/robot.md
+      - stsmc_pin.models: api/models.md
       - stsmc_pin.meshes: api/meshes.md
       - stsmc_pin.two_link: api/two_link.md
       - stsmc_pin.control: api/control.md
