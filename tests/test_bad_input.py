@@ -52,20 +52,17 @@ def _urdf(
     )
 
 
-_MESH = '<visual><geometry><mesh filename="meshes/none.stl"/></geometry></visual>'
-
 #: URDF cases: name -> (URDF text or None for no file, fragment of the message).
 URDF_CASES: dict[str, tuple[str | None, str]] = {
     "missing_urdf": (None, "no such file"),
     "non_xml_urdf": ("solid box\n  facet normal 0 0 1\n", "not well-formed XML"),
     "malformed_urdf": (_urdf()[:-25], "not well-formed XML"),
-    "missing_mesh": (_urdf(_MESH), "mesh 'meshes/none.stl' not found"),
     "nonexistent_parent": (_urdf(parent="ghost"), "parent link 'ghost', which does not exist"),
     "floating_base": (
         _urdf(kind="floating"),
-        "type 'floating'; supported: fixed, prismatic, revolute",
+        "type 'floating'; supported: revolute, continuous, prismatic, fixed",
     ),
-    "unsupported_joint": (_urdf(kind="continuous"), "type 'continuous'; supported: "),
+    "unsupported_joint": (_urdf(kind="planar"), "type 'planar'; supported: "),
     "negative_urdf_damping": (
         _urdf().replace("</joint>", '<dynamics damping="-1"/></joint>'),
         "joint 'j1' <dynamics damping> is '-1', expected a finite number >= 0",

@@ -2,7 +2,8 @@
 
 A configuration has seven tables, every key optional::
 
-    [robot]        urdf = "arm.urdf" | example = "ur5"; locked_joints; package_dirs; gravity
+    [robot]        urdf = "arm.urdf" (or .xacro) | mjcf = "arm.xml" | example = "ur5";
+                   xacro_args; locked_joints; package_dirs; gravity
     [plant]        mass_scale, damping, friction, armature, friction_velocity (the simulated plant)
     [trajectory]   kind = "paper" | "sine" | "quintic" | "waypoints" | "cartesian" | "circle"
                    and its parameters
@@ -159,7 +160,14 @@ from stsmc_pin.control import (
 )
 from stsmc_pin.control.limits import torque_limits
 from stsmc_pin.disturbance import DISTURBANCES, Disturbance
-from stsmc_pin.errors import ConfigError, MissingDependencyError, ParameterError, RobotModelError
+from stsmc_pin.errors import (
+    ConfigError,
+    ConfigProblemsError,
+    MissingDependencyError,
+    ModelProblemsError,
+    ParameterError,
+    RobotModelError,
+)
 from stsmc_pin.faults import FAULTS, FaultParams, with_faults
 from stsmc_pin.fields import Params, describe, joined, problems
 from stsmc_pin.metrics import compute_metrics, write_metrics
@@ -501,26 +509,50 @@ def _wrap(table: str, exc: Exception) -> ConfigError:
     return ConfigError(f"{table}: {text}")
 
 
+def _xacro_args(table: _Table) -> dict[str, str]:
+    """``xacro_args``: a table of xacro argument values (strings, numbers or booleans)."""
+    value = table.raw("xacro_args")
+    if value is None:
+        return {}
+    if not isinstance(value, dict) or not all(
+        isinstance(v, str | int | float | bool) for v in value.values()
+    ):
+        raise ConfigError(
+            f"robot.xacro_args: expected a table of argument values, e.g. "
+            f'{{ prefix = "left_" }}, got {_describe(value)}'
+        )
+    return {str(k): str(v).lower() if isinstance(v, bool) else str(v) for k, v in value.items()}
+
+
 def _resolve_robot(table: _Table, base_dir: Path) -> tuple[dict[str, Any], RobotModel]:
-    has_urdf, has_example = table.has("urdf"), table.has("example")
+    has = {key: table.has(key) for key in ("urdf", "mjcf", "example")}
     table.has("locked_joints")
     table.has("package_dirs")
     table.has("gravity")
-    if has_urdf and has_example:
-        raise ConfigError("robot.urdf, robot.example: give one of them, not both")
+    given = [key for key, present in has.items() if present]
+    if len(given) > 1:
+        raise ConfigError(f"robot.{', robot.'.join(given)}: give one of them, not both")
     locked = table.strings("locked_joints")
     dirs = [str(_resolve_path(base_dir, d)) for d in table.strings("package_dirs")]
     for i, d in enumerate(dirs):
         if not Path(d).is_dir():
             raise ConfigError(f"robot.package_dirs[{i}]: no such folder {d}")
+    xacro_args = _xacro_args(table)
     resolved: dict[str, Any] = {}
-    if has_urdf:
-        urdf = _resolve_path(base_dir, table.string("urdf", ""))
+    if xacro_args and not has["urdf"]:
+        raise ConfigError("robot.xacro_args: only used with robot.urdf (a .xacro file)")
+    if has["urdf"] or has["mjcf"]:
+        key = "urdf" if has["urdf"] else "mjcf"
+        path = _resolve_path(base_dir, table.string(key, ""))
         gravity = table.number("gravity", STANDARD_GRAVITY, low=0.0)
-        source = RobotSource("urdf", str(urdf), tuple(locked), tuple(dirs), gravity)
-        resolved["urdf"] = str(urdf)
-        where = "robot.urdf"
-    elif has_example:
+        if key == "mjcf" and dirs:
+            raise ConfigError("robot.package_dirs: only used with robot.urdf")
+        source = RobotSource(
+            key, str(path), tuple(locked), tuple(dirs), gravity, tuple(sorted(xacro_args.items()))
+        )
+        resolved[key] = str(path)
+        where = f"robot.{key}"
+    elif has["example"]:
         name = table.string("example", "")
         if dirs:
             raise ConfigError("robot.package_dirs: only used with robot.urdf")
@@ -538,6 +570,8 @@ def _resolve_robot(table: _Table, base_dir: Path) -> tuple[dict[str, Any], Robot
     table.finish()
     try:
         robot = RobotModel.from_source(source)
+    except ModelProblemsError as exc:
+        raise ConfigProblemsError(f"{where}: {exc.where}", exc.problems, exc.more) from None
     except RobotModelError as exc:
         # One line: a message quoting a parser's output may span several.
         text = " ".join(str(exc).split())
@@ -547,6 +581,8 @@ def _resolve_robot(table: _Table, base_dir: Path) -> tuple[dict[str, Any], Robot
     resolved["locked_joints"] = locked
     if dirs:
         resolved["package_dirs"] = dirs
+    if xacro_args:
+        resolved["xacro_args"] = xacro_args
     resolved["gravity"] = gravity
     return resolved, robot
 

@@ -324,6 +324,7 @@ def _check_joints(robot: Any, info: UrdfInfo, problems: Problems) -> None:
     no_velocity: list[str] = []
     for joint in robot.joints:
         name, jtype = joint.name, joint.type
+        children.add(joint.child)
         if jtype not in SUPPORTED_JOINTS:
             problems.add(
                 f"joint '{name}' has type '{jtype}'; supported: {', '.join(SUPPORTED_JOINTS)} "
@@ -333,11 +334,13 @@ def _check_joints(robot: Any, info: UrdfInfo, problems: Problems) -> None:
         for role, link in (("parent", joint.parent), ("child", joint.child)):
             if link not in links:
                 problems.add(f"joint '{name}' names {role} link '{link}', which does not exist")
-        children.add(joint.child)
         for key in ("damping", "friction"):
             value = getattr(joint.dynamics, key, None) if joint.dynamics is not None else None
             if value is not None and float(value) < 0.0:
-                problems.add(f"joint '{name}' <dynamics {key}> is {value}, expected >= 0")
+                problems.add(
+                    f"joint '{name}' <dynamics {key}> is '{float(value):g}', expected a finite "
+                    "number >= 0"
+                )
         if jtype == "fixed":
             continue
         info.joint_types[name] = jtype
