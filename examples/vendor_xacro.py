@@ -29,6 +29,7 @@ import numpy as np
 
 from stsmc_pin import RobotModel
 from stsmc_pin.control import make_controller
+from stsmc_pin.metrics import compute_metrics
 from stsmc_pin.reference import SineReference
 from stsmc_pin.simulate import simulate
 
@@ -218,12 +219,8 @@ def track(
         plant_tolerance=1e-8,
         q0=offset + amplitude,
     )
-    steady = result.t >= 1.0
-    rms = (
-        np.sqrt(np.mean(result.e[steady] ** 2, axis=0))
-        if steady.any()
-        else np.full(robot.nv, np.nan)
-    )
+    # RMS after 1 s, the error of a continuous joint taken the short way (Result.e).
+    rms = np.array([np.nan if x is None else x for x in compute_metrics(result)["rms_error"]])
     return rms, f"{result.status} {result.message}".strip(), result
 
 

@@ -60,3 +60,15 @@ def signal_while_simulating(
             proc.kill()
             proc.wait()
     return proc.returncode, (started + rest).decode(errors="replace")
+
+
+def run_cli(*args: str, cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess[str]:
+    """``stsmc-pin ARGS`` in ``cwd`` with this interpreter; its exit status and output."""
+    return subprocess.run(
+        [sys.executable, "-m", "stsmc_pin.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )

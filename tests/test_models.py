@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -23,6 +21,7 @@ from model_files import (
     xacro_expected_urdf,
     xacro_package,
 )
+from process_helpers import run_cli
 
 from stsmc_pin.control import make_controller
 from stsmc_pin.errors import ModelProblemsError, ModelWarning, RobotModelError
@@ -30,16 +29,6 @@ from stsmc_pin.reference import SineReference
 from stsmc_pin.result import Result
 from stsmc_pin.robot import RobotModel, RobotSource
 from stsmc_pin.simulate import simulate
-
-
-def _stsmc(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "stsmc_pin.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
 
 
 def _states(robot: RobotModel, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -384,7 +373,7 @@ def test_every_problem_of_a_file_is_reported_at_once(tmp_path: Path) -> None:
             joint("j3", "l2", "l3", kind="planar"),
         )
     )
-    proc = _stsmc("check", str(path), cwd=tmp_path)
+    proc = run_cli("check", str(path), cwd=tmp_path)
     assert proc.returncode == 2
     lines = proc.stderr.splitlines()
     assert lines[0].endswith("problems:") and len(lines) >= 5, proc.stderr
@@ -437,7 +426,7 @@ def test_missing_meshes_do_not_stop_a_run_without_replay(tmp_path: Path) -> None
     (tmp_path / "c.toml").write_text(
         '[robot]\nurdf = "robot/arm.urdf"\n[simulation]\nduration = 0.2\n'
     )
-    proc = _stsmc("run", "c.toml", "--out", "out", "--no-replay", "--no-figures", cwd=tmp_path)
+    proc = run_cli("run", "c.toml", "--out", "out", "--no-replay", "--no-figures", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "warning" not in proc.stderr
 
@@ -459,7 +448,7 @@ def test_with_replay_missing_meshes_are_one_warning_and_stand_ins(tmp_path: Path
     (tmp_path / "c.toml").write_text(
         '[robot]\nurdf = "robot/arm.urdf"\n[simulation]\nduration = 0.2\n'
     )
-    proc = _stsmc("run", "c.toml", "--out", "out", "--no-figures", cwd=tmp_path)
+    proc = run_cli("run", "c.toml", "--out", "out", "--no-figures", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     warned = [line for line in proc.stderr.splitlines() if "warning:" in line]
     assert len(warned) == 1 and "gone.stl" in warned[0], proc.stderr
@@ -476,15 +465,17 @@ def test_replay_refuses_a_changed_model_file_unless_allowed(tmp_path: Path) -> N
     run.save(tmp_path / "run.npz")
     recorded = dict(Result.load(tmp_path / "run.npz").robot.files)
     assert len(recorded) == 3
-    assert _stsmc("replay", "run.npz", "--html", "a.html", cwd=tmp_path).returncode == 0
+    assert run_cli("replay", "run.npz", "--html", "a.html", cwd=tmp_path).returncode == 0
     yaml = top.parent.parent / "config" / "limits.yaml"
     yaml.write_text(yaml.read_text().replace("mass: 1.5", "mass: 2.5"))
-    proc = _stsmc("replay", "run.npz", "--html", "b.html", cwd=tmp_path)
+    proc = run_cli("replay", "run.npz", "--html", "b.html", cwd=tmp_path)
     assert proc.returncode == 2
     assert f"model file {yaml.resolve()} changed" in proc.stderr
     assert "--allow-changed-model" in proc.stderr
     assert not (tmp_path / "b.html").exists()
-    allowed = _stsmc("replay", "run.npz", "--html", "b.html", "--allow-changed-model", cwd=tmp_path)
+    allowed = run_cli(
+        "replay", "run.npz", "--html", "b.html", "--allow-changed-model", cwd=tmp_path
+    )
     assert allowed.returncode == 0, allowed.stderr
 
 
@@ -507,7 +498,7 @@ def test_check_prints_what_the_model_file_holds(tmp_path: Path) -> None:
     ns = gen3_like()
     top = ns["write_gen3_like"](tmp_path)
     (tmp_path / "gen3_like_description" / "meshes" / "link_3.stl").unlink()
-    proc = _stsmc(
+    proc = run_cli(
         "check", str(top), "--package-dir", str(tmp_path), "--xacro-arg", "gripper=two_finger",
         cwd=tmp_path,
     )  # fmt: skip

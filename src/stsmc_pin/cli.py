@@ -447,7 +447,7 @@ def cmd_robots(args: argparse.Namespace) -> int:
             print(f"{name:26s} {'-':>6s}  does not load: {reason}")
     else:
         print(
-            f"({len(refused)} more fixed-base robots do not load, e.g. continuous joints: "
+            f"({len(refused)} more fixed-base robots do not load, e.g. planar joints: "
             f"`{PROG} robots --all` says why; floating-base robots are not listed)"
         )
     return 0

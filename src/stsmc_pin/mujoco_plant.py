@@ -68,7 +68,7 @@ def mujoco_model(
     names = ("RK4", "EULER", "IMPLICIT", "IMPLICITFAST")
     if integrator not in names:
         raise ParameterError(f"integrator: expected one of {', '.join(names)}; got {integrator!r}")
-    root = ET.fromstring(robot.urdf_path.read_bytes())
+    root = ET.fromstring(robot.urdf_text())
     for link in root.findall("link"):
         for tag in ("visual", "collision"):
             for element in link.findall(tag):
