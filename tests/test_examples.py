@@ -180,7 +180,7 @@ def test_cli_robots_lists_arms_and_says_what_to_lock(capsys: pytest.CaptureFixtu
     assert lines["ur5"].split()[1] == "6"
     assert lines["panda"].split()[1] == "7"
     assert "panda_finger_joint1" in lines["panda"] and "panda_finger_joint2" in lines["panda"]
-    assert "kinova" not in lines  # continuous joints: refused, counted at the end
+    assert lines["kinova"].split()[1] == "6"  # three continuous joints: loads
 
 
 @pytest.mark.parametrize(

@@ -61,7 +61,7 @@ CASES: dict[str, tuple[Any, str]] = {
         lambda g: {"meta": _robot(g, locked_joints=5)},
         "meta.robot.locked_joints: expected a list of strings",
     ),
-    "robot_kind": (lambda g: {"meta": _robot(g, kind="mjcf")}, "meta.robot.kind: expected one of"),
+    "robot_kind": (lambda g: {"meta": _robot(g, kind="sdf")}, "meta.robot.kind: expected one of"),
     "message_number": (lambda g: {"meta": _meta(g, message=12)}, "meta.message: expected a string"),
     "status_unknown": (lambda g: {"meta": _meta(g, status="great")}, "meta.status: expected one"),
     "t_scalar": (lambda g: {"t": np.array(1.0)}, "t: expected a 1-D array"),
