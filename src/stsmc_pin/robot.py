@@ -500,8 +500,8 @@ class RobotModel:
             files=tuple(sorted(loaded.files.items())),
         )
         unknown = [j for j in source.locked_joints if j not in names[1:]]
-        if unknown:
-            problems.add(
+        if unknown:  # the config's problem, not the file's: named by its key
+            raise RobotModelError(
                 f"locked_joints: {unknown} not in the model; joints: {', '.join(names[1:])}"
             )
         # A mimic pair is modelled only when both joints are locked: locking one
