@@ -360,7 +360,7 @@ BAD_URDFS: dict[str, tuple[str, str]] = {
     "two_roots": (_robot(_link("l1"), _link("l2"), _joint("j1", "base", "l1")), "one root"),
     "bad_mass": (
         _robot(_link("l1").replace('value="1"', 'value="heavy"'), _joint("j1", "base", "l1")),
-        "<mass value='heavy'> in link 'l1' is not a number",
+        "link 'l1' <mass value> is 'heavy', expected a finite number",
     ),
     "no_inertia": (
         _robot(

@@ -260,7 +260,8 @@ def _check_numbers(root: Element, problems: Problems) -> None:
                 values = [math.nan]
             if not values or not all(math.isfinite(x) for x in values):
                 problems.add(
-                    f"<{element.tag} {key}={text!r}> in {_owner(root, element)} is not a number"
+                    f"{_owner(root, element)} <{element.tag} {key}> is {text!r}, expected a "
+                    "finite number"
                 )
 
 
