@@ -810,6 +810,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         f"already done); wrote {len(result.files)} files to {out}",
         file=sys.stderr,
     )
+    return 0
 
 
 # -------------------------------------------------------------------- check
