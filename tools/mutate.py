@@ -15,7 +15,7 @@ source of every called module, so only what a mutant changes is recompiled.
 
     python tools/mutate.py                        # every mutant, report on stdout
     python tools/mutate.py --list                 # the mutants, not run
-    python tools/mutate.py --only control/gains.py:gains_joint --json out.json
+    python tools/mutate.py --only control/gains.py:barrier_gains_joint --json out.json
 
 Measurements go to docs/developers/mutation.md, with the command that printed them.
 """
@@ -45,9 +45,10 @@ PACKAGE = ROOT / "src" / "stsmc_pin"
 
 #: (file under src/stsmc_pin, function): the control law, the gain schedule, the plant step.
 TARGETS = (
-    ("control/surface.py", "surface_terms"),
+    ("control/surface.py", "terminal_terms"),
+    ("control/surface.py", "nonsingular_terms"),
     ("control/surface.py", "command"),
-    ("control/gains.py", "gains_joint"),
+    ("control/gains.py", "barrier_gains_joint"),
     ("control/sta.py", "explicit_sta"),
     ("control/sta.py", "implicit_sta"),
     ("control/bfsta.py", "_sliding_sta_step"),
@@ -109,17 +110,17 @@ _CALL_SWAPS = {"fmin": "fmax", "fmax": "fmin", "sign": "abs"}
 NAMED = (
     (
         "control/gains.py",
-        "gains_joint",
+        "barrier_gains_joint",
         "k2 = b instead of eps b / (eps - |s|)",
-        "k2 = (eps2 * rows[6, j]) / (eps2 - fmin(abs_s, margin * eps2))",
-        "k2 = rows[6, j]",
+        "k2 = (eps2 * g2.b[j]) / (eps2 - fmin(abs_s, margin * eps2))",
+        "k2 = g2.b[j]",
     ),
     (
         "control/gains.py",
-        "gains_joint",
+        "barrier_gains_joint",
         "eps + |s| for eps - |s| in k1",
-        "k1 = (eps1 * rows[2, j]) / (eps1 - fmin(abs_s, margin * eps1))",
-        "k1 = (eps1 * rows[2, j]) / (eps1 + fmin(abs_s, margin * eps1))",
+        "k1 = (eps1 * g1.b[j]) / (eps1 - fmin(abs_s, margin * eps1))",
+        "k1 = (eps1 * g1.b[j]) / (eps1 + fmin(abs_s, margin * eps1))",
     ),
 )
 CLOSED_LOOP = ("tests/test_barrier_closed_loop.py",)

@@ -4,7 +4,11 @@ Every equation of the control law is written once, as a Numba function on
 one joint's scalars (control/surface.py, gains.py, sta.py); a controller's
 step is one compiled loop over its joints that calls them (control/bfsta.py,
 baselines.py), and the array functions the tests and users call loop over
-the same scalar functions. The plant's Runge-Kutta stage arithmetic around Pinocchio's ABA
+the same scalar functions. The law's parameters are named records
+(``NamedTuple`` of per-joint arrays), and where the law has kinds (the
+surface, the gain law, the STA discretization) the function that runs is
+chosen by the type of the record (:func:`kind_function`): a new kind is a new
+record type and its registered functions, not a new branch. The plant's Runge-Kutta stage arithmetic around Pinocchio's ABA
 is compiled the same way (simulate.py). With ``NUMBA_DISABLE_JIT=1`` the
 same code runs as plain Python.
 
@@ -35,8 +39,12 @@ import numba
 import numpy as np
 from numba.core.caching import FunctionCache
 from numba.core.dispatcher import Dispatcher
+from numba.extending import overload
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+JIT_ENABLED = not numba.config.DISABLE_JIT  # type: ignore[attr-defined]
+"""False under ``NUMBA_DISABLE_JIT=1``: every compiled function is plain Python."""
 
 
 def _codes(code: types.CodeType) -> Iterator[types.CodeType]:
@@ -55,11 +63,21 @@ def _callees(py_func: Callable[..., Any]) -> Iterator[tuple[str, object]]:
         if name in scope:
             value = scope[name]
             yield name, value
+            yield from _kind_impls(name, value)
             if isinstance(value, types.ModuleType):
                 for attr in sorted(names):
                     member = getattr(value, attr, None)
                     if isinstance(member, Dispatcher):
                         yield f"{name}.{attr}", member
+                    yield from _kind_impls(f"{name}.{attr}", member)
+
+
+def _kind_impls(name: str, value: object) -> Iterator[tuple[str, object]]:
+    """The registered implementations of a :func:`kind_function` (none for anything else)."""
+    if not isinstance(value, KindFunction):
+        return
+    for kind, impl in sorted(value.kinds.items(), key=lambda item: item[0].__qualname__):
+        yield f"{name}[{kind.__module__}.{kind.__qualname__}]", impl
 
 
 _FILE_HASHES: dict[tuple[str, int, int], str] = {}
@@ -165,3 +183,70 @@ def sign(x: float) -> float:
 def sig(x: float, a: float) -> float:
     """``sig(x)^a = |x|^a sign(x)``, the power taken of ``|x|`` only."""
     return math.copysign(abs(x) ** a, x)
+
+
+class KindFunction:
+    """A compiled function whose implementation is chosen by the kind of its first argument.
+
+    The first argument is a record (a ``NamedTuple``) whose type is the kind:
+    ``@f.register(RecordType)`` gives the implementation for records of that
+    type, a compiled function taking the record first. Called from compiled
+    code, the implementation is chosen when the caller is compiled (one
+    machine code per record type, no branch at run time); called from Python
+    (or under ``NUMBA_DISABLE_JIT=1``), by the record's type.
+
+    Args:
+        stub: A function whose name, signature and docstring describe the
+            operation (its body is not run).
+
+    Attributes:
+        kinds: The implementation of each record type.
+    """
+
+    def __init__(self, stub: Callable[..., Any]) -> None:
+        self.__name__ = stub.__name__
+        self.__qualname__ = stub.__qualname__
+        self.__module__ = stub.__module__
+        self.__doc__ = stub.__doc__
+        self.kinds: dict[type, Callable[..., Any]] = {}
+        if JIT_ENABLED:
+            overload(self, jit_options={"error_model": "numpy"})(self._typer)
+
+    def _typer(self, record: Any, *args: Any) -> Callable[..., Any] | None:
+        """Numba's typing: the implementation for the record's type (None: no match)."""
+        impl = self.kinds.get(getattr(record, "instance_class", None))  # type: ignore[arg-type]
+        if impl is None:
+            return None
+
+        def call(record: Any, *args: Any) -> Any:  # Numba wants the typer's parameters
+            return impl(record, *args)
+
+        return call
+
+    def register(self, kind: type) -> Callable[[F], F]:
+        """Decorator: ``impl`` is the implementation for records of type ``kind``."""
+
+        def add(impl: F) -> F:
+            self.kinds[kind] = impl
+            return impl
+
+        return add
+
+    def __call__(self, record: Any, *args: Any) -> Any:
+        """The implementation of ``type(record)`` applied to ``(record, *args)``.
+
+        Raises:
+            TypeError: No implementation is registered for ``type(record)``.
+        """
+        impl = self.kinds.get(type(record))
+        if impl is None:
+            known = ", ".join(sorted(k.__name__ for k in self.kinds))
+            raise TypeError(
+                f"{self.__name__}: no implementation for {type(record).__name__} ({known})"
+            )
+        return impl(record, *args)
+
+
+def kind_function(stub: Callable[..., Any]) -> KindFunction:
+    """Decorator: ``stub`` becomes a :class:`KindFunction` (register its kinds next)."""
+    return KindFunction(stub)

@@ -1,19 +1,22 @@
 """The interface every controller shares, so the simulator knows only this.
 
 Also the last stage every controller of the package shares, compiled:
-``tau = M0(q) a + nle0(q, v)``, and the checks of a step's arguments.
+``tau = M0(q) a + nle0(q, v)``, the checks of a step's arguments, and the
+record a compiled step reads and writes (:class:`ControllerRecord`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol, cast
+from typing import Any, NamedTuple, Protocol, cast
 
 import numpy as np
+from numba.core import types
 from numba.core.errors import TypingError
+from numba.experimental import structref
 
-from stsmc_pin._jit import jit
+from stsmc_pin._jit import JIT_ENABLED, jit
 from stsmc_pin.control._validate import joint_vector
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import RobotModel
@@ -187,16 +190,89 @@ class Controller(Protocol):
         ...
 
 
+@structref.register
+class ControllerRecordType(types.StructRef):
+    """Numba's type of a :class:`ControllerRecord`: one per type of its law and state."""
+
+    def preprocess_fields(self, fields: Any) -> tuple[tuple[str, Any], ...]:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+_RECORD_FIELDS = ("law", "state", "have_prev", "limited")
+
+
+class _PlainRecord:
+    """:class:`ControllerRecord` under ``NUMBA_DISABLE_JIT=1``: the same fields, in Python."""
+
+    def __init__(self, law: NamedTuple, state: NamedTuple, have_prev: bool, limited: bool) -> None:
+        self.law, self.state, self.have_prev, self.limited = law, state, have_prev, limited
+
+
+class ControllerRecord(structref.StructRefProxy):
+    """What a compiled step reads and writes, passed to it by reference.
+
+    A Numba ``StructRef`` (a plain object under ``NUMBA_DISABLE_JIT=1``),
+    so a step's call costs one argument however many fields it has; its
+    Numba type is that of its fields, so each kind of law (surface, gain law,
+    STA step object) has its own machine code.
+
+    Args:
+        law: The law's parameters, a ``NamedTuple`` of records and per-joint
+            arrays (read only).
+        state: The law's state, a ``NamedTuple`` of arrays the step updates
+            in place (the controller keeps the same arrays for its signals).
+
+    Attributes:
+        have_prev: Whether a previous sample exists (its history is valid).
+        limited: Whether the torque was limited at the last sample.
+    """
+
+    law: Any
+    state: Any
+    have_prev: bool
+    limited: bool
+
+    def __new__(cls, law: NamedTuple, state: NamedTuple) -> ControllerRecord:
+        if JIT_ENABLED:
+            return cast(ControllerRecord, _new_record(law, state))
+        return cast(ControllerRecord, _PlainRecord(law, state, False, False))
+
+
+structref.define_proxy(ControllerRecord, ControllerRecordType, list(_RECORD_FIELDS))
+
+
+@jit
+def _new_record(law: NamedTuple, state: NamedTuple) -> ControllerRecord:
+    """The record, built compiled (so that its constructor is cached on disk too)."""
+    return ControllerRecord(law, state, False, False)  # type: ignore[call-arg]
+
+
+@jit
+def clear_history(record: ControllerRecord) -> None:
+    """Forget the previous sample: no history, torque not limited."""
+    record.have_prev = False
+    record.limited = False
+
+
+def _freeze(record: tuple[Any, ...]) -> None:
+    """Make every array of a record, nested records too, read-only."""
+    for value in record:
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+        elif isinstance(value, tuple):
+            _freeze(value)
+
+
 Kernel = Callable[..., int]
-"""A compiled step: ``kernel(t, h, q, v, q_d, v_d, a_d, M, nle, par, state, flags, ints)``
-returns 0, or the 1-based position in :data:`STEP_ARGUMENTS` of an argument of
-the wrong size (leaving the state unchanged)."""
+"""A compiled step: ``kernel(t, q, v, q_d, v_d, a_d, M, nle, record)`` (``record``: a
+:class:`ControllerRecord`) returns 0, or the 1-based position in
+:data:`STEP_ARGUMENTS` of an argument of the wrong size (leaving the state unchanged)."""
 
 
 class CompiledController:
     """A controller whose step is ``M0``, ``nle0`` from the robot, then one compiled kernel.
 
-    Subclasses build the kernel's parameter and state arrays and call
+    Subclasses build the kernel's law and state records and call
     ``__init__``; :meth:`step` is shared. Each step calls
     ``robot.mass_matrix`` and ``robot.nle`` once and allocates no array.
 
@@ -212,11 +288,9 @@ class CompiledController:
         robot: Nominal model (M0, C0, G0).
         dt: Sample period [s] (validated by the subclass).
         kernel: The compiled step (:data:`Kernel`).
-        par: Parameters, float (rows, nv), read-only.
-        state: Float state (rows, nv); ``state[tau_row]`` receives the torque.
-        flags: Boolean state (rows, nv).
-        ints: Integer state and codes.
-        tau_row: Row of ``state`` holding the torque.
+        law: The law's parameters (a ``NamedTuple``), read-only.
+        state: The law's state (a ``NamedTuple`` of arrays); ``state.tau``
+            receives the torque.
     """
 
     def __init__(
@@ -224,18 +298,16 @@ class CompiledController:
         robot: RobotModel,
         dt: float,
         kernel: Kernel,
-        par: np.ndarray,
-        state: np.ndarray,
-        flags: np.ndarray,
-        ints: np.ndarray,
-        tau_row: int,
+        law: NamedTuple,
+        state: NamedTuple,
     ) -> None:
         self.robot = robot
         self.dt = dt
-        par.flags.writeable = False
+        _freeze(law)
         self._kernel = kernel
-        self._par, self._state, self._flags, self._ints = par, state, flags, ints
-        self._tau = state[tau_row]
+        self._law, self._state = law, state
+        self._record = ControllerRecord(law, state)
+        self._tau: np.ndarray = state.tau  # type: ignore[attr-defined]
         self._t0: float | None = None
 
     def _start(self, t0: float | None) -> None:
@@ -255,7 +327,14 @@ class CompiledController:
         self.reset()
 
     def reset(self, t0: float | None = None) -> None:
-        """Back to the initial state; ``t0``: the controller's start [s] (None: first step)."""
+        """Back to the initial state; ``t0``: the controller's start [s] (None: first step).
+
+        Every array of the state is zeroed and the history forgotten;
+        subclasses then set their own initial values.
+        """
+        for array in self._state:
+            array.fill(0)
+        clear_history(self._record)
         self._start(t0)
 
     def step(
@@ -286,16 +365,10 @@ class CompiledController:
             q, v = as_step_arrays(robot.nv, q, v)  # or raises naming the argument
             M, nle = robot.mass_matrix(q), robot.nle(q, v)
         try:
-            bad = self._kernel(
-                t, self.dt, q, v, q_d, v_d, a_d, M, nle, self._par, self._state,
-                self._flags, self._ints,
-            )  # fmt: skip
+            bad = self._kernel(t, q, v, q_d, v_d, a_d, M, nle, self._record)
         except TypingError:  # not float arrays: convert, or say which argument is wrong
             q, v, q_d, v_d, a_d, M, nle = as_step_arrays(robot.nv, q, v, q_d, v_d, a_d, M, nle)
-            bad = self._kernel(
-                t, self.dt, q, v, q_d, v_d, a_d, M, nle, self._par, self._state,
-                self._flags, self._ints,
-            )  # fmt: skip
+            bad = self._kernel(t, q, v, q_d, v_d, a_d, M, nle, self._record)
         if bad:
             raise size_error(bad, robot.nv, (q, v, q_d, v_d, a_d, M, nle))
         return self._tau

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from pydantic import Field
@@ -25,6 +25,7 @@ from stsmc_pin.control._validate import (
 )
 from stsmc_pin.control.base import (
     CompiledController,
+    ControllerRecord,
     ControllerSignals,
     check_sizes,
     computed_torque,
@@ -114,31 +115,54 @@ class ComputedTorquePD(CompiledController):
             raise ParameterError(f"params: expected CtPdParams, got {params!r}")
         nv = robot.nv
         self.params = params
-        par = np.stack(
-            [
-                joint_array(params.kp, nv, "kp"),
-                joint_array(params.kd, nv, "kd"),
-                torque_limits(tau_max, robot),
-            ]
+        kp, kd = joint_array(params.kp, nv, "kp"), joint_array(params.kd, nv, "kd")
+        law = CtPdLaw(kp, kd, torque_limits(tau_max, robot))
+        state = CtPdState(
+            np.zeros(nv), np.zeros(nv), np.zeros(nv, dtype=bool), np.zeros(nv, dtype=np.int64)
         )
-        state = np.zeros((2, nv))  # a, tau
-        flags, ints = np.zeros((1, nv), dtype=bool), np.zeros(nv, dtype=np.int64)  # saturation
-        super().__init__(robot, check_dt(dt), _ct_pd_step, par, state, flags, ints, 1)
-        self.tau_max = par[2]
+        super().__init__(robot, check_dt(dt), _ct_pd_step, law, state)
+        self.tau_max = law.tau_max
         self.signals = ControllerSignals.zeros(nv)
-        self.signals.saturated, self.signals.saturation_count = flags[0], ints
+        self.signals.saturated, self.signals.saturation_count = (
+            state.saturated,
+            state.saturation_count,
+        )
+        self.reset()
 
-    def reset(self, t0: float | None = None) -> None:
-        """No state but the saturation counts (zeroed) and the start time ``t0`` [s]."""
-        self._flags.fill(False)
-        self._ints.fill(0)
-        self._start(t0)
+
+class CtPdLaw(NamedTuple):
+    """The parameters of :class:`ComputedTorquePD`'s compiled step.
+
+    Attributes:
+        kp: Position gain per joint [1/s^2].
+        kd: Velocity gain per joint [1/s].
+        tau_max: Torque limit per joint [N m] (``inf``: none).
+    """
+
+    kp: np.ndarray
+    kd: np.ndarray
+    tau_max: np.ndarray
+
+
+class CtPdState(NamedTuple):
+    """The state of :class:`ComputedTorquePD`'s compiled step, per joint.
+
+    Attributes:
+        a: Commanded acceleration [rad/s^2].
+        tau: Torque [N m].
+        saturated: Whether the torque was clipped this sample.
+        saturation_count: Samples with a clipped torque since reset.
+    """
+
+    a: np.ndarray
+    tau: np.ndarray
+    saturated: np.ndarray
+    saturation_count: np.ndarray
 
 
 @jit
 def _ct_pd_step(
     t: float,
-    h: float,
     q: np.ndarray,
     v: np.ndarray,
     q_d: np.ndarray,
@@ -146,29 +170,27 @@ def _ct_pd_step(
     a_d: np.ndarray,
     M: np.ndarray,
     nle: np.ndarray,
-    par: np.ndarray,
-    state: np.ndarray,
-    flags: np.ndarray,
-    ints: np.ndarray,
+    record: ControllerRecord,
 ) -> int:
-    """``a = a_d - Kd de - Kp e``, ``tau = M a + nle`` into ``state[1]``, clipped to ``tau_max``.
+    """``a = a_d - Kd de - Kp e``, ``tau = M a + nle``, clipped to ``tau_max``.
 
-    ``par``: kp, kd, tau_max; ``flags[0]``: clipped this step; ``ints``: clip counts.
+    ``record.law`` is a :class:`CtPdLaw`, ``record.state`` a :class:`CtPdState`.
 
     Returns:
         0, or the 1-based position among ``q, v, q_d, v_d, a_d, M, nle`` of
         an argument of the wrong size (nothing is changed then).
     """
-    nv = par.shape[1]
+    law, x = record.law, record.state
+    nv = x.a.shape[0]
     bad = check_sizes(nv, q, v, q_d, v_d, a_d, M, nle)
     if bad:
         return bad
     for j in range(nv):
-        state[0, j] = (-par[0, j] * (q[j] - q_d[j]) + -par[1, j] * (v[j] - v_d[j])) + a_d[j]
-    computed_torque(M, state[0], nle, state[1])
-    if clip_torque(state[1], par[2], flags[0]):
+        x.a[j] = (-law.kp[j] * (q[j] - q_d[j]) + -law.kd[j] * (v[j] - v_d[j])) + a_d[j]
+    computed_torque(M, x.a, nle, x.tau)
+    if clip_torque(x.tau, law.tau_max, x.saturated):
         for j in range(nv):
-            ints[j] += flags[0, j]
+            x.saturation_count[j] += x.saturated[j]
     return 0
 
 

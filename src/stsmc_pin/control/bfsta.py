@@ -40,7 +40,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Generic, TypeVar
+from typing import Any, ClassVar, Generic, NamedTuple, TypeVar
 
 import numpy as np
 from pydantic import Field
@@ -58,16 +58,17 @@ from stsmc_pin.control._validate import (
 )
 from stsmc_pin.control.base import (
     CompiledController,
+    ControllerRecord,
     ControllerSignals,
     check_sizes,
     computed_torque,
 )
 from stsmc_pin.control.gains import (
-    GAIN_ROWS,
     SWITCH_MODES,
     BarrierGainParams,
     FixedGainParams,
-    gain_rows,
+    GainRecord,
+    gain_record,
     gains_joint,
     initial_gains,
 )
@@ -88,12 +89,19 @@ from stsmc_pin.control.limits import (
     scale_into_limits,
     torque_limits,
 )
-from stsmc_pin.control.sta import DISCRETIZATIONS, explicit_sta, implicit_sta
+from stsmc_pin.control.sta import (
+    DISCRETIZATIONS,
+    StaStep,
+    sta_step,
+    sta_update,
+    uses_disturbance,
+)
 from stsmc_pin.control.surface import (
     SurfaceParams,
+    SurfaceRecord,
     command,
     surface_params_from_dict,
-    surface_rows,
+    surface_record,
     surface_terms,
 )
 from stsmc_pin.errors import ParameterError
@@ -234,20 +242,88 @@ class BfStaParams(StaParams[BarrierGainParams]):
     kind = "bf-sta"
 
 
-# Rows of the controller's parameters: surface, gain law, w0, tau_max.
-_SURFACE, _GAINS, _W0 = slice(0, 3), slice(3, 3 + GAIN_ROWS), 3 + GAIN_ROWS
-_TMAX = _W0 + 1
-# Rows of the controller's float state; rows _WORK.. (nv of them) are the
-# Cholesky work array of the saturated samples.
-_S, _K1, _K2, _W, _U, _U_PREV, _U_PREV2, _S_PREV, _D, _A, _TAU, _BIN, _A_REQ, _W_PREV = range(14)
-_WORK = 14
-_SCHEMES = {name: i for i, name in enumerate(DISCRETIZATIONS)}  # explicit 0, implicit 1, dc 2
+class StaLaw(NamedTuple):
+    """The parameters of :class:`SlidingStaController`'s compiled step.
+
+    Attributes:
+        surface: The surface's record (its type is the surface kind).
+        gains: The gain law's record (its type is the gain-law kind).
+        scheme: The STA step object (its type is the discretization; it
+            holds the sample period ``h`` [s]).
+        delay_compensation: Start each step from ``s_k + h u_(k-1)``.
+        w0: Initial STA integral state per joint [unit of s / s].
+        tau_max: Torque limit per joint [N m] (``inf``: none).
+    """
+
+    surface: SurfaceRecord
+    gains: GainRecord
+    scheme: StaStep
+    delay_compensation: bool
+    w0: np.ndarray
+    tau_max: np.ndarray
+
+
+class StaState(NamedTuple):
+    """The state of :class:`SlidingStaController`'s compiled step, per joint.
+
+    Attributes:
+        s: Sliding variable [unit of s].
+        k1: First STA gain.
+        k2: Second STA gain.
+        w: STA integral state [unit of s / s].
+        u: Sliding rate applied over the sample [unit of s / s].
+        u_prev: ``u`` of the previous sample.
+        u_prev2: ``u`` of the sample before (delay compensation).
+        s_prev: ``s`` of the previous sample (``"implicit-dc"``).
+        d: Disturbance rate measured over the last sample [unit of s / s].
+        a: Commanded acceleration [rad/s^2].
+        tau: Torque [N m].
+        b_in: Input gain of the surface from ``u`` to ``a``.
+        a_req: Acceleration requested before the torque limit [rad/s^2].
+        w_prev: ``w`` before this sample's STA step.
+        work: (nv, nv) work array of the limited samples.
+        switched: Whether the gain schedule is on the barrier.
+        clamp_hit: Whether the barrier clamp was active this sample.
+        saturated: Whether the torque was at its limit this sample.
+        clamp_count: Samples with the clamp active since reset.
+        saturation_count: Samples with a limited torque since reset.
+        held: Samples the gain schedule was held (its clock is ``t - h held``).
+    """
+
+    s: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    w: np.ndarray
+    u: np.ndarray
+    u_prev: np.ndarray
+    u_prev2: np.ndarray
+    s_prev: np.ndarray
+    d: np.ndarray
+    a: np.ndarray
+    tau: np.ndarray
+    b_in: np.ndarray
+    a_req: np.ndarray
+    w_prev: np.ndarray
+    work: np.ndarray
+    switched: np.ndarray
+    clamp_hit: np.ndarray
+    saturated: np.ndarray
+    clamp_count: np.ndarray
+    saturation_count: np.ndarray
+    held: np.ndarray
+
+    @classmethod
+    def zeros(cls, nv: int) -> StaState:
+        """The state of ``nv`` joints, all zero."""
+        floats = [np.zeros(nv) for _ in range(14)]
+        flags = [np.zeros(nv, dtype=bool) for _ in range(3)]
+        counts = [np.zeros(nv, dtype=np.int64) for _ in range(3)]
+        return cls._make([*floats, np.zeros((nv, nv)), *flags, *counts])
 
 
 @jit
 def _sliding_sta_step(
     t: float,
-    h: float,
     q: np.ndarray,
     v: np.ndarray,
     q_d: np.ndarray,
@@ -255,89 +331,79 @@ def _sliding_sta_step(
     a_d: np.ndarray,
     M: np.ndarray,
     nle: np.ndarray,
-    par: np.ndarray,
-    x: np.ndarray,
-    flags: np.ndarray,
-    ints: np.ndarray,
+    record: ControllerRecord,
 ) -> int:
     """One sample of :class:`SlidingStaController`, all joints (see the module docstring).
 
-    ``t``: time since the controller's start [s].
-    ``par``: parameters (rows ``_SURFACE``, ``_GAINS``, ``_W0``, ``_TMAX``).
-    ``x``: float state (rows ``_S`` ... ``_A_SAT``, then the work array);
-    ``flags``: switched, clamp_hit, saturated; ``ints``: clamp counts,
-    saturation counts, held-schedule samples (nv each), then surface code,
-    gain code, scheme, delay compensation, whether a previous sample exists,
-    and whether the torque was limited at the last sample.
+    ``t``: time since the controller's start [s]. ``record.law`` is a
+    :class:`StaLaw`, ``record.state`` a :class:`StaState`; the kinds of the
+    surface, the gain law and the STA step object choose the functions that
+    run (one machine code per combination).
 
     Returns:
         0, or the 1-based position among ``q, v, q_d, v_d, a_d, M, nle`` of
         an argument of the wrong size (nothing is changed then).
     """
-    nv = par.shape[1]
+    law, x = record.law, record.state
+    nv = x.s.shape[0]
     bad = check_sizes(nv, q, v, q_d, v_d, a_d, M, nle)
     if bad:
         return bad
-    c0 = 3 * nv
-    surface, law, scheme = int(ints[c0]), int(ints[c0 + 1]), int(ints[c0 + 2])
-    delay_comp = ints[c0 + 3] != 0
-    dc = scheme == 2
-    have_prev = ints[c0 + 4] != 0
-    surf_par, gain_par = par[_SURFACE], par[_GAINS]
+    scheme = law.scheme
+    h = scheme.h
+    delay_comp = law.delay_compensation
+    dc = uses_disturbance(scheme)
+    have_prev = record.have_prev
+    held = record.limited  # torque limited at the last sample: hold the schedule
     for j in range(nv):
-        s, a_eq, b_in = surface_terms(
-            surface, surf_par[0, j], surf_par[1, j], surf_par[2, j], q[j] - q_d[j], v[j] - v_d[j]
-        )
-        x[_S, j] = s
-        x[_BIN, j] = b_in
+        s, a_eq, b_in = surface_terms(law.surface, j, q[j] - q_d[j], v[j] - v_d[j])
+        x.s[j] = s
+        x.b_in[j] = b_in
         if delay_comp:
-            x[_U_PREV2, j] = x[_U_PREV, j]
+            x.u_prev2[j] = x.u_prev[j]
         if delay_comp or dc:
-            x[_U_PREV, j] = x[_U, j]  # u_(k-1), as applied
+            x.u_prev[j] = x.u[j]  # u_(k-1), as applied
         d = 0.0
         if dc:
             if have_prev:
-                applied = x[_U_PREV2, j] if delay_comp else x[_U_PREV, j]
-                x[_D, j] = (s - x[_S_PREV, j]) / h - applied
-            d = x[_D, j]
-            x[_S_PREV, j] = s
+                applied = x.u_prev2[j] if delay_comp else x.u_prev[j]
+                x.d[j] = (s - x.s_prev[j]) / h - applied
+            d = x.d[j]
+            x.s_prev[j] = s
         s0 = s  # where the step starts: predicted one sample on with delay compensation
         if delay_comp:
-            s0 = x[_U_PREV, j] * h + s
+            s0 = x.u_prev[j] * h + s
             if dc:
                 s0 = s0 + d * h
-        if ints[c0 + 5]:  # torque limited at the last sample: hold the schedule
-            k1, k2 = x[_K1, j], x[_K2, j]
-            flags[1, j] = False
-            ints[2 * nv + j] += 1
+        if held:
+            k1, k2 = x.k1[j], x.k2[j]
+            x.clamp_hit[j] = False
+            x.held[j] += 1
         else:  # the schedule's clock: elapsed time less the held samples
             k1, k2, switched, clamp_hit = gains_joint(
-                law, t - h * ints[2 * nv + j], gain_par, j, abs(s0), flags[0, j]
+                law.gains, j, t - h * x.held[j], abs(s0), x.switched[j]
             )
-            x[_K1, j], x[_K2, j], flags[0, j], flags[1, j] = k1, k2, switched, clamp_hit
-            ints[j] += clamp_hit
-        x[_W_PREV, j] = x[_W, j]
-        if scheme == 0:
-            u, w = explicit_sta(s0, x[_W, j], h, k1, k2)
-        else:
-            _, u, w, _ = implicit_sta(s0, x[_W, j], h, k1, k2, d)
-        x[_U, j], x[_W, j] = u, w
-        x[_A, j] = command(a_d[j], a_eq, b_in, u)
+            x.k1[j], x.k2[j], x.switched[j], x.clamp_hit[j] = k1, k2, switched, clamp_hit
+            x.clamp_count[j] += clamp_hit
+        x.w_prev[j] = x.w[j]
+        u, w = sta_update(scheme, s0, x.w[j], k1, k2, d)
+        x.u[j], x.w[j] = u, w
+        x.a[j] = command(a_d[j], a_eq, b_in, u)
     if dc:
-        ints[c0 + 4] = 1
-    computed_torque(M, x[_A], nle, x[_TAU])
-    held = exceeds(x[_TAU], par[_TMAX])
-    if held:  # feasible torque, the rates it gives, the integrals conditioned to them
-        x[_A_REQ] = x[_A]
-        scale_into_limits(M, nle, x[_A], x[_TAU], par[_TMAX], flags[2], x[_WORK : _WORK + nv])
+        record.have_prev = True
+    computed_torque(M, x.a, nle, x.tau)
+    limited = exceeds(x.tau, law.tau_max)
+    if limited:  # feasible torque, the rates it gives, the integrals conditioned to them
+        x.a_req[:] = x.a
+        scale_into_limits(M, nle, x.a, x.tau, law.tau_max, x.saturated, x.work)
         for j in range(nv):
-            ints[nv + j] += flags[2, j]
-            u_sat = (x[_A, j] - x[_A_REQ, j]) / x[_BIN, j] + x[_U, j]
-            x[_W, j] = condition(x[_W_PREV, j], u_sat, x[_K2, j] * h)
-            x[_U, j] = u_sat
-    elif ints[c0 + 5]:
-        flags[2] = False
-    ints[c0 + 5] = held
+            x.saturation_count[j] += x.saturated[j]
+            u_sat = (x.a[j] - x.a_req[j]) / x.b_in[j] + x.u[j]
+            x.w[j] = condition(x.w_prev[j], u_sat, x.k2[j] * h)
+            x.u[j] = u_sat
+    elif held:
+        x.saturated[:] = False
+    record.limited = limited
     return 0
 
 
@@ -372,6 +438,8 @@ class SlidingStaController(CompiledController):
 
     kind: ClassVar[str]
     params_type: ClassVar[type[StaParams[Any]]]
+    _law: StaLaw
+    _state: StaState
 
     def __init__(
         self,
@@ -386,38 +454,24 @@ class SlidingStaController(CompiledController):
         self.params = params
         self.discretization = params.discretization
         self.delay_compensation = params.delay_compensation
-        surface_code, surface = surface_rows(params.surface, nv)
-        self._law, gains = gain_rows(params.gains, nv)
-        par = np.vstack(
-            [
-                surface,
-                gains,
-                joint_array(params.w0, nv, "w0")[None],
-                torque_limits(tau_max, robot)[None],
-            ]
-        )
-        state = np.zeros((_WORK + nv, nv))
-        flags = np.zeros((3, nv), dtype=bool)
-        ints = np.zeros(3 * nv + 6, dtype=np.int64)
-        ints[3 * nv : -2] = (
-            surface_code,
-            self._law,
-            _SCHEMES[self.discretization],
-            self.delay_compensation,
-        )
-        super().__init__(robot, check_dt(dt), _sliding_sta_step, par, state, flags, ints, _TAU)
-        self.tau_max = par[_TMAX]
+        surface, gains = surface_record(params.surface, nv), gain_record(params.gains, nv)
+        w0, limits = joint_array(params.w0, nv, "w0"), torque_limits(tau_max, robot)
+        scheme = sta_step(self.discretization, check_dt(dt))
+        law = StaLaw(surface, gains, scheme, self.delay_compensation, w0, limits)
+        state = StaState.zeros(nv)
+        super().__init__(robot, law.scheme.h, _sliding_sta_step, law, state)
+        self.tau_max = law.tau_max
         self.signals = ControllerSignals(
-            s=state[_S],
-            k1=state[_K1],
-            k2=state[_K2],
-            w=state[_W],
-            clamp_hit=flags[1],
-            clamp_count=ints[:nv],
-            switched=flags[0],
-            u=state[_U],
-            saturated=flags[2],
-            saturation_count=ints[nv : 2 * nv],
+            s=state.s,
+            k1=state.k1,
+            k2=state.k2,
+            w=state.w,
+            clamp_hit=state.clamp_hit,
+            clamp_count=state.clamp_count,
+            switched=state.switched,
+            u=state.u,
+            saturated=state.saturated,
+            saturation_count=state.saturation_count,
         )
         self.reset()
 
@@ -428,15 +482,10 @@ class SlidingStaController(CompiledController):
             t0: The controller's start [s]: the gain schedule runs on
                 ``t - t0``. None: the time of the first step after the reset.
         """
-        nv = self.robot.nv
-        state, par = self._state, self._par
-        state.fill(0.0)
-        state[_W] = par[_W0]
-        initial_gains(self._law, par[_GAINS], state[_K1], state[_K2])
-        self._flags.fill(False)
-        self._ints[: 3 * nv] = 0
-        self._ints[-2:] = 0
-        self._start(t0)
+        super().reset(t0)
+        law, state = self._law, self._state
+        state.w[:] = law.w0
+        initial_gains(law.gains, state.k1, state.k2)
 
 
 class BfStaController(SlidingStaController):

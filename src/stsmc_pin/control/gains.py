@@ -28,10 +28,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from stsmc_pin._jit import fmin, jit
+from stsmc_pin._jit import fmin, jit, kind_function
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
@@ -205,98 +206,159 @@ class FixedGainParams:
         return cls(**data)  # type: ignore[arg-type]
 
 
-GAIN_CODES = {"fixed": 0, "latch": 1, "time": 2, "event": 3}
-"""Integer code of each gain law (constant gains, or a switch mode) in the kernels."""
+class GainScheduleRecord(NamedTuple):
+    """One STA gain's ramp-then-barrier schedule, packed for the compiled step.
 
-GAIN_ROWS = 10
-"""Rows of :func:`gain_rows`: ``rho, zeta, b, eps`` of k1, the same of k2, ``t1``, ``delta``."""
+    Attributes:
+        rho: Ramp slope per joint [gain unit / s].
+        zeta: Ramp intercept per joint [gain unit].
+        b: Barrier value at ``s = 0`` per joint [gain unit].
+        eps: Barrier half-width per joint [unit of s].
+    """
+
+    rho: np.ndarray
+    zeta: np.ndarray
+    b: np.ndarray
+    eps: np.ndarray
 
 
-def gain_rows(params: BarrierGainParams | FixedGainParams, nv: int) -> tuple[int, np.ndarray]:
-    """The gain law's code and its parameters packed for the kernels.
+class BarrierGainRecord(NamedTuple):
+    """The ramp-then-barrier gain law, packed for the compiled step (a gain-law kind).
 
-    Constant gains are stored as ramps of zero slope (``zeta = k``) that
-    never switch.
+    Attributes:
+        k1: Schedule of the first STA gain.
+        k2: Schedule of the second STA gain.
+        t1: Earliest switch time of the ``"latch"`` and ``"time"`` modes [s].
+        delta: Clamp margin, ``|s| <= (1 - delta) eps`` in the barrier.
+        mode: Position of the switch mode in :data:`SWITCH_MODES`.
+    """
 
-    Returns:
-        ``(code, rows)``: :data:`GAIN_CODES` of the law and a
-        (:data:`GAIN_ROWS`, nv) array.
+    k1: GainScheduleRecord
+    k2: GainScheduleRecord
+    t1: float
+    delta: float
+    mode: int
+
+
+class FixedGainRecord(NamedTuple):
+    """Constant STA gains, packed for the compiled step (a gain-law kind).
+
+    Attributes:
+        k1: First STA gain per joint [gain unit of the surface].
+        k2: Second STA gain per joint [gain unit of the surface].
+    """
+
+    k1: np.ndarray
+    k2: np.ndarray
+
+
+GainRecord = BarrierGainRecord | FixedGainRecord
+"""The gain-law kinds of the compiled step."""
+
+_TIME, _EVENT = SWITCH_MODES.index("time"), SWITCH_MODES.index("event")
+
+
+def gain_record(params: BarrierGainParams | FixedGainParams, nv: int) -> GainRecord:
+    """The gain law's parameters as the record of its kind, one value per joint.
 
     Raises:
         ParameterError: A per-joint value given as a list whose length is not
             ``nv`` (named as e.g. ``k1.rho``).
     """
-    rows = np.zeros((GAIN_ROWS, nv))
     if isinstance(params, FixedGainParams):
-        rows[1] = joint_array(params.k1, nv, "k1")
-        rows[5] = joint_array(params.k2, nv, "k2")
-        rows[[3, 7]] = 1.0  # unused barrier widths, kept finite
-        rows[8] = np.inf
-        rows[9] = 0.5
-        return GAIN_CODES["fixed"], rows
-    for i, (name, sched) in enumerate((("k1", params.k1), ("k2", params.k2))):
-        for r, field in enumerate(("rho", "zeta", "b", "eps")):
-            rows[4 * i + r] = joint_array(getattr(sched, field), nv, f"{name}.{field}")
-    rows[8] = params.t1
-    rows[9] = params.delta
-    return GAIN_CODES[params.mode], rows
+        return FixedGainRecord(joint_array(params.k1, nv, "k1"), joint_array(params.k2, nv, "k2"))
+    k1, k2 = (
+        GainScheduleRecord(
+            *(joint_array(getattr(sched, f), nv, f"{name}.{f}") for f in GainScheduleRecord._fields)
+        )
+        for name, sched in (("k1", params.k1), ("k2", params.k2))
+    )
+    return BarrierGainRecord(k1, k2, params.t1, params.delta, SWITCH_MODES.index(params.mode))
 
 
-def initial_gains(code: int, rows: np.ndarray, k1: np.ndarray, k2: np.ndarray) -> None:
-    """Set the gains before the first sample: the constants, or zero for a schedule."""
-    fixed = code == GAIN_CODES["fixed"]
-    k1[:] = rows[1] if fixed else 0.0
-    k2[:] = rows[5] if fixed else 0.0
-
-
-@jit
+@kind_function
 def gains_joint(
-    code: int, t: float, rows: np.ndarray, j: int, abs_s: float, switched: bool
+    law: GainRecord, j: int, t: float, abs_s: float, switched: bool
 ) -> tuple[float, float, bool, bool]:
-    """One joint's STA gains at time ``t`` [s] and ``|s|`` [unit of s].
+    """One joint's STA gains at time ``t`` [s] and ``|s|`` [unit of s], by the law's kind.
 
     Args:
-        code: :data:`GAIN_CODES` of the law.
-        t: Time of the sample [s].
-        rows: The law's parameters, as :func:`gain_rows` packs them.
+        law: The gain law's record.
         j: Joint index.
+        t: Time of the sample [s].
         abs_s: ``|s|`` at the sample [unit of s].
         switched: Whether the joint was already on the barrier.
 
     Returns:
         ``(k1, k2, switched, clamp_hit)`` after this sample.
     """
-    if code == 0:
-        return rows[1, j], rows[5, j], False, False
-    eps1, eps2 = rows[3, j], rows[7, j]
+    raise NotImplementedError  # the function registered for the record's type runs instead
+
+
+@gains_joint.register(FixedGainRecord)
+@jit
+def fixed_gains_joint(
+    law: FixedGainRecord, j: int, t: float, abs_s: float, switched: bool
+) -> tuple[float, float, bool, bool]:
+    """:func:`gains_joint` of constant gains: they never switch."""
+    return law.k1[j], law.k2[j], False, False
+
+
+@gains_joint.register(BarrierGainRecord)
+@jit
+def barrier_gains_joint(
+    law: BarrierGainRecord, j: int, t: float, abs_s: float, switched: bool
+) -> tuple[float, float, bool, bool]:
+    """:func:`gains_joint` of the ramp-then-barrier law (see the module docstring)."""
+    g1, g2 = law.k1, law.k2
+    eps1, eps2 = g1.eps[j], g2.eps[j]
     eps_sw = fmin(eps1, eps2)  # both barriers finite at the switch
     if not switched:
-        if code == 3:  # event
+        if law.mode == _EVENT:
             switched = abs_s <= 0.5 * eps_sw
-        elif t >= rows[8, j]:
-            switched = code == 2 or abs_s < eps_sw  # time, or latch
+        elif t >= law.t1:
+            switched = law.mode == _TIME or abs_s < eps_sw  # time, or latch
     if not switched:
-        return rows[0, j] * t + rows[1, j], rows[4, j] * t + rows[5, j], False, False
-    margin = 1.0 - rows[9, j]
-    k1 = (eps1 * rows[2, j]) / (eps1 - fmin(abs_s, margin * eps1))
-    k2 = (eps2 * rows[6, j]) / (eps2 - fmin(abs_s, margin * eps2))
+        return g1.rho[j] * t + g1.zeta[j], g2.rho[j] * t + g2.zeta[j], False, False
+    margin = 1.0 - law.delta
+    k1 = (eps1 * g1.b[j]) / (eps1 - fmin(abs_s, margin * eps1))
+    k2 = (eps2 * g2.b[j]) / (eps2 - fmin(abs_s, margin * eps2))
     return k1, k2, True, abs_s > margin * eps_sw
+
+
+@kind_function
+def initial_gains(law: GainRecord, k1: np.ndarray, k2: np.ndarray) -> None:
+    """Set the gains before the first sample, by the law's kind."""
+    raise NotImplementedError  # the function registered for the record's type runs instead
+
+
+@initial_gains.register(FixedGainRecord)
+@jit
+def _fixed_initial_gains(law: FixedGainRecord, k1: np.ndarray, k2: np.ndarray) -> None:
+    """The constants."""
+    k1[:] = law.k1
+    k2[:] = law.k2
+
+
+@initial_gains.register(BarrierGainRecord)
+@jit
+def _barrier_initial_gains(law: BarrierGainRecord, k1: np.ndarray, k2: np.ndarray) -> None:
+    """Zero: the schedule gives the gains from the first sample on."""
+    k1[:] = 0.0
+    k2[:] = 0.0
 
 
 @jit
 def _update(
-    code: int,
+    law: GainRecord,
     t: float,
-    rows: np.ndarray,
     s: np.ndarray,
     k: np.ndarray,
     flags: np.ndarray,
     count: np.ndarray,
 ) -> None:
-    for j in range(rows.shape[1]):
-        k[0, j], k[1, j], flags[0, j], flags[1, j] = gains_joint(
-            code, t, rows, j, abs(s[j]), flags[0, j]
-        )
+    for j in range(s.shape[0]):
+        k[0, j], k[1, j], flags[0, j], flags[1, j] = gains_joint(law, j, t, abs(s[j]), flags[0, j])
         count[j] += flags[1, j]
 
 
@@ -313,8 +375,8 @@ class GainLaw:
         nv: Number of joints.
 
     Attributes:
-        code: :data:`GAIN_CODES` of the law.
-        rows: Parameters packed as :func:`gain_rows` returns.
+        record: The law's parameters as the compiled step reads them
+            (:func:`gain_record`).
         k1: First STA gain per joint [gain unit of the surface: see the
             module docstring].
         k2: Second STA gain per joint [gain unit of the surface].
@@ -330,7 +392,7 @@ class GainLaw:
     def __init__(self, params: BarrierGainParams | FixedGainParams, nv: int) -> None:
         self.params = params
         self.nv = nv
-        self.code, self.rows = gain_rows(params, nv)
+        self.record = gain_record(params, nv)
         self._k = np.zeros((2, nv))
         self._flags = np.zeros((2, nv), dtype=bool)
         self.k1, self.k2 = self._k
@@ -340,7 +402,7 @@ class GainLaw:
 
     def reset(self) -> None:
         """Unswitch every joint and zero the clamp counters."""
-        initial_gains(self.code, self.rows, self.k1, self.k2)
+        initial_gains(self.record, self.k1, self.k2)
         self._flags.fill(False)
         self.clamp_count.fill(0)
 
@@ -351,7 +413,7 @@ class GainLaw:
             ParameterError: ``s`` not of shape (nv,).
         """
         s = joint_vector(s, self.nv, "s")
-        _update(self.code, float(t), self.rows, s, self._k, self._flags, self.clamp_count)
+        _update(self.record, float(t), s, self._k, self._flags, self.clamp_count)
 
 
 class BarrierGains(GainLaw):

@@ -22,9 +22,14 @@ Sampled with period ``h`` (the torque, hence ``u``, held in between):
   (the controller computes ``d``), so ``s+ = s_k + h (u_k + d)``.
 
 :func:`explicit_sta` and :func:`implicit_sta` are the step of one joint,
-compiled, and called by the controllers' own compiled step;
-:func:`explicit_sta_step` and :func:`implicit_sta_step` apply them over
-arrays, for use and tests in isolation.
+compiled; :func:`explicit_sta_step` and :func:`implicit_sta_step` apply them
+over arrays, for use and tests in isolation. In the controllers' compiled
+step a discretization is a step object, a record whose type is the scheme
+(:class:`ExplicitStep`, :class:`ImplicitStep`, :class:`ImplicitDcStep`, each
+holding its period ``h``): :func:`sta_update` runs the scheme of its type,
+and :func:`uses_disturbance` says whether the controller must measure ``d``
+for it. A new scheme is a new record type with those two functions
+registered for it, and a :class:`Discretization` in :data:`SCHEMES`.
 
 Units follow those of ``s``; below, those of the terminal surface (``s`` in
 [rad/s]): ``w`` and ``u`` in [rad/s^2], ``k1`` in [(rad/s)^(1/2)/s], ``k2``
@@ -37,37 +42,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from stsmc_pin._jit import fmax, jit, sign
+from stsmc_pin._jit import fmax, jit, kind_function, sign
 from stsmc_pin.registry import Registry
-
-
-@dataclass(frozen=True)
-class Discretization:
-    """An STA discretization (the compiled law implements each; see its module).
-
-    Attributes:
-        name: Its ``discretization`` value.
-        summary: What it does, one line.
-    """
-
-    name: str
-    summary: str
-
-
-SCHEMES: Registry[Discretization] = Registry("discretization")
-"""STA discretizations, in the order of the compiled law's codes."""
-for _scheme in (
-    Discretization("explicit", "forward Euler (the paper's eq. 19 sampled)"),
-    Discretization("implicit", "backward Euler, set-valued Sign (no chattering from the step)"),
-    Discretization("implicit-dc", "implicit, compensating the measured disturbance"),
-):
-    SCHEMES.add(_scheme.name, _scheme)
-
-DISCRETIZATIONS = SCHEMES.names()
-"""Names of the STA discretizations."""
 
 _TINY = float(np.finfo(float).tiny)
 
@@ -189,3 +169,131 @@ def implicit_sta_step(
     _implicit_many(s, w, h, k1, k2, dist, out)
     s_next, u, w_next, sigma = (row.reshape(shape) for row in out)
     return s_next, u, w_next, sigma
+
+
+class ExplicitStep(NamedTuple):
+    """The ``"explicit"`` (forward-Euler) STA step of period ``h`` [s]."""
+
+    h: float
+
+
+class ImplicitStep(NamedTuple):
+    """The ``"implicit"`` (backward-Euler) STA step of period ``h`` [s]."""
+
+    h: float
+
+
+class ImplicitDcStep(NamedTuple):
+    """The ``"implicit-dc"`` STA step of period ``h`` [s]: implicit, plus the measured ``d``."""
+
+    h: float
+
+
+StaStep = ExplicitStep | ImplicitStep | ImplicitDcStep
+"""The STA discretizations' step objects."""
+
+
+@dataclass(frozen=True)
+class Discretization:
+    """An STA discretization: its name and its step object's type.
+
+    Attributes:
+        name: Its ``discretization`` value.
+        summary: What it does, one line.
+        step: The type of its step object (``step(h)``), for which
+            :func:`sta_update` and :func:`uses_disturbance` are registered.
+    """
+
+    name: str
+    summary: str
+    step: type[StaStep]
+
+
+SCHEMES: Registry[Discretization] = Registry("discretization")
+"""STA discretizations, by name."""
+for _scheme in (
+    Discretization("explicit", "forward Euler (the paper's eq. 19 sampled)", ExplicitStep),
+    Discretization(
+        "implicit", "backward Euler, set-valued Sign (no chattering from the step)", ImplicitStep
+    ),
+    Discretization(
+        "implicit-dc", "implicit, compensating the measured disturbance", ImplicitDcStep
+    ),
+):
+    SCHEMES.add(_scheme.name, _scheme)
+
+DISCRETIZATIONS = SCHEMES.names()
+"""Names of the STA discretizations (those declared with the package)."""
+
+
+def sta_step(discretization: str, h: float) -> StaStep:
+    """The step object of the discretization named ``discretization``, period ``h`` [s]."""
+    return SCHEMES.get(discretization).step(h)
+
+
+@kind_function
+def sta_update(
+    scheme: StaStep, s: float, w: float, k1: float, k2: float, d: float
+) -> tuple[float, float]:
+    """One joint's STA step by the scheme's kind.
+
+    Args:
+        scheme: The step object (its type is the discretization; ``scheme.h``
+            the period [s]).
+        s: Sliding variable where the step starts [rad/s].
+        w: Integral state at the sample [rad/s^2].
+        k1: First gain [(rad/s)^(1/2)/s].
+        k2: Second gain [rad/s^3].
+        d: Disturbance rate measured over the last sample [rad/s^2] (0 unless
+            :func:`uses_disturbance` is true for the scheme).
+
+    Returns:
+        ``(u, w_next)``: the sliding rate to apply over the sample and the
+        integral state at the next sample [rad/s^2].
+    """
+    raise NotImplementedError  # the function registered for the record's type runs instead
+
+
+@kind_function
+def uses_disturbance(scheme: StaStep) -> bool:
+    """Whether the scheme's step takes the disturbance ``d`` measured over the last sample."""
+    raise NotImplementedError  # the function registered for the record's type runs instead
+
+
+@sta_update.register(ExplicitStep)
+@jit
+def _explicit_update(
+    scheme: ExplicitStep, s: float, w: float, k1: float, k2: float, d: float
+) -> tuple[float, float]:
+    return explicit_sta(s, w, scheme.h, k1, k2)
+
+
+@sta_update.register(ImplicitStep)
+@jit
+def _implicit_update(
+    scheme: ImplicitStep, s: float, w: float, k1: float, k2: float, d: float
+) -> tuple[float, float]:
+    _, u, w_next, _ = implicit_sta(s, w, scheme.h, k1, k2, 0.0)
+    return u, w_next
+
+
+@sta_update.register(ImplicitDcStep)
+@jit
+def _implicit_dc_update(
+    scheme: ImplicitDcStep, s: float, w: float, k1: float, k2: float, d: float
+) -> tuple[float, float]:
+    _, u, w_next, _ = implicit_sta(s, w, scheme.h, k1, k2, d)
+    return u, w_next
+
+
+@uses_disturbance.register(ExplicitStep)
+@uses_disturbance.register(ImplicitStep)
+@jit
+def _without_disturbance(scheme: ExplicitStep | ImplicitStep) -> bool:
+    return False
+
+
+@uses_disturbance.register(ImplicitDcStep)
+@jit
+def _with_disturbance(scheme: ImplicitDcStep) -> bool:
+    return True

@@ -21,10 +21,11 @@ negative ``x`` never meets a fractional power.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from stsmc_pin._jit import fmax, jit, sig
+from stsmc_pin._jit import fmax, jit, kind_function, sig
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
@@ -143,42 +144,61 @@ def surface_params_from_dict(data: dict[str, object]) -> SurfaceParams:
     raise ParameterError(f"surface: expected one of {', '.join(SURFACES)}; got {kind!r}")
 
 
-SURFACE_CODES = {"terminal": 0, "nonsingular": 1}
-"""Integer code of each surface in the compiled kernels."""
+class TerminalSurfaceRecord(NamedTuple):
+    """The terminal surface's parameters, packed for the compiled step (a surface kind).
+
+    Attributes:
+        beta: Surface slope per joint [(rad/s) / rad^alpha].
+        alpha: Exponent per joint.
+        e_min: Floor of ``|e|`` per joint [rad].
+    """
+
+    beta: np.ndarray
+    alpha: np.ndarray
+    e_min: np.ndarray
 
 
-def surface_rows(params: SurfaceParams, nv: int) -> tuple[int, np.ndarray]:
-    """The surface's code and its parameters packed for the kernels.
+class NonsingularSurfaceRecord(NamedTuple):
+    """The non-singular surface's parameters, packed for the compiled step (a surface kind).
 
-    Returns:
-        ``(code, rows)``: :data:`SURFACE_CODES` of the surface and a (3, nv)
-        array, rows ``beta, alpha, e_min`` (terminal) or
-        ``beta, gamma, de_min`` (non-singular).
+    Attributes:
+        beta: Surface weight per joint [(rad/s)^gamma / rad].
+        gamma: Exponent per joint.
+        de_min: Floor of ``|de|`` per joint [rad/s].
+    """
+
+    beta: np.ndarray
+    gamma: np.ndarray
+    de_min: np.ndarray
+
+
+SurfaceRecord = TerminalSurfaceRecord | NonsingularSurfaceRecord
+"""The surface kinds of the compiled step."""
+
+
+def surface_record(params: SurfaceParams, nv: int) -> SurfaceRecord:
+    """The surface's parameters as the record of its kind, one value per joint.
 
     Raises:
         ParameterError: A per-joint value whose length is not ``nv``.
     """
-    if isinstance(params, TerminalSurfaceParams):
-        names = ("beta", "alpha", "e_min")
-        code = SURFACE_CODES["terminal"]
-    else:
-        names = ("beta", "gamma", "de_min")
-        code = SURFACE_CODES["nonsingular"]
-    rows = np.stack([joint_array(getattr(params, n), nv, n) for n in names])
-    return code, rows
+    record: type[SurfaceRecord] = (
+        TerminalSurfaceRecord
+        if isinstance(params, TerminalSurfaceParams)
+        else NonsingularSurfaceRecord
+    )
+    return record(*(joint_array(getattr(params, n), nv, n) for n in record._fields))
 
 
-@jit
+@kind_function
 def surface_terms(
-    code: int, p0: float, p1: float, p2: float, e: float, de: float
+    surface: SurfaceRecord, j: int, e: float, de: float
 ) -> tuple[float, float, float]:
-    """One joint's ``s``, ``a_eq`` and ``b_in`` at ``(e [rad], de [rad/s])``.
+    """Joint ``j``'s ``s``, ``a_eq`` and ``b_in`` at ``(e [rad], de [rad/s])``, by the surface's kind.
 
     Args:
-        code: :data:`SURFACE_CODES` of the surface.
-        p0: ``beta``.
-        p1: ``alpha`` (terminal) or ``gamma`` (non-singular).
-        p2: ``e_min`` [rad] (terminal) or ``de_min`` [rad/s] (non-singular).
+        surface: The surface's record.
+        j: Joint index.
         e: Position error [rad].
         de: Velocity error [rad/s].
 
@@ -187,12 +207,28 @@ def surface_terms(
         ``ds/dt = u``: ``s`` in [rad/s] (terminal) or [rad] (non-singular),
         ``a_eq`` in [rad/s^2], ``b_in`` 1 (terminal) or in [1/s].
     """
-    if code == 0:  # terminal: s = de + beta sig(e)^alpha
-        beta, alpha, e_min = p0, p1, p2
-        s = beta * sig(e, alpha) + de
-        a_eq = (fmax(abs(e), e_min) ** (alpha - 1.0) * de) * (-beta * alpha)
-        return s, a_eq, 1.0
-    beta, gamma, de_min = p0, p1, p2  # non-singular: s = e + sig(de)^gamma / beta
+    raise NotImplementedError  # the function registered for the record's type runs instead
+
+
+@surface_terms.register(TerminalSurfaceRecord)
+@jit
+def terminal_terms(
+    surface: TerminalSurfaceRecord, j: int, e: float, de: float
+) -> tuple[float, float, float]:
+    """:func:`surface_terms` of the terminal surface ``s = de + beta sig(e)^alpha``."""
+    beta, alpha, e_min = surface.beta[j], surface.alpha[j], surface.e_min[j]
+    s = beta * sig(e, alpha) + de
+    a_eq = (fmax(abs(e), e_min) ** (alpha - 1.0) * de) * (-beta * alpha)
+    return s, a_eq, 1.0
+
+
+@surface_terms.register(NonsingularSurfaceRecord)
+@jit
+def nonsingular_terms(
+    surface: NonsingularSurfaceRecord, j: int, e: float, de: float
+) -> tuple[float, float, float]:
+    """:func:`surface_terms` of the non-singular surface ``s = e + sig(de)^gamma / beta``."""
+    beta, gamma, de_min = surface.beta[j], surface.gamma[j], surface.de_min[j]
     beta_over_gamma = beta / gamma
     s = (1.0 / beta) * sig(de, gamma) + e
     a_eq = -beta_over_gamma * sig(de, 2.0 - gamma)
@@ -207,11 +243,9 @@ def command(a_d: float, a_eq: float, b_in: float, u: float) -> float:
 
 
 @jit
-def _update(code: int, rows: np.ndarray, e: np.ndarray, de: np.ndarray, out: np.ndarray) -> None:
-    for j in range(rows.shape[1]):
-        out[0, j], out[1, j], out[2, j] = surface_terms(
-            code, rows[0, j], rows[1, j], rows[2, j], e[j], de[j]
-        )
+def _update(surface: SurfaceRecord, e: np.ndarray, de: np.ndarray, out: np.ndarray) -> None:
+    for j in range(e.shape[0]):
+        out[0, j], out[1, j], out[2, j] = surface_terms(surface, j, e[j], de[j])
 
 
 @jit
@@ -231,8 +265,8 @@ class Surface:
         nv: Number of joints.
 
     Attributes:
-        code: :data:`SURFACE_CODES` of the surface.
-        rows: Parameters packed as :func:`surface_rows` returns, (3, nv).
+        record: The surface's parameters as the compiled step reads them
+            (:func:`surface_record`).
         s: Sliding variable of the last :meth:`update`, shape (nv,):
             [rad/s] for the terminal surface, [rad] for the non-singular one
             (m instead of rad on prismatic joints).
@@ -248,7 +282,7 @@ class Surface:
     def __init__(self, params: SurfaceParams, nv: int) -> None:
         self.params = params
         self.nv = nv
-        self.code, self.rows = surface_rows(params, nv)
+        self.record = surface_record(params, nv)
         self._terms = np.zeros((3, nv))
         self.s, self.a_eq, self.b_in = self._terms
 
@@ -259,7 +293,7 @@ class Surface:
             ParameterError: ``e`` or ``de`` not of shape (nv,).
         """
         e, de = (joint_vector(x, self.nv, n) for x, n in ((e, "e"), (de, "de")))
-        _update(self.code, self.rows, e, de, self._terms)
+        _update(self.record, e, de, self._terms)
 
     def command(self, a_d: np.ndarray, u: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Write into ``out`` the acceleration that gives ``ds/dt = u`` [rad/s^2].
@@ -306,7 +340,7 @@ class TerminalSurface(Surface):
         if not isinstance(params, TerminalSurfaceParams):
             raise ParameterError(f"params: expected TerminalSurfaceParams, got {params!r}")
         super().__init__(params, nv)
-        self.beta, self.alpha, self.e_min = self.rows
+        self.beta, self.alpha, self.e_min = self.record
 
 
 class NonsingularSurface(Surface):
@@ -351,7 +385,7 @@ class NonsingularSurface(Surface):
         if not isinstance(params, NonsingularSurfaceParams):
             raise ParameterError(f"params: expected NonsingularSurfaceParams, got {params!r}")
         super().__init__(params, nv)
-        self.beta, self.gamma, self.de_min = self.rows
+        self.beta, self.gamma, self.de_min = self.record
 
 
 def make_surface(params: SurfaceParams, nv: int) -> TerminalSurface | NonsingularSurface:
