@@ -38,6 +38,7 @@ nav:
       - Cartesian paths: tutorials/cartesian.md
   - Developers:
       - Testing the law from outside: developers/testing.md
+      - "The compiled law: records and kinds": developers/kernel.md
   - API reference:
       - Overview: api/index.md
       - stsmc_pin.robot: api/robot.md

@@ -28,16 +28,19 @@ global constants they read, which Numba freezes into the machine code.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import marshal
 import math
 import os
+import pickle
 import types
 from collections.abc import Callable, Iterator
 from typing import Any, TypeVar, cast
 
 import numba
 import numpy as np
-from numba.core.caching import FunctionCache
+from numba.core.caching import FunctionCache, IndexDataCacheFile
 from numba.core.dispatcher import Dispatcher
 from numba.extending import overload
 
@@ -97,7 +100,8 @@ def source_key(py_func: Callable[..., Any]) -> str:
     """A hash of everything compiled into ``py_func``'s machine code besides its bytecode.
 
     The source of ``py_func``'s file and of the file of every compiled
-    function it calls, transitively, and the values of the numeric, string,
+    function it calls, transitively (the code itself for a function without
+    a file, defined by ``exec``), and the values of the numeric, string,
     tuple and array globals they read.
     """
     files: set[str] = set()
@@ -109,7 +113,11 @@ def source_key(py_func: Callable[..., Any]) -> str:
         if id(fn) in seen:
             continue
         seen.add(id(fn))
-        files.add(fn.__code__.co_filename)
+        if os.path.isfile(fn.__code__.co_filename):
+            files.add(fn.__code__.co_filename)
+        else:  # defined by exec: no file, its code instead
+            digest = hashlib.sha256(marshal.dumps(fn.__code__)).hexdigest()
+            constants.append(f"{fn.__module__}.{fn.__qualname__}:code={digest}")
         for name, value in _callees(fn):
             if isinstance(value, Dispatcher):
                 todo.append(value.py_func)
@@ -126,12 +134,45 @@ def source_key(py_func: Callable[..., Any]) -> str:
     return hasher.hexdigest()
 
 
+class _TolerantIndexFile(IndexDataCacheFile):
+    """Numba's cache index, read as empty when an entry cannot be unpickled.
+
+    An entry's key holds the types of its arguments; a kind defined outside
+    the package (a record type of a script or a test) is pickled by
+    reference, and a process that cannot import it would otherwise fail at
+    its first call. The index is rewritten at the next save.
+    """
+
+    def _load_index(self) -> dict[Any, Any]:
+        try:
+            return cast(dict[Any, Any], super()._load_index())
+        except (ImportError, AttributeError, pickle.UnpicklingError):
+            return {}
+
+
 class _SourceKeyedCache(FunctionCache):
     """Numba's function cache, its index key extended by :func:`source_key`.
 
     The key is computed when an entry is looked up or saved (at the first
     call), by then every module the function calls is imported.
     """
+
+    def __init__(self, py_func: Callable[..., Any]) -> None:
+        super().__init__(py_func)
+        self._cache_file = _TolerantIndexFile(
+            cache_path=self._cache_path,
+            filename_base=self._impl.filename_base,
+            source_stamp=self._impl.locator.get_source_stamp(),
+        )
+
+    def save_overload(self, sig: Any, data: Any) -> None:
+        """Save a compiled entry, unless its key names a class pickle cannot find.
+
+        A kind defined where pickle cannot name it (inside a function, or in
+        code run by ``exec``) is compiled in each process instead.
+        """
+        with contextlib.suppress(pickle.PicklingError, AttributeError, TypeError):
+            super().save_overload(sig, data)
 
     def _index_key(self, sig: Any, codegen: Any) -> tuple[Any, ...]:
         return (*super()._index_key(sig, codegen), source_key(self._py_func))

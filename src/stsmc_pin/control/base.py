@@ -15,6 +15,7 @@ import numpy as np
 from numba.core import types
 from numba.core.errors import TypingError
 from numba.experimental import structref
+from numba.extending import typeof_impl
 
 from stsmc_pin._jit import JIT_ENABLED, jit
 from stsmc_pin.control._validate import joint_vector
@@ -214,15 +215,14 @@ class ControllerRecord(structref.StructRefProxy):
     A Numba ``StructRef`` (a plain object under ``NUMBA_DISABLE_JIT=1``),
     so a step's call costs one argument however many fields it has; its
     Numba type is that of its fields, so each kind of law (surface, gain law,
-    STA step object) has its own machine code.
+    STA step object) has its own machine code. Built as
+    ``ControllerRecord(law, state)``.
 
-    Args:
+    Attributes:
         law: The law's parameters, a ``NamedTuple`` of records and per-joint
             arrays (read only).
         state: The law's state, a ``NamedTuple`` of arrays the step updates
             in place (the controller keeps the same arrays for its signals).
-
-    Attributes:
         have_prev: Whether a previous sample exists (its history is valid).
         limited: Whether the torque was limited at the last sample.
     """
@@ -232,13 +232,19 @@ class ControllerRecord(structref.StructRefProxy):
     have_prev: bool
     limited: bool
 
-    def __new__(cls, law: NamedTuple, state: NamedTuple) -> ControllerRecord:
+    def __new__(cls, law: NamedTuple, state: NamedTuple) -> ControllerRecord:  # noqa: D102
         if JIT_ENABLED:
             return cast(ControllerRecord, _new_record(law, state))
         return cast(ControllerRecord, _PlainRecord(law, state, False, False))
 
 
 structref.define_proxy(ControllerRecord, ControllerRecordType, list(_RECORD_FIELDS))
+
+
+@typeof_impl.register(ControllerRecord)
+def _typeof_record(val: ControllerRecord, c: object) -> ControllerRecordType:
+    """The record's Numba type, straight away (Numba's generic lookup tries other protocols first)."""
+    return val._type  # type: ignore[no-any-return]
 
 
 @jit

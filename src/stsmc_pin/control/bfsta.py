@@ -90,7 +90,7 @@ from stsmc_pin.control.limits import (
     torque_limits,
 )
 from stsmc_pin.control.sta import (
-    DISCRETIZATIONS,
+    STA_STEPS,
     StaStep,
     sta_step,
     sta_update,
@@ -129,12 +129,12 @@ def check_dt(dt: object) -> float:
 
 
 def check_discretization(discretization: object) -> str:
-    """Validate an STA discretization name.
+    """Validate an STA discretization name (one of :data:`~stsmc_pin.control.sta.STA_STEPS`).
 
     Raises:
         ParameterError: Listing the accepted names.
     """
-    return choice(discretization, "discretization", DISCRETIZATIONS)
+    return choice(discretization, "discretization", tuple(STA_STEPS))
 
 
 def check_bool(value: object, name: str) -> bool:
