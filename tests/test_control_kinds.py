@@ -25,7 +25,7 @@ import math
 from typing import NamedTuple
 
 from stsmc_pin._jit import jit
-from stsmc_pin.control.sta import STA_STEPS, sta_update, uses_disturbance
+from stsmc_pin.control.sta import SCHEMES, Discretization, sta_update, uses_disturbance
 
 
 class SymplecticStep(NamedTuple):
@@ -45,7 +45,7 @@ def _no_disturbance(scheme):
     return False
 
 
-STA_STEPS["symplectic"] = SymplecticStep
+SCHEMES.add("symplectic", Discretization("symplectic", "integral first", SymplecticStep))
 """
 
 _RUN = """

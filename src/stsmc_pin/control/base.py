@@ -244,7 +244,7 @@ structref.define_proxy(ControllerRecord, ControllerRecordType, list(_RECORD_FIEL
 @typeof_impl.register(ControllerRecord)
 def _typeof_record(val: ControllerRecord, c: object) -> ControllerRecordType:
     """The record's Numba type, straight away (Numba's generic lookup tries other protocols first)."""
-    return val._type  # type: ignore[no-any-return]
+    return val._type  # type: ignore[attr-defined]
 
 
 @jit

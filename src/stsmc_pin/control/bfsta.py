@@ -90,7 +90,7 @@ from stsmc_pin.control.limits import (
     torque_limits,
 )
 from stsmc_pin.control.sta import (
-    STA_STEPS,
+    SCHEMES,
     StaStep,
     sta_step,
     sta_update,
@@ -129,12 +129,12 @@ def check_dt(dt: object) -> float:
 
 
 def check_discretization(discretization: object) -> str:
-    """Validate an STA discretization name (one of :data:`~stsmc_pin.control.sta.STA_STEPS`).
+    """Validate an STA discretization name (one declared in :data:`~stsmc_pin.control.sta.SCHEMES`).
 
     Raises:
         ParameterError: Listing the accepted names.
     """
-    return choice(discretization, "discretization", tuple(STA_STEPS))
+    return choice(discretization, "discretization", SCHEMES.names())
 
 
 def check_bool(value: object, name: str) -> bool:
