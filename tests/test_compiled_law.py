@@ -116,3 +116,29 @@ def test_works_where_numba_has_no_cache_folder(two_link: RobotModel, tmp_path: P
     ctrl = make_controller("bf-sta", two_link, DT)
     q, zero = np.array([0.1, -0.2]), np.zeros(2)
     np.testing.assert_array_equal(np.load(tmp_path / "tau.npy"), ctrl.step(0.0, q, *[zero] * 4))
+
+
+@pytest.mark.parametrize("kind", ["bf-sta", "ct-pd"])
+def test_a_copied_or_unpickled_controller_continues_on_its_own_state(
+    two_link: RobotModel, kind: str
+) -> None:
+    import copy
+    import pickle
+
+    ctrl = make_controller(kind, two_link, DT, tau_max=50.0)
+    rng = np.random.default_rng(3)
+    zero = np.zeros(2)
+    states = [(rng.normal(0.0, 0.3, 2), rng.normal(0.0, 2.0, 2)) for _ in range(12)]
+    for k, (q, v) in enumerate(states[:6]):
+        ctrl.step(k * DT, q, v, zero, zero, zero)
+    copies = [copy.deepcopy(ctrl), pickle.loads(pickle.dumps(ctrl))]
+    before = ctrl.signals.w.copy(), ctrl.signals.saturation_count.copy()
+    expected = []
+    for k, (q, v) in enumerate(states[6:], start=6):
+        expected.append(ctrl.step(k * DT, q, v, zero, zero, zero).copy())
+    for other in copies:
+        assert other.signals.w.tolist() == before[0].tolist()  # not moved by the original
+        assert other.signals.saturation_count.tolist() == before[1].tolist()
+        for (q, v), tau, k in zip(states[6:], expected, range(6, 12), strict=True):
+            np.testing.assert_array_equal(other.step(k * DT, q, v, zero, zero, zero), tau)
+        np.testing.assert_array_equal(other.signals.w, ctrl.signals.w)

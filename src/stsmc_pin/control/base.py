@@ -254,10 +254,16 @@ def _new_record(law: NamedTuple, state: NamedTuple) -> ControllerRecord:
 
 
 @jit
-def clear_history(record: ControllerRecord) -> None:
-    """Forget the previous sample: no history, torque not limited."""
-    record.have_prev = False
-    record.limited = False
+def set_history(record: ControllerRecord, have_prev: bool, limited: bool) -> None:
+    """Set the record's flags (``False, False``: forget the previous sample)."""
+    record.have_prev = have_prev
+    record.limited = limited
+
+
+@jit
+def history(record: ControllerRecord) -> tuple[bool, bool]:
+    """The record's flags ``(have_prev, limited)``."""
+    return record.have_prev, record.limited
 
 
 def _freeze(record: tuple[Any, ...]) -> None:
@@ -340,8 +346,22 @@ class CompiledController:
         """
         for array in self._state:
             array.fill(0)
-        clear_history(self._record)
+        set_history(self._record, False, False)
         self._start(t0)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """For copy and pickle: everything but the record, which refers to the law and state."""
+        state = dict(self.__dict__)
+        state["_record"] = history(state["_record"])
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """The copy's record, built on the copy's own law and state arrays."""
+        flags = state.pop("_record")
+        self.__dict__.update(state)
+        _freeze(self._law)
+        self._record = ControllerRecord(self._law, self._state)
+        set_history(self._record, *flags)
 
     def step(
         self,
