@@ -30,10 +30,13 @@ from stsmc_pin.replay import export_html
 ROOT = Path(__file__).resolve().parents[1]
 #: Runs whose replay page size is reported: an example configuration (or,
 #: for a robot with repeated meshes, a configuration table) and a duration [s].
-PAGE_CASES: tuple[tuple[str | dict, float], ...] = (
-    ("examples/paper_2link.toml", 5.0),
-    ("examples/ur5_sine.toml", 5.0),
+PAGE_CASES: tuple[tuple[str | dict, float | None], ...] = (
+    ("examples/paper_2link.toml", None),
+    ("examples/ur5_sine.toml", None),
+    ("examples/ur5_cartesian.toml", None),
+    ("examples/panda_waypoints.toml", None),
     ("examples/panda_waypoints.toml", 15.0),
+    ("examples/panda_circle.toml", None),
     ({"robot": {"example": "allegro_right_hand"}, "controller": {"kind": "ct-pd"}}, 3.0),
 )
 
@@ -110,9 +113,11 @@ def main() -> None:
                 else:
                     exp = Experiment.from_dict(config)
                     label = f"{config['robot']['example']} ({config['controller']['kind']})"
-                exp = exp.with_changes({"simulation": {"duration": duration}})
+                if duration is not None:
+                    exp = exp.with_changes({"simulation": {"duration": duration}})
                 path = export_html(exp.run(progress=False), Path(tmp) / "replay.html")
-                page_rows.append([label, f"{duration:g}", f"{path.stat().st_size / 1e6:.2f}"])
+                seconds = exp.config["simulation"]["duration"]
+                page_rows.append([label, f"{seconds:g}", f"{path.stat().st_size / 1e6:.2f}"])
         print_table(["configuration", "duration [s]", "replay.html [MB]"], page_rows)
 
 

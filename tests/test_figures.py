@@ -7,7 +7,14 @@ import pytest
 from matplotlib.image import imread
 
 from stsmc_pin.errors import ParameterError
-from stsmc_pin.figures import FIGURES, decimate_for_drawing, draw_figure, write_figures
+from stsmc_pin.figures import (
+    DPI,
+    FIGURES,
+    _Figures,
+    decimate_for_drawing,
+    draw_figure,
+    write_figures,
+)
 from stsmc_pin.result import Result
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -87,3 +94,16 @@ def test_a_decimated_line_keeps_the_global_min_max_and_each_columns_extremes() -
     assert len(t_kept) <= 2 * 100 + 2 and {7.5, -6.25} <= set(y_kept)
     short_t, short_y = decimate_for_drawing(t[:300], tau[:300], 100)
     assert short_y is tau[:300] or np.array_equal(short_y, tau[:300])  # few samples: as is
+
+
+def test_figures_drawn_over_the_shared_pixels_equal_full_draws(result: Result, tmp_path) -> None:
+    """write_figures draws the frames, time axes and titles once and each figure's own
+    parts over them; every PNG is pixel for pixel matplotlib's full draw of that figure."""
+    paths = write_figures(result, tmp_path)
+    full = _Figures(result)  # the same figure drawn whole, figure after figure
+    for path, name in zip(paths, FIGURES, strict=True):
+        out = tmp_path / f"full-{name}.png"
+        full.draw(name).savefig(out, format="png", dpi=DPI)
+        fast, slow = imread(path)[..., :3], imread(out)[..., :3]
+        assert fast.shape == slow.shape
+        np.testing.assert_array_equal(fast, slow, err_msg=name)

@@ -183,3 +183,17 @@ def test_a_command_whose_texture_is_not_embedded_is_refused() -> None:
         check_self_contained(Dae({}).lower())
     with pytest.raises(ReplayError, match="not embedded as a data: URL"):
         check_self_contained(Dae({"t.png": "http://127.0.0.1:9/t.png"}).lower())
+
+
+def test_a_mesh_changed_after_a_load_is_checked_again(tmp_path: Path, secret: Path) -> None:
+    """Checked meshes are remembered per file version: a later load sees the new content."""
+    (tmp_path / "meshes").mkdir()
+    mesh = tmp_path / "meshes" / "box.dae"
+    mesh.write_text(collada(texture=None), encoding="utf-8")
+    (tmp_path / "arm.urdf").write_text(urdf_with_mesh("meshes/box.dae"))
+    RobotModel.from_urdf(tmp_path / "arm.urdf")
+    RobotModel.from_urdf(tmp_path / "arm.urdf")  # the same file: remembered
+    header = f'<!DOCTYPE COLLADA [<!ENTITY s SYSTEM "{secret.as_uri()}">]>\n'
+    mesh.write_text(header + collada(texture=None), encoding="utf-8")
+    with pytest.raises(RobotModelError, match="DOCTYPE"):
+        RobotModel.from_urdf(tmp_path / "arm.urdf")

@@ -25,6 +25,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
+from matplotlib.transforms import blended_transform_factory
+from PIL import Image
 
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.result import Result, write_with
@@ -33,6 +36,12 @@ from stsmc_pin.task_space import TaskErrors, result_task_errors
 #: Resolution of the PNGs [dots per inch] and width of every figure [in].
 DPI = 110
 FIG_WIDTH = 8.0
+#: zlib level of the joint figures' PNGs (opaque RGB): level 6, PIL's and
+#: matplotlib's default, takes 1.3x the time of 3 for a file 12 % smaller.
+PNG_COMPRESSION = 3
+#: Where the joint figures' y labels sit: their right edge, as a fraction of
+#: the figure's width (0.3 in; tick labels of up to 8 characters fit beside it).
+YLABEL_X = 0.0375
 #: File stem -> (title, y label, quantity, reference quantity or None).
 FIGURES: dict[str, tuple[str, str, str, str | None]] = {
     "positions": ("Joint positions and reference", "position [rad]", "q", "q_ref"),
@@ -103,7 +112,10 @@ class _Figures:
 
     Building the subplots, their ticks and texts costs more than drawing the
     lines, so the six figures of a run share one figure whose lines, labels
-    and titles change between saves.
+    and titles change between saves. What they all show (the frames, the
+    time axes, the subplot titles) is drawn once and kept as pixels
+    (:meth:`png`); each figure then draws only its y axes, lines, legend and
+    title over a copy of them.
     """
 
     def __init__(self, result: Result) -> None:
@@ -113,7 +125,7 @@ class _Figures:
         # Fixed margins [in]: constrained layout would draw every figure twice.
         # Drawn at the PNGs' resolution, so saving reuses the renderer and its text layouts.
         self.fig = Figure(figsize=(FIG_WIDTH, height), dpi=DPI)
-        FigureCanvasAgg(self.fig)
+        self.canvas = FigureCanvasAgg(self.fig)
         bottom, top, gap = 0.5, 1.0, 0.5  # [in]: x label, suptitle, between subplots
         self.title_y = 1.0 - 0.1 / height  # the suptitle's top, 0.1 in below the edge
         axes_height = (height - bottom - top - gap * (nv - 1)) / nv
@@ -133,9 +145,21 @@ class _Figures:
             # An explicit y keeps matplotlib from placing each title by the ticks' extent.
             ax.set_title(f"joint {j + 1}: {result.joint_names[j]}", fontsize="medium", y=1.0)
             ax.grid(True, alpha=0.3)
+            # A fixed place for the y label, near the figure's left edge, spares
+            # measuring every tick label to place it.
+            ax.yaxis.set_label_coords(
+                YLABEL_X,
+                0.5,
+                transform=blended_transform_factory(self.fig.transFigure, ax.transAxes),
+            )
+            # At most 6 y ticks: tick labels are most of what each figure draws anew.
+            ax.yaxis.set_major_locator(MaxNLocator(nbins=5, steps=[1, 2, 2.5, 5, 10]))
         self.axes[-1].set_xlabel("time [s]")
         self.axes[-1].set_xlim(float(result.t[0]), float(result.t[-1]) if result.t.size else 1.0)
         self.columns = int(FIG_WIDTH * DPI)
+        self._background: Any = None
+        self._legend: Any = None
+        self._title: Any = None
 
     def draw(self, name: str) -> Figure:
         title, ylabel, quantity, ref = FIGURES[name]
@@ -165,9 +189,55 @@ class _Figures:
             ax.relim(visible_only=True)
             ax.autoscale_view(scalex=False)
         # Every subplot has the same lines: one legend, on the first, says what they are.
-        self.axes[0].legend(loc="upper right", fontsize="small")
-        self.fig.suptitle(f"{title}\n({_subtitle(result)})", y=self.title_y, va="top")
+        self._legend = self.axes[0].legend(loc="upper right", fontsize="small")
+        self._title = self.fig.suptitle(f"{title}\n({_subtitle(result)})", y=self.title_y, va="top")
         return self.fig
+
+    def _draw_shared(self) -> None:
+        """Draw what every figure shows (frames, time axes, subplot titles); keep its pixels."""
+        canvas = self.canvas
+        hidden = [
+            *(ax.yaxis for ax in self.axes),
+            *(line for ax in self.axes for line in ax.lines),
+            *(spine for ax in self.axes for spine in ax.spines.values()),
+        ]
+        for artist in hidden:
+            artist.set_visible(False)
+        if self._legend is not None:
+            self._legend.set_visible(False)
+        if self._title is not None:
+            self._title.set_visible(False)
+        canvas.draw()
+        self._background = canvas.copy_from_bbox(self.fig.bbox)
+        for artist in hidden:
+            artist.set_visible(True)
+        for text in (self._legend, self._title):
+            if text is not None:
+                text.set_visible(True)
+
+    def png(self, name: str) -> bytes:
+        """:meth:`draw` of ``name`` rendered as PNG bytes (the shared pixels drawn once)."""
+        fig = self.draw(name)
+        if self._background is None:
+            self._draw_shared()
+        canvas = self.canvas
+        canvas.restore_region(self._background)
+        # Axes order as in a full draw: axis (grid, ticks, labels), lines, spines, legend.
+        for ax in self.axes:
+            ax.get_ylim()  # applies a pending autoscale
+            ax.draw_artist(ax.yaxis)
+            for line in sorted(ax.lines, key=lambda a: a.get_zorder()):
+                ax.draw_artist(line)
+            for spine in ax.spines.values():
+                ax.draw_artist(spine)
+        self.axes[0].draw_artist(self._legend)
+        fig.draw_artist(self._title)
+        width, height = canvas.get_width_height()
+        rgba = Image.frombuffer("RGBA", (width, height), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+        image = rgba.convert("RGB")
+        buffer = io.BytesIO()
+        image.save(buffer, format="png", compress_level=PNG_COMPRESSION, dpi=(DPI, DPI))
+        return buffer.getvalue()
 
 
 def draw_figure(result: Result, name: str) -> Figure:
@@ -222,11 +292,7 @@ def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = DPI) -> Pa
     """Render ``fig`` as PNG and write it to ``path`` atomically."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi)
-
-    def writer(handle: IO[Any]) -> None:
-        handle.write(buffer.getvalue())
-
-    return write_with(path, writer)
+    return _write_png(buffer.getvalue(), Path(path))
 
 
 def write_figures(
@@ -261,5 +327,12 @@ def write_figures(
             paths.append(save_figure(draw_task_errors(result, errors), out / f"{name}.png"))
         else:
             assert figures is not None
-            paths.append(save_figure(figures.draw(name), out / f"{name}.png"))
+            paths.append(_write_png(figures.png(name), out / f"{name}.png"))
     return paths
+
+
+def _write_png(data: bytes, path: Path) -> Path:
+    def writer(handle: IO[Any]) -> None:
+        handle.write(data)
+
+    return write_with(path, writer)

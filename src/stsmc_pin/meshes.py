@@ -142,17 +142,39 @@ def check_mesh(path: Path, name: str, roots: Sequence[Path], where: str) -> Path
             f"{', '.join(MESH_SUFFIXES)}"
         )
     try:
-        raw = real.read_bytes()
+        stat = real.stat()
+        key = (str(real), stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns)
+        textures = _CHECKED.get(key)
+        if textures is None:
+            textures = _check_content(real.read_bytes(), suffix, what)
     except OSError as exc:
         raise RobotModelError(f"{what}: cannot read {real} ({exc.strerror or exc})") from None
+    if len(_CHECKED) >= _CHECKED_MAX:
+        _CHECKED.clear()
+    _CHECKED[key] = textures
+    for texture in textures:
+        check_texture(texture, real, roots, what)
+    return real
+
+
+#: Mesh files whose content passed :func:`check_mesh` in this process, by
+#: (path, device, inode, size, modification time): the texture names each
+#: names. A robot is loaded several times per run (the model, the replay's
+#: model and visual geometry) and per sweep run, and parsing its COLLADA
+#: files was most of the cost; a file that changes is checked again.
+_CHECKED: dict[tuple[str, int, int, int, int], tuple[str, ...]] = {}
+_CHECKED_MAX = 512
+
+
+def _check_content(raw: bytes, suffix: str, what: str) -> tuple[str, ...]:
+    """Check a mesh file's bytes against its format; return the textures it names."""
     if suffix == ".stl":
         _check_stl(raw, what)
-    elif suffix == ".obj":
+        return ()
+    if suffix == ".obj":
         _check_obj(raw, what)
-    else:
-        for texture in collada_textures(raw, what):
-            check_texture(texture, real, roots, what)
-    return real
+        return ()
+    return tuple(collada_textures(raw, what))
 
 
 def _check_stl(raw: bytes, what: str) -> None:

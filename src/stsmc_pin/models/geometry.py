@@ -29,6 +29,7 @@ from stsmc_pin.meshes import MESH_SUFFIXES, check_mesh, parse_xml
 from stsmc_pin.models.continuous import angle_model
 from stsmc_pin.models.problems import warn_once
 from stsmc_pin.models.urdf import MESH_RULE, resolve_mesh
+from stsmc_pin.visual import visual_geometry as read_visuals
 
 if TYPE_CHECKING:
     from stsmc_pin.robot import RobotModel
@@ -135,7 +136,7 @@ def visual_geometry(robot: RobotModel, mesh_loader: dict[str, Any], lock: Any) -
 
     Args:
         robot: The arm.
-        mesh_loader: Keyword arguments for Pinocchio's geometry builder.
+        mesh_loader: Unused (the meshes are not loaded: :mod:`stsmc_pin.visual`).
         lock: ``lock(full) -> (joint ids, q)`` for ``pin.buildReducedModel``.
     """
     if not robot.urdf_xml:
@@ -143,9 +144,9 @@ def visual_geometry(robot: RobotModel, mesh_loader: dict[str, Any], lock: Any) -
     xml, failures = drawable_urdf(robot)
     try:
         full, _ = angle_model(pin.buildModelFromXML(xml))
-        geom = pin.buildGeomFromUrdfString(
-            full, xml, pin.GeometryType.VISUAL, package_dirs=[], **mesh_loader
-        )
+        # The meshes' files, scales, colours and placements, not their triangles:
+        # Pinocchio's builder would parse every mesh into an unused collision structure.
+        geom = read_visuals(full, parse_xml(xml.encode("utf-8"), f"URDF {robot.urdf_path}"), Path)
     except (RuntimeError, ValueError) as exc:
         raise RobotModelError(
             f"URDF {robot.urdf_path}: Pinocchio could not build the visual model ({exc})"
