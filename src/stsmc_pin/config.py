@@ -788,7 +788,11 @@ def _resolve_trajectory(
     except MissingDependencyError as exc:
         raise ConfigError(f"trajectory.kind: '{kind}': {exc}") from None
     t = np.arange(int(round(sim.duration * sim.rate)) + 1) / sim.rate
-    q_d = np.array([reference.sample(float(tk))[0].copy() for tk in t])
+    many = getattr(reference, "sample_many", None)  # the same numbers, in one call
+    if many is not None:
+        q_d = np.asarray(many(t)[0])
+    else:
+        q_d = np.array([reference.sample(float(tk))[0].copy() for tk in t])
     _check_limits("trajectory", q_d, robot, t)
     return {"kind": kind, **resolved.to_dict()}, reference
 
