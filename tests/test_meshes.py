@@ -191,9 +191,10 @@ def test_a_mesh_changed_after_a_load_is_checked_again(tmp_path: Path, secret: Pa
     mesh = tmp_path / "meshes" / "box.dae"
     mesh.write_text(collada(texture=None), encoding="utf-8")
     (tmp_path / "arm.urdf").write_text(urdf_with_mesh("meshes/box.dae"))
-    RobotModel.from_urdf(tmp_path / "arm.urdf")
-    RobotModel.from_urdf(tmp_path / "arm.urdf")  # the same file: remembered
+    robot = RobotModel.from_urdf(tmp_path / "arm.urdf")
+    robot.visual_model()
+    robot.visual_model()  # the same file: remembered
     header = f'<!DOCTYPE COLLADA [<!ENTITY s SYSTEM "{secret.as_uri()}">]>\n'
     mesh.write_text(header + collada(texture=None), encoding="utf-8")
     with pytest.raises(RobotModelError, match="DOCTYPE"):
-        RobotModel.from_urdf(tmp_path / "arm.urdf")
+        robot.visual_model()
