@@ -53,7 +53,7 @@ def benchmark_state(robot: RobotModel, seed: int = 0) -> tuple[np.ndarray, np.nd
 def sine_reference(
     robot: RobotModel, amplitude: float = 0.3, frequency: float = 0.5
 ) -> Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """q_d(t) = home + A sin(2 pi f t + phase_i), with analytic v_d and a_d.
+    """q_ref(t) = home + A sin(2 pi f t + phase_i), with analytic v_ref and a_ref.
 
     Args:
         robot: Gives the home configuration and the number of joints.
@@ -66,10 +66,10 @@ def sine_reference(
 
     def reference(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         arg = omega * t + phase
-        q_d = home + amplitude * np.sin(arg)
-        v_d = amplitude * omega * np.cos(arg)
-        a_d = -amplitude * omega**2 * np.sin(arg)
-        return q_d, v_d, a_d
+        q_ref = home + amplitude * np.sin(arg)
+        v_ref = amplitude * omega * np.cos(arg)
+        a_ref = -amplitude * omega**2 * np.sin(arg)
+        return q_ref, v_ref, a_ref
 
     return reference
 

@@ -66,8 +66,8 @@ def mujoco_closed_loop(
     controller.reset()
     for k in range(n):
         t = k * dt
-        q_d, v_d, a_d = sample(t)
-        tau = step(t, qpos, qvel, q_d, v_d, a_d)
+        q_ref, v_ref, a_ref = sample(t)
+        tau = step(t, qpos, qvel, q_ref, v_ref, a_ref)
         q_log[k] = qpos
         v_log[k] = qvel
         tau_log[k] = tau

@@ -41,10 +41,10 @@ def main() -> None:
         robot = load_robot(name)
         model, data = robot.model, robot.data
         reference = SineReference(0.3, 0.5, offset=robot.home(), nv=robot.nv)
-        q_d, v_d, a_d = (x.copy() for x in reference.sample(0.7))
+        q_ref, v_ref, a_ref = (x.copy() for x in reference.sample(0.7))
         rng = np.random.default_rng(1)
-        q = q_d + rng.uniform(-0.01, 0.01, robot.nv)
-        v = v_d + rng.uniform(-0.05, 0.05, robot.nv)
+        q = q_ref + rng.uniform(-0.01, 0.01, robot.nv)
+        v = v_ref + rng.uniform(-0.05, 0.05, robot.nv)
         fns: dict[str, Callable[[], object]] = {
             "crba": lambda m=model, d=data, q=q: pin.crba(m, d, q),
             "nle": lambda m=model, d=data, q=q, v=v: pin.nonLinearEffects(m, d, q, v),
@@ -56,7 +56,7 @@ def main() -> None:
             label = kind if discretization is None else f"{kind} {discretization}"
             labels.append(label)
             # At t = 0.7 s, past t1 = 0.5 s: the barrier branch of the BF-STA gains runs.
-            fns[label] = lambda c=controller, q=q, v=v: c.step(0.7, q, v, q_d, v_d, a_d)  # noqa: B023
+            fns[label] = lambda c=controller, q=q, v=v: c.step(0.7, q, v, q_ref, v_ref, a_ref)  # noqa: B023
         us = per_call_us_many(fns, args.number, args.repeat)
         floor = us["crba"] + us["nle"]
         for label in labels:

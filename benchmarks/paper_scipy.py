@@ -5,7 +5,7 @@ Usage: ``python benchmarks/paper_scipy.py [--duration S] [--repeat N]``
 The closed form of the paper's arm (point masses m1 = 10 kg, m2 = 1 kg at the
 tips of 1 m links, g = 9.8 m/s^2) is integrated by
 ``scipy.integrate.solve_ivp`` with the same computed-torque PD law as the other
-benchmarks and the paper's reference ``q_d = [sin(pi t), cos(pi t)]``:
+benchmarks and the paper's reference ``q_ref = [sin(pi t), cos(pi t)]``:
 
 - ``solve_ivp continuous``: the control law inside the right-hand side (no
   sampling), RK45 at the default and at tight tolerances;
@@ -58,16 +58,16 @@ def closed_form(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def paper_reference(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """q_d = [sin(pi t), cos(pi t)] and its derivatives."""
+    """q_ref = [sin(pi t), cos(pi t)] and its derivatives."""
     s, c, w = math.sin(math.pi * t), math.cos(math.pi * t), math.pi
     return np.array([s, c]), np.array([w * c, -w * s]), np.array([-w * w * s, -w * w * c])
 
 
 def control(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Computed-torque PD on the closed form [N m]."""
-    q_d, v_d, a_d = paper_reference(t)
+    q_ref, v_ref, a_ref = paper_reference(t)
     M, n = closed_form(q, v)
-    return M @ (a_d - KD * (v - v_d) - KP * (q - q_d)) + n
+    return M @ (a_ref - KD * (v - v_ref) - KP * (q - q_ref)) + n
 
 
 BETA, ALPHA, EPS, T1 = np.array([17.0, 20.0]), 0.9, 0.1, 0.5
@@ -82,8 +82,8 @@ def bf_sta_rhs(t: float, x: np.ndarray) -> np.ndarray:
     (clamped at 0.99 eps), as a paper's ode45 script would write it.
     """
     q, v, w = x[:2], x[2:4], x[4:]
-    q_d, v_d, a_d = paper_reference(t)
-    e, de = q - q_d, v - v_d
+    q_ref, v_ref, a_ref = paper_reference(t)
+    e, de = q - q_ref, v - v_ref
     s = de + BETA * np.abs(e) ** ALPHA * np.sign(e)
     if t < T1:
         k1 = K1_RAMP[0] * t + K1_RAMP[1]
@@ -95,7 +95,7 @@ def bf_sta_rhs(t: float, x: np.ndarray) -> np.ndarray:
     u = -k1 * np.sqrt(np.abs(s)) * np.sign(s) + w
     a_eq = -BETA * ALPHA * np.maximum(np.abs(e), 1e-6) ** (ALPHA - 1.0) * de
     M, n = closed_form(q, v)
-    tau = M @ (a_d + a_eq + u) + n
+    tau = M @ (a_ref + a_eq + u) + n
     return np.concatenate([v, np.linalg.solve(M, tau - n), -k2 * np.sign(s)])
 
 

@@ -22,9 +22,9 @@ Reference = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 class ReferenceComputedTorque:
-    """Computed-torque PD, ``tau = M(q) (a_d - Kd de - Kp e) + C(q, v) v + G(q)``.
+    """Computed-torque PD, ``tau = M(q) (a_ref - Kd de - Kp e) + C(q, v) v + G(q)``.
 
-    Same call as the package's controllers: ``step(t, q, v, q_d, v_d, a_d)``.
+    Same call as the package's controllers: ``step(t, q, v, q_ref, v_ref, a_ref)``.
 
     Args:
         robot: The controller's model.
@@ -45,17 +45,17 @@ class ReferenceComputedTorque:
         t: float,
         q: np.ndarray,
         v: np.ndarray,
-        q_d: np.ndarray,
-        v_d: np.ndarray,
-        a_d: np.ndarray,
+        q_ref: np.ndarray,
+        v_ref: np.ndarray,
+        a_ref: np.ndarray,
     ) -> np.ndarray:
         """One sample: torque [N m] from the state and the reference."""
         model, data = self.robot.model, self.robot.data
-        e = q - q_d
-        de = v - v_d
+        e = q - q_ref
+        de = v - v_ref
         M = pin.crba(model, data, q).copy()
         nle = pin.nonLinearEffects(model, data, q, v).copy()
-        return M @ (a_d - self.kd * de - self.kp * e) + nle
+        return M @ (a_ref - self.kd * de - self.kp * e) + nle
 
 
 def rk4_step(
@@ -108,8 +108,8 @@ def reference_closed_loop(
 
     Args:
         plant: The simulated robot (may differ from the controller's model).
-        controller: Anything with ``step(t, q, v, q_d, v_d, a_d) -> tau``.
-        reference: ``t -> (q_d, v_d, a_d)``.
+        controller: Anything with ``step(t, q, v, q_ref, v_ref, a_ref) -> tau``.
+        reference: ``t -> (q_ref, v_ref, a_ref)``.
         q0: Initial positions [rad].
         v0: Initial velocities [rad/s].
         dt: Sample period [s].
@@ -126,8 +126,8 @@ def reference_closed_loop(
     q, v = np.array(q0, dtype=float), np.array(v0, dtype=float)
     for k in range(n):
         t = k * dt
-        q_d, v_d, a_d = reference(t)
-        tau = controller.step(t, q, v, q_d, v_d, a_d)
+        q_ref, v_ref, a_ref = reference(t)
+        tau = controller.step(t, q, v, q_ref, v_ref, a_ref)
         t_log.append(t)
         q_log.append(q)
         v_log.append(v)

@@ -64,9 +64,9 @@ def timed_loop(robot: RobotModel, kind: str, duration: float) -> dict[str, np.nd
     qpos, qvel, qfrc = data.qpos, data.qvel, data.qfrc_applied
     for k in range(n):
         t0 = clock()
-        q_d, v_d, a_d = sample(data.time)
+        q_ref, v_ref, a_ref = sample(data.time)
         t1 = clock()
-        tau = step(data.time, qpos, qvel, q_d, v_d, a_d)
+        tau = step(data.time, qpos, qvel, q_ref, v_ref, a_ref)
         t2 = clock()
         qfrc[:] = tau
         mj_step(model, data)

@@ -60,10 +60,10 @@ def run(duration: float, kind: str) -> dict[str, np.ndarray]:
     log = {k: np.empty((n, robot.nv)) for k in ("e", "v", "tau")}
     for k in range(n):
         t = data.time
-        q_d, v_d, a_d = reference.sample(t)
-        tau = controller.step(t, data.qpos, data.qvel, q_d, v_d, a_d)
+        q_ref, v_ref, a_ref = reference.sample(t)
+        tau = controller.step(t, data.qpos, data.qvel, q_ref, v_ref, a_ref)
         data.qfrc_applied[:] = tau  # copied: tau is overwritten by the next step
-        log["e"][k] = data.qpos - q_d
+        log["e"][k] = data.qpos - q_ref
         log["v"][k] = data.qvel
         log["tau"][k] = tau
         mujoco.mj_step(model, data)

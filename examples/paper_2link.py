@@ -3,7 +3,7 @@
     python examples/paper_2link.py [--duration 5] [--rate 1000]
 
 The same run as ``stsmc-pin run examples/paper_2link.toml``: the packaged
-2-link arm, q_d = [sin(pi t), cos(pi t)], the paper's disturbance,
+2-link arm, q_ref = [sin(pi t), cos(pi t)], the paper's disturbance,
 q(0) = [0, 0], the BF-STA-TSMC with the "paper" preset. Prints the settle
 times and the RMS error after 1 s per joint; exits 1 if the run diverged.
 """

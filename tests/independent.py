@@ -102,7 +102,7 @@ def paper_law(nv: int = 2, **changes: object) -> Law:
 
 
 def surface(law: Law, e: np.ndarray, de: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``s`` and the terms of ``a = a_d + a_eq + b_in u`` (section 2)."""
+    """``s`` and the terms of ``a = a_ref + a_eq + b_in u`` (section 2)."""
     if law.surface == "terminal":
         alpha = law.p
         s = de + law.beta * sig(e, alpha)
@@ -199,10 +199,10 @@ class PlainController:
         self.s_prev: np.ndarray | None = None
         self.s = self.k1 = self.k2 = np.zeros(nv)
 
-    def step(self, t, q, v, q_d, v_d, a_d, M0, nle0) -> np.ndarray:
-        """``tau = M0 (a_d + a_eq + b_in u) + nle0`` (section 3) at sample time ``t``."""
+    def step(self, t, q, v, q_ref, v_ref, a_ref, M0, nle0) -> np.ndarray:
+        """``tau = M0 (a_ref + a_eq + b_in u) + nle0`` (section 3) at sample time ``t``."""
         law, h = self.law, self.h
-        s, a_eq, b_in = surface(law, q - q_d, v - v_d)
+        s, a_eq, b_in = surface(law, q - q_ref, v - v_ref)
         u_last, u_before = self.u, self.u_prev
         d = np.zeros(self.nv)
         if law.discretization == "implicit-dc" and self.s_prev is not None:
@@ -218,13 +218,13 @@ class PlainController:
             _, u, w, _ = implicit_step(s0, self.w, h, k1, k2, d)
         self.u_prev, self.u, self.w = u_last, u, w
         self.s_prev, self.s, self.k1, self.k2 = s, s, k1, k2
-        a = a_d + a_eq + b_in * u
+        a = a_ref + a_eq + b_in * u
         return M0 @ a + nle0
 
 
 # ------------------------------------------------------------ 6. the paper's case
 def paper_reference(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``q_d = [sin(pi t), cos(pi t)]`` and its two derivatives."""
+    """``q_ref = [sin(pi t), cos(pi t)]`` and its two derivatives."""
     c, s = math.cos(math.pi * t), math.sin(math.pi * t)
     w = math.pi
     return np.array([s, c]), w * np.array([c, -s]), -(w * w) * np.array([s, c])

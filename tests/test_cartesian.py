@@ -66,9 +66,9 @@ def check_on_path(
     p_des: np.ndarray,
     r_des: np.ndarray,
 ) -> None:
-    q_d = reference.sample_many(t)[0]
+    q_ref = reference.sample_many(t)[0]
     for k in range(len(t)):
-        placement = fk(robot, frame, q_d[k])
+        placement = fk(robot, frame, q_ref[k])
         dp = np.linalg.norm(placement.translation - p_des[k])
         dr = np.linalg.norm(pin.log3(r_des[k].T @ placement.rotation))
         assert dp < PATH_TOL and dr < PATH_TOL, (t[k], dp, dr)
@@ -115,25 +115,25 @@ def test_circle_velocity_is_the_circle_speed_and_accelerations_are_finite(
 ) -> None:
     reference, spec = panda_circle
     t = np.linspace(0.05, 1.95, 40) + 0.37e-3  # off the control grid
-    q_d, v_d, a_d = reference.sample_many(t)
-    assert np.all(np.isfinite(a_d)) and np.all(np.isfinite(v_d))
+    q_ref, v_ref, a_ref = reference.sample_many(t)
+    assert np.all(np.isfinite(a_ref)) and np.all(np.isfinite(v_ref))
     model = panda.model
     data = model.createData()
     fid = model.getFrameId(PANDA_FRAME)
     speed = 2 * math.pi * spec["frequency"] * spec["radius"]
     for k in range(len(t)):
-        jac = pin.computeFrameJacobian(model, data, q_d[k], fid, pin.LOCAL_WORLD_ALIGNED)
-        twist = jac @ v_d[k]
+        jac = pin.computeFrameJacobian(model, data, q_ref[k], fid, pin.LOCAL_WORLD_ALIGNED)
+        twist = jac @ v_ref[k]
         # The frame moves at the circle's speed, tangent to it, without turning.
         assert abs(np.linalg.norm(twist[:3]) - speed) < 1e-6
         assert abs(twist[:3] @ spec["normal"]) < 1e-6
         assert np.linalg.norm(twist[3:]) < 1e-6
-    # v_d and a_d are the derivatives of q_d: compare with central differences.
+    # v_ref and a_ref are the derivatives of q_ref: compare with central differences.
     h = 1e-5
     q_p, v_p, _ = reference.sample_many(t + h)
     q_m, v_m, _ = reference.sample_many(t - h)
-    np.testing.assert_allclose((q_p - q_m) / (2 * h), v_d, atol=1e-6)
-    np.testing.assert_allclose((v_p - v_m) / (2 * h), a_d, atol=1e-4)
+    np.testing.assert_allclose((q_p - q_m) / (2 * h), v_ref, atol=1e-6)
+    np.testing.assert_allclose((v_p - v_m) / (2 * h), a_ref, atol=1e-4)
 
 
 def test_describe_records_the_path_and_remakes_the_same_reference(
@@ -167,10 +167,10 @@ def test_waypoints_joint_reference_follows_the_clamped_spline_and_rests(
     spline = CubicSpline(times, positions, axis=0, bc_type="clamped")
     t = np.concatenate([np.arange(0, 3001, 10) * 1e-3, np.linspace(0.51, 2.49, 77)])
     model_p = spline(np.clip(t, times[0], times[-1]))
-    q_d, v_d, a_d = reference.sample_many(t)
-    assert np.all(np.isfinite(a_d))
+    q_ref, v_ref, a_ref = reference.sample_many(t)
+    assert np.all(np.isfinite(a_ref))
     for k in range(len(t)):
-        assert np.linalg.norm(fk(ur5, "tool0", q_d[k]).translation - model_p[k]) < PATH_TOL
+        assert np.linalg.norm(fk(ur5, "tool0", q_ref[k]).translation - model_p[k]) < PATH_TOL
     # The waypoints' orientations, at their times.
     rot = np.array([pin.rpy.rpyToMatrix(*row) for row in spec["rpy"]])
     check_on_path(ur5, "tool0", reference, times, positions, rot)

@@ -48,13 +48,13 @@ def torques(robot: RobotModel) -> np.ndarray:
     grow = np.geomspace(1e-4, 1e-1, n)[:, None]  # near the surface first, then well off it
     q = robot.home() + grow * rng.normal(0.0, 1.0, (n, robot.nv))
     v = grow * rng.normal(0.0, 3.0, (n, robot.nv))
-    q_d = robot.home() + 0.01 * np.sin(np.arange(n) * 0.05)[:, None]
+    q_ref = robot.home() + 0.01 * np.sin(np.arange(n) * 0.05)[:, None]
     zero = np.zeros(robot.nv)
     rows = []
     for kind, overrides in VARIANTS:
         ctrl = make_controller(kind, robot, DT, **overrides)  # type: ignore[arg-type]
         for k in range(n):
-            tau = ctrl.step(k * DT, q[k], v[k], q_d[k], zero, zero)
+            tau = ctrl.step(k * DT, q[k], v[k], q_ref[k], zero, zero)
             sig = ctrl.signals
             rows.append(np.concatenate([tau, sig.s, sig.k1, sig.k2, sig.w, sig.u]))
             rows.append(np.concatenate([sig.switched, sig.clamp_hit, sig.clamp_count]))
@@ -92,9 +92,9 @@ def test_step_accepts_sequences_and_names_a_wrong_argument(two_link: RobotModel,
     cases = {
         "q": (np.zeros(3), zero, zero, zero, zero),
         "v": (q, [1.0], zero, zero, zero),
-        "q_d": (q, zero, None, zero, zero),
-        "v_d": (q, zero, zero, ["a", "b"], zero),
-        "a_d": (q, zero, zero, zero, np.zeros((2, 1))),
+        "q_ref": (q, zero, None, zero, zero),
+        "v_ref": (q, zero, zero, ["a", "b"], zero),
+        "a_ref": (q, zero, zero, zero, np.zeros((2, 1))),
     }
     for name, args in cases.items():
         with pytest.raises(ParameterError, match=rf"^{name}: expected"):

@@ -219,8 +219,8 @@ def test_other_robots_default_to_a_sine_about_home_inside_the_limits(panda: Any)
     np.testing.assert_allclose(cfg["simulation"]["initial_q"], home)
     assert np.all(home > panda.lower_position_limit) and np.all(home < panda.upper_position_limit)
     assert cfg["disturbance"] == {"kind": "none"}
-    q_d, _, _ = exp.reference.sample(0.0)
-    np.testing.assert_allclose(q_d, home)  # starts on the trajectory
+    q_ref, _, _ = exp.reference.sample(0.0)
+    np.testing.assert_allclose(q_ref, home)  # starts on the trajectory
 
 
 def test_scalars_apply_to_every_joint_and_per_joint_lists_are_kept() -> None:
@@ -339,11 +339,11 @@ def test_waypoints_pass_through_the_points_with_consistent_derivatives(bc_type: 
         np.testing.assert_allclose(ref.sample(float(t))[0], p, atol=1e-12)
     h = 1e-6
     for t in (0.7, 1.3, 1.99, 2.2):
-        q_d, v_d, a_d = (x.copy() for x in ref.sample(t))
+        q_ref, v_ref, a_ref = (x.copy() for x in ref.sample(t))
         q_p, v_p, _ = (x.copy() for x in ref.sample(t + h))
         q_m, v_m, _ = (x.copy() for x in ref.sample(t - h))
-        np.testing.assert_allclose(v_d, (q_p - q_m) / (2 * h), atol=1e-6)
-        np.testing.assert_allclose(a_d, (v_p - v_m) / (2 * h), atol=1e-4)
+        np.testing.assert_allclose(v_ref, (q_p - q_m) / (2 * h), atol=1e-6)
+        np.testing.assert_allclose(a_ref, (v_p - v_m) / (2 * h), atol=1e-4)
 
 
 def test_waypoint_end_conditions_and_holds() -> None:
@@ -355,9 +355,9 @@ def test_waypoint_end_conditions_and_holds() -> None:
     # Before the first time and after the last, the end waypoints are held at rest.
     for ref in (clamped, natural):
         for t, row in ((0.0, 0), (3.0, -1)):
-            q_d, v_d, a_d = ref.sample(t)
-            np.testing.assert_array_equal(q_d, ref.positions[row])
-            assert not v_d.any() and not a_d.any()
+            q_ref, v_ref, a_ref = ref.sample(t)
+            np.testing.assert_array_equal(q_ref, ref.positions[row])
+            assert not v_ref.any() and not a_ref.any()
 
 
 def test_waypoints_reference_refuses_bad_input() -> None:

@@ -18,7 +18,7 @@ DT = 1e-3
 
 
 def _reference(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The paper's reference q_d = [sin(pi t), cos(pi t)] and its derivatives."""
+    """The paper's reference q_ref = [sin(pi t), cos(pi t)] and its derivatives."""
     c, s = np.cos(np.pi * t), np.sin(np.pi * t)
     return np.array([s, c]), np.pi * np.array([c, -s]), -(np.pi**2) * np.array([s, c])
 
@@ -46,13 +46,13 @@ BETA = np.array([17.0, 20.0])
 
 
 def _s_terminal(q: np.ndarray, v: np.ndarray, t: float) -> np.ndarray:
-    q_d, v_d, _ = _reference(t)
-    return v - v_d + BETA * _sig(q - q_d, 0.9)
+    q_ref, v_ref, _ = _reference(t)
+    return v - v_ref + BETA * _sig(q - q_ref, 0.9)
 
 
 def _s_nonsingular(q: np.ndarray, v: np.ndarray, t: float) -> np.ndarray:
-    q_d, v_d, _ = _reference(t)
-    return q - q_d + _sig(v - v_d, 5.0 / 3.0) / BETA
+    q_ref, v_ref, _ = _reference(t)
+    return q - q_ref + _sig(v - v_ref, 5.0 / 3.0) / BETA
 
 
 @pytest.mark.parametrize(
@@ -92,11 +92,11 @@ def test_ds_dt_equals_u_on_the_exact_two_link_model(
         tau = ctrl.step(t, q, v, *_reference(t)).copy()
         s, u = ctrl.signals.s.copy(), ctrl.signals.u.copy()
         np.testing.assert_allclose(s, s_of(q, v, t), rtol=1e-12, atol=1e-12)
-        q_d, v_d, _ = _reference(t)
+        q_ref, v_ref, _ = _reference(t)
         # The guards (e_min, de_min) make ds/dt differ from u by design: skip those samples.
-        if surface == "terminal" and np.any(np.abs(q - q_d) < 1e-6):
+        if surface == "terminal" and np.any(np.abs(q - q_ref) < 1e-6):
             continue
-        if surface == "nonsingular" and np.any(np.abs(v - v_d) < 1e-3):
+        if surface == "nonsingular" and np.any(np.abs(v - v_ref) < 1e-3):
             continue
         rates = []
         for h in (dl, dl / 2):
@@ -111,7 +111,7 @@ def test_ds_dt_equals_u_on_the_exact_two_link_model(
 
 
 def test_tau_finite_at_zero_error_with_nonzero_rate(two_link: RobotModel) -> None:
-    q_d, v_d, a_d = _reference(0.3)
+    q_ref, v_ref, a_ref = _reference(0.3)
     for surface in ("terminal", "nonsingular"):
         for discretization in ("explicit", "implicit", "implicit-dc"):
             ctrl = make_controller(
@@ -119,8 +119,8 @@ def test_tau_finite_at_zero_error_with_nonzero_rate(two_link: RobotModel) -> Non
             )
             # e = 0 exactly with de != 0 (the singular term), then de = 0 exactly with e != 0,
             # then both zero.
-            for q, v in ((q_d, v_d + 0.7), (q_d + 0.2, v_d), (q_d, v_d)):
-                tau = ctrl.step(0.3, q.copy(), v.copy(), q_d, v_d, a_d)
+            for q, v in ((q_ref, v_ref + 0.7), (q_ref + 0.2, v_ref), (q_ref, v_ref)):
+                tau = ctrl.step(0.3, q.copy(), v.copy(), q_ref, v_ref, a_ref)
                 assert np.all(np.isfinite(tau)), (surface, discretization, q, v)
                 assert np.all(np.isfinite(ctrl.signals.u))
 
@@ -128,12 +128,12 @@ def test_tau_finite_at_zero_error_with_nonzero_rate(two_link: RobotModel) -> Non
 def test_e_min_bounds_the_singular_term(two_link: RobotModel) -> None:
     """At e = 0 the equivalent acceleration is beta alpha e_min^(alpha-1) de, not inf."""
     ctrl = make_controller("bf-sta", two_link, DT, e_min=1e-4)
-    q_d, v_d, a_d = np.zeros(2), np.zeros(2), np.zeros(2)
+    q_ref, v_ref, a_ref = np.zeros(2), np.zeros(2), np.zeros(2)
     v = np.array([1e-3, 0.0])
-    tau = ctrl.step(0.0, q_d, v, q_d, v_d, a_d).copy()
-    # tau = M (a_d + a_eq + u) + nle: recover a_eq from the torque.
-    a = np.linalg.solve(two_link.mass_matrix(q_d), tau - two_link.nle(q_d, v))
-    a_eq = a - a_d - ctrl.signals.u
+    tau = ctrl.step(0.0, q_ref, v, q_ref, v_ref, a_ref).copy()
+    # tau = M (a_ref + a_eq + u) + nle: recover a_eq from the torque.
+    a = np.linalg.solve(two_link.mass_matrix(q_ref), tau - two_link.nle(q_ref, v))
+    a_eq = a - a_ref - ctrl.signals.u
     np.testing.assert_allclose(a_eq, [-17.0 * 0.9 * 1e-4 ** (0.9 - 1) * 1e-3, 0.0], atol=1e-12)
 
 
@@ -226,3 +226,21 @@ def test_signals_are_updated_in_place(two_link: RobotModel) -> None:
     ctrl.step(0.0, np.array([0.2, 0.0]), np.zeros(2), *_reference(0.0))
     assert ctrl.signals is signals and ctrl.signals.s is s_buf
     np.testing.assert_allclose(s_buf, _s_terminal(np.array([0.2, 0.0]), np.zeros(2), 0.0))
+
+
+@pytest.mark.parametrize("kind", ["bf-sta", "ct-pd"])
+def test_step_takes_the_former_reference_keywords(two_link: RobotModel, kind: str) -> None:
+    """``q_d``, ``v_d``, ``a_d`` still name the reference, with a warning."""
+    q, v = np.array([0.3, -0.2]), np.array([0.5, 1.0])
+    q_ref, v_ref, a_ref = _reference(0.1)
+    new = make_controller(kind, two_link, DT)
+    tau_new = new.step(0.0, q, v, q_ref=q_ref, v_ref=v_ref, a_ref=a_ref).copy()
+    old = make_controller(kind, two_link, DT)
+    with pytest.warns(DeprecationWarning, match="q_d is now q_ref, v_d is now v_ref"):
+        tau_old = old.step(0.0, q, v, q_d=q_ref, v_d=v_ref, a_d=a_ref).copy()
+    np.testing.assert_array_equal(tau_old, tau_new)
+    assert np.any(tau_new != 0.0)
+    with pytest.raises(TypeError, match="q_ref and its old name q_d"):
+        old.step(0.0, q, v, q_ref, v_ref, a_ref, q_d=q_ref)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'qd'"):
+        old.step(0.0, q, v, q_ref, v_ref, a_ref, qd=q_ref)

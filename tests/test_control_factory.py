@@ -14,7 +14,7 @@ from stsmc_pin.control import (
     CtPdParams,
     FixedGainSta,
     FixedStaParams,
-    GainSchedule,
+    GainScheduleParams,
     build_controller,
     controller_params,
     make_controller,
@@ -37,12 +37,16 @@ def test_paper_presets() -> None:
     p = preset_params("bf-sta", "paper", 2)
     assert isinstance(p, BfStaParams)
     assert p.surface.beta == (17.0, 20.0) and p.surface.alpha == 0.9
-    assert p.gains.k1 == GainSchedule(rho=7000.0, zeta=1.0, b=600.0, eps=0.1)
-    assert p.gains.k2 == GainSchedule(rho=500.0, zeta=5.0, b=100.0, eps=0.1)
+    assert p.gains.k1 == GainScheduleParams(rho=7000.0, zeta=1.0, b=600.0, eps=0.1)
+    assert p.gains.k2 == GainScheduleParams(rho=500.0, zeta=5.0, b=100.0, eps=0.1)
     assert (p.gains.t1, p.gains.mode, p.gains.delta) == (0.5, "latch", 0.01)
     p2 = preset_params("bf-sta", "paper-set2-joint2", 2)
-    assert p2.gains.k1 == GainSchedule(rho=(7000.0, 1.0), zeta=(1.0, 1.0), b=(600.0, 50.0), eps=0.1)
-    assert p2.gains.k2 == GainSchedule(rho=(500.0, 1.0), zeta=(5.0, 1.0), b=(100.0, 50.0), eps=0.1)
+    assert p2.gains.k1 == GainScheduleParams(
+        rho=(7000.0, 1.0), zeta=(1.0, 1.0), b=(600.0, 50.0), eps=0.1
+    )
+    assert p2.gains.k2 == GainScheduleParams(
+        rho=(500.0, 1.0), zeta=(5.0, 1.0), b=(100.0, 50.0), eps=0.1
+    )
     f = preset_params("fixed-sta", "paper-set2-joint2", 3)
     assert (f.gains.k1, f.gains.k2) == ((600.0, 50.0, 50.0), (100.0, 50.0, 50.0))  # type: ignore[union-attr]
     assert preset_params("bf-sta", "paper", 1).surface.beta == 17.0
@@ -59,7 +63,7 @@ def test_overrides_replace_preset_values(two_link: RobotModel) -> None:
         delay_compensation=True,
     )
     assert isinstance(p, BfStaParams)
-    assert p.gains.k1 == GainSchedule(rho=100.0, zeta=1.0, b=600.0, eps=0.1)
+    assert p.gains.k1 == GainScheduleParams(rho=100.0, zeta=1.0, b=600.0, eps=0.1)
     assert p.gains.mode == "event" and p.discretization == "implicit-dc"
     assert p.surface.beta == (5.0, 6.0) and p.delay_compensation
     ns = controller_params("fixed-sta", 2, surface="nonsingular", gamma=1.2, k1=3.0)
@@ -127,8 +131,10 @@ def test_kinds_constant_matches_factory() -> None:
 def test_computed_torque_pd_gives_the_pd_error_dynamics(ur5: RobotModel) -> None:
     ctrl = make_controller("ct-pd", ur5, 1e-3, kp=[100.0] * 6, kd=20.0)
     rng = np.random.default_rng(3)
-    q, v, q_d, v_d, a_d = rng.normal(size=(5, 6))
-    tau = ctrl.step(0.0, q, v, q_d, v_d, a_d)
+    q, v, q_ref, v_ref, a_ref = rng.normal(size=(5, 6))
+    tau = ctrl.step(0.0, q, v, q_ref, v_ref, a_ref)
     a = ur5.aba(q, v, tau)
-    np.testing.assert_allclose(a, a_d - 20.0 * (v - v_d) - 100.0 * (q - q_d), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(
+        a, a_ref - 20.0 * (v - v_ref) - 100.0 * (q - q_ref), rtol=1e-9, atol=1e-9
+    )
     assert not np.any(ctrl.signals.s) and not np.any(ctrl.signals.k1)

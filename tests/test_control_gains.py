@@ -6,20 +6,20 @@ import numpy as np
 import pytest
 
 from stsmc_pin.control import (
+    BarrierGainLaw,
     BarrierGainParams,
-    BarrierGains,
+    FixedGainLaw,
     FixedGainParams,
-    FixedGains,
-    GainSchedule,
+    GainScheduleParams,
 )
 from stsmc_pin.errors import ParameterError
 
-K1 = GainSchedule(rho=7000.0, zeta=1.0, b=600.0, eps=0.1)
-K2 = GainSchedule(rho=500.0, zeta=5.0, b=100.0, eps=0.1)
+K1 = GainScheduleParams(rho=7000.0, zeta=1.0, b=600.0, eps=0.1)
+K2 = GainScheduleParams(rho=500.0, zeta=5.0, b=100.0, eps=0.1)
 
 
-def _gains(mode: str = "latch", nv: int = 2, **kw: float) -> BarrierGains:
-    return BarrierGains(BarrierGainParams(K1, K2, t1=0.5, mode=mode, **kw), nv)
+def _gains(mode: str = "latch", nv: int = 2, **kw: float) -> BarrierGainLaw:
+    return BarrierGainLaw(BarrierGainParams(K1, K2, t1=0.5, mode=mode, **kw), nv)
 
 
 def test_ramp_before_t1_whatever_s() -> None:
@@ -86,8 +86,8 @@ def test_clamp_margin_and_gains_stay_finite() -> None:
 
 
 def test_switch_uses_the_smaller_eps_of_the_two_gains() -> None:
-    k2 = GainSchedule(rho=500.0, zeta=5.0, b=100.0, eps=0.05)
-    g = BarrierGains(BarrierGainParams(K1, k2), 1)
+    k2 = GainScheduleParams(rho=500.0, zeta=5.0, b=100.0, eps=0.05)
+    g = BarrierGainLaw(BarrierGainParams(K1, k2), 1)
     g.update(0.6, np.array([0.07]))  # inside eps1 = 0.1, outside eps2 = 0.05
     assert not g.switched[0]
     g.update(0.6, np.array([0.04]))
@@ -96,13 +96,13 @@ def test_switch_uses_the_smaller_eps_of_the_two_gains() -> None:
 
 
 def test_per_joint_schedules_and_fixed_gains() -> None:
-    k1 = GainSchedule(rho=[7000.0, 1.0, 1.0], zeta=1.0, b=[600.0, 50.0, 50.0], eps=0.1)
-    g = BarrierGains(BarrierGainParams(k1, K2), 3)
+    k1 = GainScheduleParams(rho=[7000.0, 1.0, 1.0], zeta=1.0, b=[600.0, 50.0, 50.0], eps=0.1)
+    g = BarrierGainLaw(BarrierGainParams(k1, K2), 3)
     g.update(0.2, np.zeros(3))
     np.testing.assert_allclose(g.k1, [1401.0, 1.2, 1.2])
     with pytest.raises(ParameterError, match="k1.rho"):
-        BarrierGains(BarrierGainParams(k1, K2), 2)
-    f = FixedGains(FixedGainParams(k1=[1.0, 2.0], k2=3.0), 2)
+        BarrierGainLaw(BarrierGainParams(k1, K2), 2)
+    f = FixedGainLaw(FixedGainParams(k1=[1.0, 2.0], k2=3.0), 2)
     f.update(10.0, np.array([1.0, -1.0]))
     np.testing.assert_allclose(f.k1, [1.0, 2.0])
     np.testing.assert_allclose(f.k2, [3.0, 3.0])
@@ -122,7 +122,7 @@ def test_per_joint_schedules_and_fixed_gains() -> None:
 def test_bad_schedule_values_name_the_parameter(kwargs: dict[str, object], name: str) -> None:
     base: dict[str, object] = {"rho": 1.0, "zeta": 1.0, "b": 1.0, "eps": 0.1}
     with pytest.raises(ParameterError, match=rf"^{name}:"):
-        GainSchedule(**{**base, **kwargs})  # type: ignore[arg-type]
+        GainScheduleParams(**{**base, **kwargs})  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize(
@@ -140,11 +140,13 @@ def test_bad_law_values_name_the_parameter(kwargs: dict[str, object], name: str)
 
 
 def test_round_trip_through_dict() -> None:
-    p = BarrierGainParams(K1, GainSchedule(rho=[1.0, 2.0], zeta=1.0, b=3.0, eps=0.2), mode="event")
+    p = BarrierGainParams(
+        K1, GainScheduleParams(rho=[1.0, 2.0], zeta=1.0, b=3.0, eps=0.2), mode="event"
+    )
     d = p.to_dict()
     assert d["k2"] == {"rho": [1.0, 2.0], "zeta": 1.0, "b": 3.0, "eps": 0.2}
     assert BarrierGainParams.from_dict(d) == p
     with pytest.raises(ParameterError, match="unknown parameter"):
         BarrierGainParams.from_dict({**d, "t2": 1.0})
     with pytest.raises(ParameterError, match="missing parameter.*eps"):
-        GainSchedule.from_dict({"rho": 1.0, "zeta": 1.0, "b": 1.0})
+        GainScheduleParams.from_dict({"rho": 1.0, "zeta": 1.0, "b": 1.0})

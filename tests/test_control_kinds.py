@@ -66,9 +66,9 @@ params = FixedStaParams(
 )
 ctrl = FixedGainSta(RobotModel.default(), 1e-3, params)
 taus, ws = [], []
-for t, q, v, q_d in zip(inputs["t"], inputs["q"], inputs["v"], inputs["q_d"], strict=True):
+for t, q, v, q_ref in zip(inputs["t"], inputs["q"], inputs["v"], inputs["q_ref"], strict=True):
     zero = np.zeros(2)
-    taus.append(ctrl.step(t, np.array(q), np.array(v), np.array(q_d), zero, zero).tolist())
+    taus.append(ctrl.step(t, np.array(q), np.array(v), np.array(q_ref), zero, zero).tolist())
     ws.append(ctrl.signals.w.tolist())
 kinds = [str(sig[-1]) for sig in _sliding_sta_step.signatures]
 print(json.dumps({"tau": taus, "w": ws, "kinds": kinds}))
@@ -101,11 +101,11 @@ def test_a_scheme_declared_in_a_script_runs_compiled_and_a_process_without_it_st
 ) -> None:
     rng = np.random.default_rng(18)
     n, h = 40, 1e-3
-    q_d = np.column_stack([np.sin(np.arange(n) * h * np.pi), np.cos(np.arange(n) * h * np.pi)])
-    q = q_d + rng.normal(0.0, 0.02, (n, 2))
+    q_ref = np.column_stack([np.sin(np.arange(n) * h * np.pi), np.cos(np.arange(n) * h * np.pi)])
+    q = q_ref + rng.normal(0.0, 0.02, (n, 2))
     v = rng.normal(0.0, 0.3, (n, 2))
     inputs = {"t": (np.arange(n) * h).tolist(), "q": q.tolist(), "v": v.tolist()}
-    inputs["q_d"] = q_d.tolist()
+    inputs["q_ref"] = q_ref.tolist()
 
     got = _run(tmp_path, {**inputs, "discretization": "symplectic"}, with_scheme=True)
     assert any("SymplecticStep" in kind for kind in got["kinds"])  # compiled for the new kind
@@ -115,7 +115,7 @@ def test_a_scheme_declared_in_a_script_runs_compiled_and_a_process_without_it_st
     k1, k2 = np.array([30.0, 40.0]), np.array([200.0, 300.0])
     w = np.zeros(2)
     for k in range(n):
-        e, de = q[k] - q_d[k], v[k]
+        e, de = q[k] - q_ref[k], v[k]
         s = de + beta * np.abs(e) ** alpha * np.sign(e)
         a_eq = -beta * alpha * np.maximum(np.abs(e), e_min) ** (alpha - 1.0) * de
         w = w - h * k2 * np.sign(s)

@@ -63,11 +63,11 @@ def test_saturated_step_is_feasible_scaled_and_its_rate_is_what_the_model_gives(
 ) -> None:
     # At rest at home with the reference moving: the request exceeds the URDF limits.
     q, v = ur5.home(), np.zeros(6)
-    q_d, v_d, a_d = q.copy(), np.full(6, 0.94), np.zeros(6)
+    q_ref, v_ref, a_ref = q.copy(), np.full(6, 0.94), np.zeros(6)
     free = make_controller(kind, ur5, DT, discretization=disc)
     limited = make_controller(kind, ur5, DT, discretization=disc, tau_max="urdf")
-    tau_req = free.step(0.0, q, v, q_d, v_d, a_d).copy()
-    tau = limited.step(0.0, q, v, q_d, v_d, a_d).copy()
+    tau_req = free.step(0.0, q, v, q_ref, v_ref, a_ref).copy()
+    tau = limited.step(0.0, q, v, q_ref, v_ref, a_ref).copy()
     tau_max = ur5.effort_limit
     assert np.any(np.abs(tau_req) > tau_max)
     assert np.all(np.abs(tau) <= tau_max)
@@ -76,7 +76,7 @@ def test_saturated_step_is_feasible_scaled_and_its_rate_is_what_the_model_gives(
     np.testing.assert_allclose(tau, nle + lam * (tau_req - nle), rtol=1e-9, atol=1e-9)
     assert np.any(np.isclose(np.abs(tau), tau_max, rtol=1e-12))
     assert np.array_equal(limited.signals.saturated, np.isclose(np.abs(tau), tau_max, rtol=1e-12))
-    # The applied rate (terminal surface: a = a_d + a_eq + u) is the clipped torque's.
+    # The applied rate (terminal surface: a = a_ref + a_eq + u) is the clipped torque's.
     a_free = np.linalg.solve(M, tau_req - nle)
     a_sat = np.linalg.solve(M, tau - nle)
     np.testing.assert_allclose(limited.signals.u - free.signals.u, a_sat - a_free, atol=1e-8)
@@ -120,10 +120,10 @@ def _pendulum_loop(
     for k in range(steps):
         t = k * DT
         fast = k < steps // 2  # then hold at 0, where the arm can go
-        q_d = np.full(2, np.sin(w_ref * t) if fast else 0.0)
-        v_d = np.full(2, w_ref * np.cos(w_ref * t) if fast else 0.0)
-        a_d = np.full(2, -(w_ref**2) * np.sin(w_ref * t) if fast else 0.0)
-        tau = np.clip(ctrl.step(t, q, v, q_d, v_d, a_d), -LIMIT, LIMIT)
+        q_ref = np.full(2, np.sin(w_ref * t) if fast else 0.0)
+        v_ref = np.full(2, w_ref * np.cos(w_ref * t) if fast else 0.0)
+        a_ref = np.full(2, -(w_ref**2) * np.sin(w_ref * t) if fast else 0.0)
+        tau = np.clip(ctrl.step(t, q, v, q_ref, v_ref, a_ref), -LIMIT, LIMIT)
         for _ in range(10):
             a = pin.aba(model, data, q, v, tau)
             v = v + 0.1 * DT * a
@@ -133,7 +133,7 @@ def _pendulum_loop(
         log["k2"].append(ctrl.signals.k2.copy())
         log["sat"].append(ctrl.signals.saturated.copy())
         log["v"].append(v.copy())
-        log["e"].append(q - q_d)
+        log["e"].append(q - q_ref)
     return {k: np.array(x) for k, x in log.items()}
 
 

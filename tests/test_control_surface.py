@@ -21,7 +21,7 @@ def test_terminal_surface_value_and_command() -> None:
     e, de = np.array([-4.0, 0.0, 9.0]), np.array([1.0, 2.0, -1.0])
     surf.update(e, de)
     np.testing.assert_allclose(surf.s, [1.0 - 2.0 * 2.0, 2.0, -1.0 + 4.0 * 3.0])
-    # a = a_d - beta alpha |e|^(alpha - 1) de + u, with |e| floored at e_min = 1e-6.
+    # a = a_ref - beta alpha |e|^(alpha - 1) de + u, with |e| floored at e_min = 1e-6.
     a = surf.command(np.ones(3), np.full(3, 10.0), np.zeros(3))
     expected = 11.0 - np.array(
         [2.0 * 0.5 / 2.0 * 1.0, 3.0 * 0.5 / 1e-3 * 2.0, 4.0 * 0.5 / 3.0 * -1.0]
@@ -47,7 +47,7 @@ def test_nonsingular_surface_value_and_input_gain() -> None:
     a = surf.command(np.zeros(3), u, np.zeros(3))
     gain = 2.0 / 1.5 * np.maximum(np.abs(de), 1e-2) ** (1 - 1.5)
     np.testing.assert_allclose(a, -2.0 / 1.5 * np.sign(de) * np.abs(de) ** 0.5 + gain * u)
-    # ds/dt = de + (gamma / beta) |de|^(gamma - 1) a (a_d = 0): u where |de| >= de_min.
+    # ds/dt = de + (gamma / beta) |de|^(gamma - 1) a (a_ref = 0): u where |de| >= de_min.
     ds_dt = de + 1.5 / 2.0 * np.abs(de) ** 0.5 * a
     assert ds_dt[0] == pytest.approx(u[0], rel=1e-12)
     assert 0 < ds_dt[1] < u[1]  # reduced rate of the same sign below de_min

@@ -21,7 +21,7 @@ class ConstantTorque:
     def reset(self) -> None:
         pass
 
-    def step(self, t, q, v, q_d, v_d, a_d) -> np.ndarray:
+    def step(self, t, q, v, q_ref, v_ref, a_ref) -> np.ndarray:
         return self.torque
 
 

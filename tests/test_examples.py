@@ -225,7 +225,7 @@ def test_cli_run_of_a_diverging_config_exits_1_and_keeps_the_outputs(
 
 
 #: What a user starts from: every example configuration, and files naming only a
-#: robot. The paper's case keeps its own start (q(0) = [0, 0] while q_d(0) = [0, 1]),
+#: robot. The paper's case keeps its own start (q(0) = [0, 0] while q_ref(0) = [0, 1]),
 #: tested apart below.
 START_CASES: dict[str, tuple[dict, Path | None]] = {
     **{
@@ -264,9 +264,9 @@ def test_the_paper_case_keeps_its_own_start() -> None:
     assert {p.name for p in CONFIGS} - set(START_CASES) == {"paper_2link.toml"}
     experiment = Experiment.from_dict({})
     assert experiment.config["trajectory"]["blend"] == 0.0
-    q_d, v_d, _ = experiment.reference.sample(0.0)
-    np.testing.assert_allclose(q_d, [0.0, 1.0], atol=1e-15)
-    np.testing.assert_allclose(v_d, [np.pi, 0.0], atol=1e-12)
+    q_ref, v_ref, _ = experiment.reference.sample(0.0)
+    np.testing.assert_allclose(q_ref, [0.0, 1.0], atol=1e-15)
+    np.testing.assert_allclose(v_ref, [np.pi, 0.0], atol=1e-12)
 
 
 def test_the_default_sine_is_blended_in_and_blend_zero_turns_it_off() -> None:

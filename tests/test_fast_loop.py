@@ -273,7 +273,7 @@ def test_sample_many_equals_sample(kind: str) -> None:
     reference = make_reference("paper", 2) if kind == "paper" else _sine(RobotModel.default())
     t = np.arange(3001) * 1e-3
     many = reference.sample_many(t)  # type: ignore[attr-defined]
-    for i, name in enumerate(("q_d", "v_d", "a_d")):
+    for i, name in enumerate(("q_ref", "v_ref", "a_ref")):
         one = np.array([reference.sample(tk)[i].copy() for tk in t])
         np.testing.assert_allclose(many[i], one, rtol=0, atol=1e-15, err_msg=name)
 

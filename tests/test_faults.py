@@ -35,7 +35,7 @@ class Recorder:
         self.q.clear()
         self.v.clear()
 
-    def step(self, t, q, v, q_d, v_d, a_d) -> np.ndarray:
+    def step(self, t, q, v, q_ref, v_ref, a_ref) -> np.ndarray:
         self.q.append(q.copy())
         self.v.append(v.copy())
         self._tau[:] = (len(self.q), t)
@@ -143,8 +143,8 @@ def test_one_sample_delay_in_closed_loop_is_the_shifted_torque(two_link: RobotMo
     replay.reset()
     computed = []
     for k, t in enumerate(result.t):
-        q_d, v_d, a_d = reference.sample(float(t))
-        computed.append(replay.step(float(t), result.q[k], result.v[k], q_d, v_d, a_d).copy())
+        q_ref, v_ref, a_ref = reference.sample(float(t))
+        computed.append(replay.step(float(t), result.q[k], result.v[k], q_ref, v_ref, a_ref).copy())
     np.testing.assert_array_equal(result.tau[0], 0.0)
     np.testing.assert_array_equal(result.tau[1:], np.array(computed)[:-1])
 

@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 
 from stsmc_pin.control import (
+    BarrierGainLaw,
     BarrierGainParams,
-    BarrierGains,
     BfStaController,
     BfStaParams,
     FixedGainSta,
     FixedStaParams,
-    GainSchedule,
+    GainScheduleParams,
     explicit_sta_step,
     implicit_sta_step,
 )
@@ -106,10 +106,10 @@ def _states(robot: RobotModel, n: int, seed: int) -> tuple[np.ndarray, ...]:
     q = grow * rng.normal(0.0, 1.0, (n, 2))
     v = grow * rng.normal(0.0, 3.0, (n, 2))
     t = np.arange(n) * DT
-    q_d = np.stack([0.01 * np.sin(5 * t), 0.02 * np.cos(3 * t)], axis=1)
-    v_d = np.stack([0.05 * np.cos(5 * t), -0.06 * np.sin(3 * t)], axis=1)
-    a_d = np.stack([-0.25 * np.sin(5 * t), -0.18 * np.cos(3 * t)], axis=1)
-    return t, q, v, q_d, v_d, a_d
+    q_ref = np.stack([0.01 * np.sin(5 * t), 0.02 * np.cos(3 * t)], axis=1)
+    v_ref = np.stack([0.05 * np.cos(5 * t), -0.06 * np.sin(3 * t)], axis=1)
+    a_ref = np.stack([-0.25 * np.sin(5 * t), -0.18 * np.cos(3 * t)], axis=1)
+    return t, q, v, q_ref, v_ref, a_ref
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
@@ -119,12 +119,12 @@ def test_controller_step_equals_the_plain_law(two_link: RobotModel, name: str) -
     record = FixedStaParams if kind is FixedGainSta else BfStaParams
     ctrl = kind(two_link, DT, record.from_dict(params))
     plain = ind.PlainController(law, 2, DT)
-    t, q, v, q_d, v_d, a_d = _states(two_link, 200, seed=len(name))
+    t, q, v, q_ref, v_ref, a_ref = _states(two_link, 200, seed=len(name))
     seen = {"ramp": 0, "switched": 0, "clamp": 0}
     for k in range(t.size):
         M0, nle0 = two_link.mass_matrix(q[k]), two_link.nle(q[k], v[k])
-        tau = ctrl.step(t[k], q[k], v[k], q_d[k], v_d[k], a_d[k])
-        expected = plain.step(t[k], q[k], v[k], q_d[k], v_d[k], a_d[k], M0, nle0)
+        tau = ctrl.step(t[k], q[k], v[k], q_ref[k], v_ref[k], a_ref[k])
+        expected = plain.step(t[k], q[k], v[k], q_ref[k], v_ref[k], a_ref[k], M0, nle0)
         sig = ctrl.signals
         where = f"{name}, sample {k}"
         np.testing.assert_allclose(sig.s, plain.s, rtol=1e-12, atol=1e-14, err_msg=where)
@@ -153,10 +153,10 @@ def test_controller_step_equals_the_plain_law(two_link: RobotModel, name: str) -
 def test_gain_law_equals_the_plain_schedule(mode: str) -> None:
     rng = np.random.default_rng(3)
     params = BarrierGainParams(
-        GainSchedule(**K1), GainSchedule(**K2), t1=0.3, mode=mode, delta=0.05
+        GainScheduleParams(**K1), GainScheduleParams(**K2), t1=0.3, mode=mode, delta=0.05
     )
     _, law = _case(TERMINAL, _bf(mode, t1=0.3, delta=0.05), "implicit")
-    gains, state = BarrierGains(params, 2), ind.GainState(2)
+    gains, state = BarrierGainLaw(params, 2), ind.GainState(2)
     for k in range(400):
         t = k * 2.5e-3
         s = rng.choice([-1.0, 1.0], 2) * 10.0 ** rng.uniform(-4, 0, 2)
@@ -208,11 +208,13 @@ def test_switch_rules_at_their_boundaries(
     mode: str, t: float, fraction: float, switches: bool
 ) -> None:
     """docs/theory.md's inequalities, strict or not, at the boundary values exactly."""
-    params = BarrierGainParams(GainSchedule(**K1), GainSchedule(**K2), t1=0.5, mode=mode)
+    params = BarrierGainParams(
+        GainScheduleParams(**K1), GainScheduleParams(**K2), t1=0.5, mode=mode
+    )
     _, law = _case(TERMINAL, _bf(mode, t1=0.5), "implicit")
     eps_sw = np.minimum(K1["eps"], K2["eps"])  # [0.05, 0.2]
     s = np.array([1.0, -1.0]) * eps_sw * fraction
-    gains, state = BarrierGains(params, 2), ind.GainState(2)
+    gains, state = BarrierGainLaw(params, 2), ind.GainState(2)
     gains.update(t, s)
     ind.gains(law, state, t, s)
     np.testing.assert_array_equal(state.switched, [switches, switches])
@@ -221,8 +223,10 @@ def test_switch_rules_at_their_boundaries(
 
 def test_clamp_flag_at_the_clamp_boundary() -> None:
     """The clamp is counted where it changes the gain: |s| > (1 - delta) eps_sw, not at it."""
-    params = BarrierGainParams(GainSchedule(**K1), GainSchedule(**K2), t1=0.0, mode="time")
-    gains = BarrierGains(params, 2)
+    params = BarrierGainParams(
+        GainScheduleParams(**K1), GainScheduleParams(**K2), t1=0.0, mode="time"
+    )
+    gains = BarrierGainLaw(params, 2)
     edge = (1.0 - 0.01) * np.minimum(K1["eps"], K2["eps"])
     gains.update(0.0, edge)
     np.testing.assert_array_equal(gains.clamp_hit, [False, False])

@@ -91,13 +91,13 @@ def _check_finite_torques(
     # A few consecutive samples, so the STA state and gain schedule evolve.
     t = data.draw(st.floats(0.0, 5.0))
     for _ in range(data.draw(st.integers(1, 6))):
-        q_d = data.draw(st.lists(st.floats(-3.0, 3.0), min_size=nv, max_size=nv))
-        q_d = np.clip(q_d, lo, hi)
+        q_ref = data.draw(st.lists(st.floats(-3.0, 3.0), min_size=nv, max_size=nv))
+        q_ref = np.clip(q_ref, lo, hi)
         e = np.array(data.draw(st.lists(_error, min_size=nv, max_size=nv)))
         v = np.array(data.draw(st.lists(_speed, min_size=nv, max_size=nv)))
-        v_d = np.array(data.draw(st.lists(_speed, min_size=nv, max_size=nv)))
-        a_d = np.array(data.draw(st.lists(st.floats(-1e3, 1e3), min_size=nv, max_size=nv)))
-        tau = controller.step(t, q_d + e, v, q_d, v_d, a_d)
+        v_ref = np.array(data.draw(st.lists(_speed, min_size=nv, max_size=nv)))
+        a_ref = np.array(data.draw(st.lists(st.floats(-1e3, 1e3), min_size=nv, max_size=nv)))
+        tau = controller.step(t, q_ref + e, v, q_ref, v_ref, a_ref)
         assert tau.shape == (nv,)
         assert np.all(np.isfinite(tau)), (tau, controller.signals)
         t += dt

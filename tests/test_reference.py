@@ -29,11 +29,13 @@ def _central_difference(ref, t: float, h: float = 1e-5) -> tuple[np.ndarray, np.
 def test_paper_reference_matches_formula() -> None:
     ref = PaperReference()
     for t in (0.0, 0.3, 1.7):
-        q_d, v_d, a_d = ref.sample(t)
+        q_ref, v_ref, a_ref = ref.sample(t)
         pi = math.pi
-        np.testing.assert_allclose(q_d, [math.sin(pi * t), math.cos(pi * t)], atol=1e-15)
-        np.testing.assert_allclose(v_d, [pi * math.cos(pi * t), -pi * math.sin(pi * t)], atol=1e-14)
-        np.testing.assert_allclose(a_d, -(pi**2) * q_d, atol=1e-13)
+        np.testing.assert_allclose(q_ref, [math.sin(pi * t), math.cos(pi * t)], atol=1e-15)
+        np.testing.assert_allclose(
+            v_ref, [pi * math.cos(pi * t), -pi * math.sin(pi * t)], atol=1e-14
+        )
+        np.testing.assert_allclose(a_ref, -(pi**2) * q_ref, atol=1e-13)
 
 
 @pytest.mark.parametrize(
@@ -52,18 +54,18 @@ def test_derivatives_match_finite_differences(ref) -> None:
     # (~1e-16 / 1e-5 = 1e-11, amplified by the 2 pi f factors), far below it.
     for t in np.linspace(0.6, 1.9, 7):
         dq, dv = _central_difference(ref, float(t))
-        _, v_d, a_d = ref.sample(float(t))
-        np.testing.assert_allclose(v_d, dq, atol=1e-6)
-        np.testing.assert_allclose(a_d, dv, atol=1e-6)
+        _, v_ref, a_ref = ref.sample(float(t))
+        np.testing.assert_allclose(v_ref, dq, atol=1e-6)
+        np.testing.assert_allclose(a_ref, dv, atol=1e-6)
 
 
 def test_quintic_endpoints_and_rest() -> None:
     ref = QuinticReference(q0=[0.0, 1.0], q1=[1.0, -2.0], t0=0.5, t1=2.0)
     for t, q in ((0.0, [0.0, 1.0]), (0.5, [0.0, 1.0]), (2.0, [1.0, -2.0]), (3.0, [1.0, -2.0])):
-        q_d, v_d, a_d = ref.sample(t)
-        np.testing.assert_allclose(q_d, q, atol=1e-14)
-        np.testing.assert_allclose(v_d, 0.0, atol=1e-14)
-        np.testing.assert_allclose(a_d, 0.0, atol=1e-14)
+        q_ref, v_ref, a_ref = ref.sample(t)
+        np.testing.assert_allclose(q_ref, q, atol=1e-14)
+        np.testing.assert_allclose(v_ref, 0.0, atol=1e-14)
+        np.testing.assert_allclose(a_ref, 0.0, atol=1e-14)
     q_mid, _, a_mid = ref.sample(1.25)
     np.testing.assert_allclose(q_mid, [0.5, -0.5], atol=1e-14)  # p(1/2) = 1/2 by symmetry
     np.testing.assert_allclose(a_mid, 0.0, atol=1e-12)  # acceleration changes sign mid-way

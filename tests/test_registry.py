@@ -32,7 +32,7 @@ HERE = Path(__file__).resolve()
 
 
 class Ramp:
-    """``q_d = start + slope t`` per joint (a reference written for this test)."""
+    """``q_ref = start + slope t`` per joint (a reference written for this test)."""
 
     def __init__(self, start: np.ndarray, slope: np.ndarray) -> None:
         self.nv = start.shape[0]
@@ -63,7 +63,7 @@ class RampParams(ReferenceParams):
 
 
 class GravityPd:
-    """``tau = G0(q) + kp (q_d - q) + kd (v_d - v)`` (a controller written for this test)."""
+    """``tau = G0(q) + kp (q_ref - q) + kd (v_ref - v)`` (a controller written for this test)."""
 
     kind = "gpd-test"
 
@@ -76,10 +76,10 @@ class GravityPd:
     def reset(self, t0: float | None = None) -> None:
         pass
 
-    def step(self, t: float, q: np.ndarray, v: np.ndarray, q_d: np.ndarray,
-             v_d: np.ndarray, a_d: np.ndarray) -> np.ndarray:  # fmt: skip
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, q_ref: np.ndarray,
+             v_ref: np.ndarray, a_ref: np.ndarray) -> np.ndarray:  # fmt: skip
         g = np.array(self.robot.gravity(q), dtype=float)
-        return g + self.kp * (q_d - q) + self.kd * (v_d - v)
+        return g + self.kp * (q_ref - q) + self.kd * (v_ref - v)
 
 
 class GravityPdParams(ControllerParams):

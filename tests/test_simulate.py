@@ -30,9 +30,9 @@ class ComputedTorque:
     def reset(self) -> None:
         self.times = []
 
-    def step(self, t, q, v, q_d, v_d, a_d) -> np.ndarray:
+    def step(self, t, q, v, q_ref, v_ref, a_ref) -> np.ndarray:
         self.times.append(t)
-        a = a_d - self.kd * (v - v_d) - self.kp * (q - q_d)
+        a = a_ref - self.kd * (v - v_ref) - self.kp * (q - q_ref)
         return self.robot.rnea(q, v, a).copy()
 
 
@@ -46,7 +46,7 @@ class Scripted:
     def reset(self) -> None:
         pass
 
-    def step(self, t, q, v, q_d, v_d, a_d) -> np.ndarray:
+    def step(self, t, q, v, q_ref, v_ref, a_ref) -> np.ndarray:
         if t >= self.interrupt_at - 1e-12:
             raise KeyboardInterrupt
         return np.asarray(self.torque(t), dtype=float)

@@ -1,4 +1,4 @@
-"""A plugin that declares the reference kind "ramp": ``q_d = start + slope t``.
+"""A plugin that declares the reference kind "ramp": ``q_ref = start + slope t``.
 
 Load it with ``stsmc-pin --plugin examples/plugins/ramp.py run examples/plugins/ramp.toml``
 (docs/extending.md).
@@ -16,7 +16,7 @@ from stsmc_pin.reference import REFERENCES, ReferenceContext, ReferenceParams
 
 
 class Ramp:
-    """``q_d = start + slope t`` per joint; at constant velocity, no acceleration."""
+    """``q_ref = start + slope t`` per joint; at constant velocity, no acceleration."""
 
     def __init__(self, start: np.ndarray, slope: np.ndarray) -> None:
         self.nv = start.shape[0]

@@ -2,7 +2,7 @@
 
 The data flow reads like the modules: :mod:`~stsmc_pin.robot` (a URDF or
 example robot, M / C / G from Pinocchio) -> :mod:`~stsmc_pin.reference`
-(q_d, v_d, a_d) -> :mod:`~stsmc_pin.control` (BF-STA-TSMC and baselines) ->
+(q_ref, v_ref, a_ref) -> :mod:`~stsmc_pin.control` (BF-STA-TSMC and baselines) ->
 :mod:`~stsmc_pin.simulate` (sampled closed loop, integrated plant) ->
 :mod:`~stsmc_pin.result` (``run.npz``) -> :mod:`~stsmc_pin.metrics`,
 :mod:`~stsmc_pin.figures`, :mod:`~stsmc_pin.replay`.

@@ -1,4 +1,4 @@
-"""Task-space references: a frame's Cartesian path turned into ``q_d``, ``v_d``, ``a_d``.
+"""Task-space references: a frame's Cartesian path turned into ``q_ref``, ``v_ref``, ``a_ref``.
 
 Two paths of a frame of the model (e.g. the UR5's ``tool0``), both in the
 world frame:
@@ -27,8 +27,8 @@ the pose.
 
 Smoothness: the IK samples are joined by a cubic spline in time (SciPy's
 ``CubicSpline``; clamped for waypoint paths, which rest at both ends), a C2
-interpolant: ``q_d`` passes through every IK sample, and ``v_d`` and
-``a_d`` are its first and second derivatives, continuous and finite. A task
+interpolant: ``q_ref`` passes through every IK sample, and ``v_ref`` and
+``a_ref`` are its first and second derivatives, continuous and finite. A task
 path that is C2 in time (both paths here are) gives IK samples that lie on
 a smooth joint curve, so the spline's derivatives are those of that curve to
 within the polish tolerance divided by ``dt^2``.

@@ -97,7 +97,7 @@ def _add_demo(subparsers: Any, common: argparse.ArgumentParser) -> None:
         parents=[common],
         help="run the paper's 2-link case: run.npz, metrics, figures, comparison, replay",
         description=(
-            "Simulate the paper's 2-link case (q_d = [sin(pi t), cos(pi t)], the paper's "
+            "Simulate the paper's 2-link case (q_ref = [sin(pi t), cos(pi t)], the paper's "
             "disturbance, q(0) = [0, 0]) with the BF-STA-TSMC, write run.npz, metrics.json, "
             "config.toml, the six figures, replay.html and comparison.md (the same case with "
             "other discretizations, rates and baselines), and print the comparison."

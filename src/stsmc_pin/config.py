@@ -790,10 +790,10 @@ def _resolve_trajectory(
     t = np.arange(int(round(sim.duration * sim.rate)) + 1) / sim.rate
     many = getattr(reference, "sample_many", None)  # the same numbers, in one call
     if many is not None:
-        q_d = np.asarray(many(t)[0])
+        q_ref = np.asarray(many(t)[0])
     else:
-        q_d = np.array([reference.sample(float(tk))[0].copy() for tk in t])
-    _check_limits("trajectory", q_d, robot, t)
+        q_ref = np.array([reference.sample(float(tk))[0].copy() for tk in t])
+    _check_limits("trajectory", q_ref, robot, t)
     return {"kind": kind, **resolved.to_dict()}, reference
 
 
@@ -1159,7 +1159,7 @@ def paper_case_config(
 ) -> dict[str, dict[str, Any]]:
     """The configuration tables of the paper's 2-link case (the paper's section IV, with the initial state it leaves open).
 
-    The default arm, ``q_d = [sin(pi t), cos(pi t)]``, the paper's disturbance,
+    The default arm, ``q_ref = [sin(pi t), cos(pi t)]``, the paper's disturbance,
     ``q(0) = [0, 0]``, ``v(0) = 0``, the ``"paper"`` preset, the plant
     integrated to the configuration's default ``plant_tolerance`` whatever
     the control rate (so rates are compared on the same plant) and

@@ -159,9 +159,9 @@ class MeasurementNoise(_ControllerWrapper):
         t: float,
         q: np.ndarray,
         v: np.ndarray,
-        q_d: np.ndarray,
-        v_d: np.ndarray,
-        a_d: np.ndarray,
+        q_ref: np.ndarray,
+        v_ref: np.ndarray,
+        a_ref: np.ndarray,
     ) -> np.ndarray:
         """The inner controller's torque for the noisy measurement of ``(q, v)`` [N m]."""
         rng = self._rng
@@ -171,7 +171,7 @@ class MeasurementNoise(_ControllerWrapper):
         rng.standard_normal(out=self._v)
         self._v *= self.sigma_v
         self._v += v
-        return self.inner.step(t, self._q, self._v, q_d, v_d, a_d)
+        return self.inner.step(t, self._q, self._v, q_ref, v_ref, a_ref)
 
 
 class ComputationDelay(_ControllerWrapper):
@@ -218,12 +218,12 @@ class ComputationDelay(_ControllerWrapper):
         t: float,
         q: np.ndarray,
         v: np.ndarray,
-        q_d: np.ndarray,
-        v_d: np.ndarray,
-        a_d: np.ndarray,
+        q_ref: np.ndarray,
+        v_ref: np.ndarray,
+        a_ref: np.ndarray,
     ) -> np.ndarray:
         """The torque the inner controller computed ``samples`` samples ago [N m]."""
-        tau = self.inner.step(t, q, v, q_d, v_d, a_d)
+        tau = self.inner.step(t, q, v, q_ref, v_ref, a_ref)
         if self.samples == 0:
             return tau
         slot = self._queue[self._k % self.samples]

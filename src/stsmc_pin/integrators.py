@@ -61,7 +61,7 @@ class ButcherTableau:
         e: ``b - b_hat``, the weights of the local error estimate (the
             embedded solution ``b_hat`` one order lower), or None.
         error_order: Order of the embedded solution plus one (the error
-            estimate scales as ``h^error_order``); 0 without ``e``.
+            estimate scales as ``dt_step^error_order``); 0 without ``e``.
         fsal: The last stage is evaluated at the new state (first same as
             last): it serves as the next step's first stage within a period.
     """
@@ -147,14 +147,14 @@ _BAD_TORQUE = -1.0
 
 @jit
 def _stage(
-    w: np.ndarray, rows: np.ndarray, i: int, a: np.ndarray, h: float, mode: int, v_max2: float
+    w: np.ndarray, rows: np.ndarray, i: int, a: np.ndarray, dt_step: float, mode: int, v_max2: float
 ) -> float:
-    """Stage ``i`` of a step of ``h`` [s]: store its derivative, form the next stage's state.
+    """Stage ``i`` of a step of ``dt_step`` [s]: store its derivative, form the next stage's state.
 
     ``w`` rows: ``0 .. s-1`` the stage derivatives ``k_j = [v_j, a_j]``,
     ``s`` the state ``x``, ``s + 1`` the stage state ``y``; stage 0's state
     is ``x``, the others' ``y``. ``rows`` rows: ``0 .. s-1`` form stage
-    ``i + 1``'s state ``y = x + h sum_j rows[i, j] k_j`` (row ``s - 1`` is
+    ``i + 1``'s state ``y = x + dt_step sum_j rows[i, j] k_j`` (row ``s - 1`` is
     ``b``: after the last stage ``y`` is the new state), row ``s`` the error
     weights ``e``. One call per stage, so that each costs one dispatch.
 
@@ -163,7 +163,7 @@ def _stage(
         rows: The coefficients, shape (s + 1, s).
         i: The stage.
         a: Its acceleration [rad/s^2] (unused when ``mode`` is ``_REUSE``).
-        h: The step [s].
+        dt_step: The step [s].
         mode: ``_STORE``; ``_REUSE`` (stage 0 already in ``k_0``); on the
             last stage ``_ERROR`` (also estimate the error) or ``_ACCEPT``
             (also accept: ``x = y``).
@@ -171,7 +171,7 @@ def _stage(
 
     Returns:
         Stage 0: nan if ``a`` is not finite, else 0. Last stage: with
-        ``_ERROR`` the error estimate ``max_m |h sum_j e_j k_jm|`` [rad or
+        ``_ERROR`` the error estimate ``max_m |dt_step sum_j e_j k_jm|`` [rad or
         rad/s] (nan if not finite); with ``_ACCEPT`` 2.0 if the cheap
         divergence test fires on the new state (``v.v > v_max2`` or ``x.x``
         not finite), else 0. Otherwise 0.
@@ -195,13 +195,13 @@ def _stage(
         acc = 0.0
         for j in range(i + 1):
             acc += rows[i, j] * w[j, m]
-        w[s + 1, m] = w[s, m] + h * acc
+        w[s + 1, m] = w[s, m] + dt_step * acc
     if mode == _ERROR:
         for m in range(n):
             acc = 0.0
             for j in range(s):
                 acc += rows[s, j] * w[j, m]
-            err = abs(h * acc)
+            err = abs(dt_step * acc)
             if not err <= out:  # also takes a nan
                 out = err
     elif mode == _ACCEPT:
@@ -304,12 +304,12 @@ class RungeKutta:
     def _restart(self) -> None:
         """Reset what a subclass carries from one period to the next (nothing here)."""
 
-    def _attempt(self, t: float, h: float, tau: np.ndarray, reuse: bool, last: int) -> float:
-        """The stages of one step of ``h`` [s] from ``(t, x)``; the candidate state goes to ``y``.
+    def _attempt(self, t: float, dt_step: float, tau: np.ndarray, reuse: bool, last: int) -> float:
+        """The stages of one step of ``dt_step`` [s] from ``(t, x)``; the candidate state goes to ``y``.
 
         Args:
             t: Time of ``x`` [s].
-            h: The step [s].
+            dt_step: The step [s].
             tau: The held torque [N m].
             reuse: Stage 0's derivative is already in ``k_0`` (first same as
                 last, or a retry of a rejected step).
@@ -320,7 +320,7 @@ class RungeKutta:
             ``tau`` is not finite (nothing else done; tested only when stage
             0's acceleration is not finite, so a finite step pays nothing).
         """
-        return self._stages(t, h, tau, reuse, last)
+        return self._stages(t, dt_step, tau, reuse, last)
 
     def _make_stages(self) -> Callable[[float, float, np.ndarray, bool, int], float]:
         """:meth:`_attempt` as a closure over this run's buffers (no attribute look-ups per stage)."""
@@ -336,24 +336,24 @@ class RungeKutta:
         middle, c_last, new_last, i_last = self._middle, self._c_last, self._new_last, len(rows) - 2
         add, isfinite, total = np.add, math.isfinite, np.sum
 
-        def stages(t: float, h: float, tau: np.ndarray, reuse: bool, last: int) -> float:
+        def stages(t: float, dt_step: float, tau: np.ndarray, reuse: bool, last: int) -> float:
             u = tau
             if reuse:
-                stage(w, rows, 0, tau, h, _REUSE, v2)
+                stage(w, rows, 0, tau, dt_step, _REUSE, v2)
             else:
                 if dist is not None:
                     u = add(tau, dist(t), out=u_buf)
-                if stage(w, rows, 0, fd(xq, xv, u), h, _STORE, v2) != 0.0 and not isfinite(
+                if stage(w, rows, 0, fd(xq, xv, u), dt_step, _STORE, v2) != 0.0 and not isfinite(
                     float(total(tau))
                 ):
                     return _BAD_TORQUE
             for i, c, new in middle:
                 if dist is not None and new:
-                    u = add(tau, dist(t + c * h), out=u_buf)
-                stage(w, rows, i, fd(yq, yv, u), h, _STORE, v2)
+                    u = add(tau, dist(t + c * dt_step), out=u_buf)
+                stage(w, rows, i, fd(yq, yv, u), dt_step, _STORE, v2)
             if dist is not None and new_last:
-                u = add(tau, dist(t + c_last * h), out=u_buf)
-            return stage(w, rows, i_last, fd(yq, yv, u), h, last, v2)
+                u = add(tau, dist(t + c_last * dt_step), out=u_buf)
+            return stage(w, rows, i_last, fd(yq, yv, u), dt_step, last, v2)
 
         return stages
 
@@ -392,10 +392,10 @@ class FixedStepRK(RungeKutta):
     def period(self, t0: float, t1: float, tau: np.ndarray) -> int:
         """As :meth:`RungeKutta.period`: ``substeps`` steps of ``(t1 - t0) / substeps``."""
         n, stages = self.substeps, self._stages
-        h = (t1 - t0) / n
+        dt_step = (t1 - t0) / n
         code = 0.0
         for j in range(n):
-            code = stages(t0 + j * h, h, tau, False, _ACCEPT)
+            code = stages(t0 + j * dt_step, dt_step, tau, False, _ACCEPT)
             if code == _BAD_TORQUE:
                 self.aba_calls += 1
                 return 1
@@ -411,7 +411,7 @@ class AdaptiveRK(RungeKutta):
     entries (``q`` in rad, ``v`` in rad/s), ``x_hat`` the embedded solution;
     the propagated solution is the higher-order one. A rejected step is
     retried shorter; an accepted one proposes the next step
-    ``h 0.9 err^(-1/error_order)`` (at most 5x longer). Periods end exactly
+    ``dt_step 0.9 err^(-1/error_order)`` (at most 5x longer). Periods end exactly
     on the samples: the step that would pass the sample is shortened, and the
     next period starts from the step proposed before that.
 
@@ -457,14 +457,14 @@ class AdaptiveRK(RungeKutta):
         #: Where the last period stopped [s] (its end, unless it returned 3).
         self.t_reached = 0.0
         self._exponent = -1.0 / tableau.error_order
-        self._h = math.inf
+        self._dt_next = math.inf
 
     def describe(self) -> dict[str, Any]:
         """Plain-data record: the scheme and the tolerance."""
         return {"scheme": self.tableau.name, "tolerance": self.tolerance}
 
     def _restart(self) -> None:
-        self._h = math.inf  # the first period tries one step
+        self._dt_next = math.inf  # the first period tries one step
 
     def period(self, t0: float, t1: float, tau: np.ndarray) -> int:
         """As :meth:`RungeKutta.period`: steps adapted to the tolerance, the last ending at ``t1``.
@@ -474,42 +474,44 @@ class AdaptiveRK(RungeKutta):
             did not reach ``t1`` (``x`` is the state at :attr:`t_reached`).
         """
         span = t1 - t0
-        h_min, tol, fsal, expo = _MIN_STEP * span, self.tolerance, self.tableau.fsal, self._exponent
+        dt_min, tol, fsal = _MIN_STEP * span, self.tolerance, self.tableau.fsal
+        expo = self._exponent
         stages, s, calls = self._stages, self._s, 0
-        t, h = t0, min(self._h, span)
+        t, dt_next = t0, min(self._dt_next, span)
         reuse = False  # a new torque: stage 0 is evaluated afresh
         code, tries = 0, 0
         while True:
             if tries == self.max_steps:
-                self.t_reached, self._h = t, h
+                self.t_reached, self._dt_next = t, dt_next
                 self.aba_calls += calls
                 return 3
             tries += 1
-            proposed = h
+            proposed = dt_next
             remaining = t1 - t
-            last = h >= remaining * (1.0 - 1e-12)
-            step = remaining if last else h
-            err = stages(t, step, tau, reuse, _ERROR)
+            last = dt_next >= remaining * (1.0 - 1e-12)
+            dt_step = remaining if last else dt_next
+            err = stages(t, dt_step, tau, reuse, _ERROR)
             calls += s - 1 if reuse else s
             if err == _BAD_TORQUE:
                 self.aba_calls += 1
                 return 1
             err /= tol
-            if err <= 1.0 or step <= h_min or err != err:  # a nan state is the caller's to see
+            if err <= 1.0 or dt_step <= dt_min or err != err:  # a nan state is the caller's to see
                 code = _accept(self._w, fsal, self._v_max2)
                 self.steps += 1
                 grow = _GROW_MAX if err == 0.0 else min(_GROW_MAX, _SAFETY * err**expo)
-                h = max(step * grow, h_min) if grow == grow else step
+                dt_next = max(dt_step * grow, dt_min) if grow == grow else dt_step
                 if last:
-                    if step < proposed:  # shortened to end on the sample: keep the longer proposal
-                        h = max(h, proposed)
+                    # Shortened to end on the sample: keep the longer proposal.
+                    if dt_step < proposed:
+                        dt_next = max(dt_next, proposed)
                     break
-                t += step
+                t += dt_step
                 reuse = fsal
             else:
-                h = max(step * max(_SHRINK_MAX, _SAFETY * err**expo), h_min)
+                dt_next = max(dt_step * max(_SHRINK_MAX, _SAFETY * err**expo), dt_min)
                 reuse = True
-        self._h = h
+        self._dt_next = dt_next
         self.t_reached = t1
         self.aba_calls += calls
         return code

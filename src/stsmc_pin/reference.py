@@ -1,13 +1,13 @@
-"""Reference trajectories: ``q_d(t)``, ``v_d(t)``, ``a_d(t)``, all analytic.
+"""Reference trajectories: ``q_ref(t)``, ``v_ref(t)``, ``a_ref(t)``, all analytic.
 
 Every reference has ``nv`` (its number of joints), ``sample(t)`` returning
-``(q_d, v_d, a_d)`` and ``describe()`` returning a plain-data record (for
+``(q_ref, v_ref, a_ref)`` and ``describe()`` returning a plain-data record (for
 configs and result files). ``sample`` writes into arrays owned by the
 reference and returns them, so a call costs no allocation: copy the arrays to
 keep them past the next call.
 
-- :class:`PaperReference`: the paper's ``q_d = [sin(pi t), cos(pi t)]``.
-- :class:`SineReference`: ``q_d = offset + amplitude sin(2 pi frequency t + phase)``
+- :class:`PaperReference`: the paper's ``q_ref = [sin(pi t), cos(pi t)]``.
+- :class:`SineReference`: ``q_ref = offset + amplitude sin(2 pi frequency t + phase)``
   per joint.
 - :class:`QuinticReference`: rest-to-rest quintic from ``q0`` to ``q1`` over
   ``[t0, t1]``, at rest before and after.
@@ -73,7 +73,7 @@ class Reference(Protocol):
         """Reference at time ``t`` [s].
 
         Returns:
-            ``(q_d, v_d, a_d)`` [rad, rad/s, rad/s^2] (or m for prismatic
+            ``(q_ref, v_ref, a_ref)`` [rad, rad/s, rad/s^2] (or m for prismatic
             joints), each of shape (nv,), owned by the reference and
             overwritten by the next call.
         """
@@ -98,7 +98,7 @@ def _infer_nv(nv: int | None, *values: float | Sequence[float] | np.ndarray) -> 
 
 
 class SineReference:
-    """Per-joint sine: ``q_d = offset + amplitude sin(2 pi frequency t + phase)``.
+    """Per-joint sine: ``q_ref = offset + amplitude sin(2 pi frequency t + phase)``.
 
     Each parameter is a scalar (same for every joint) or one value per joint.
 
@@ -159,14 +159,14 @@ class SineReference:
             t: Times [s], shape (N,).
 
         Returns:
-            New arrays ``(q_d, v_d, a_d)``, each of shape (N, nv).
+            New arrays ``(q_ref, v_ref, a_ref)``, each of shape (N, nv).
         """
         arg = np.multiply(self._omega, np.asarray(t, dtype=float)[:, None])
         arg += self.phase
         sin, cos = np.sin(arg), np.cos(arg)
-        q_d = np.multiply(self.amplitude, sin)
-        q_d += self.offset
-        return q_d, np.multiply(self._amp_v, cos), np.multiply(self._amp_a, sin)
+        q_ref = np.multiply(self.amplitude, sin)
+        q_ref += self.offset
+        return q_ref, np.multiply(self._amp_v, cos), np.multiply(self._amp_a, sin)
 
     def describe(self) -> dict[str, Any]:
         """Plain-data record of the reference."""
@@ -180,7 +180,7 @@ class SineReference:
 
 
 class PaperReference(SineReference):
-    """The paper's reference for the 2-link arm: ``q_d = [sin(pi t), cos(pi t)]`` [rad].
+    """The paper's reference for the 2-link arm: ``q_ref = [sin(pi t), cos(pi t)]`` [rad].
 
     A :class:`SineReference` with amplitude 1 rad, frequency 0.5 Hz and phases
     ``[0, pi/2]``.
@@ -197,9 +197,9 @@ class PaperReference(SineReference):
 class QuinticReference:
     """Rest-to-rest quintic from ``q0`` to ``q1`` over ``[t0, t1]``.
 
-    ``q_d = q0 + (q1 - q0) p(x)``, ``x = (t - t0) / (t1 - t0)``,
+    ``q_ref = q0 + (q1 - q0) p(x)``, ``x = (t - t0) / (t1 - t0)``,
     ``p(x) = 10 x^3 - 15 x^4 + 6 x^5``: zero velocity and acceleration at both
-    ends; ``q_d = q0`` before ``t0`` and ``q1`` after ``t1``.
+    ends; ``q_ref = q0`` before ``t0`` and ``q1`` after ``t1``.
 
     Args:
         q0: Start [rad or m], shape (nv,) (or a scalar with ``nv``).
@@ -428,7 +428,7 @@ REFERENCES: Registry[type[ReferenceParams]] = Registry("reference")
 
 @REFERENCES.register("paper")
 class PaperParams(ReferenceParams):
-    """The paper's ``q_d = [sin(pi t), cos(pi t)]`` (2 joints); keeps its own start."""
+    """The paper's ``q_ref = [sin(pi t), cos(pi t)]`` (2 joints); keeps its own start."""
 
     default_blend: ClassVar[float] = 0.0
 
@@ -611,7 +611,7 @@ def make_reference(
 
 
 class BlendedReference:
-    """A reference started from the robot's initial state: ``q_d = q_r + delta`` on ``[0, T]``.
+    """A reference started from the robot's initial state: ``q_ref = q_r + delta`` on ``[0, T]``.
 
     ``q_r`` is the wrapped reference and ``delta`` a quintic per joint, in
     ``x = t / T``::
@@ -619,7 +619,7 @@ class BlendedReference:
         delta(x) = (1 - x)^3 (A + B x + C x^2)
         A = q0 - q_r(0),  B = 3 A + T (v0 - v_r(0)),  C = 6 A + 3 T (v0 - v_r(0)) - T^2 a_r(0) / 2
 
-    so that ``q_d(0) = q0``, ``v_d(0) = v0``, ``a_d(0) = 0`` (the arm starts
+    so that ``q_ref(0) = q0``, ``v_ref(0) = v0``, ``a_ref(0) = 0`` (the arm starts
     where it is, with the velocity it has and no acceleration asked), and
     ``delta``, its velocity and its acceleration are zero at ``t = T``: the
     blended reference joins ``q_r`` with continuous position, velocity and
@@ -693,22 +693,24 @@ class BlendedReference:
             t: Times [s], shape (N,).
 
         Returns:
-            New arrays ``(q_d, v_d, a_d)``, each of shape (N, nv).
+            New arrays ``(q_ref, v_ref, a_ref)``, each of shape (N, nv).
         """
         times = np.asarray(t, dtype=float)
         many = getattr(self.reference, "sample_many", None)
         if many is not None:
-            q_d, v_d, a_d = (np.array(x, dtype=float) for x in many(times))
+            q_ref, v_ref, a_ref = (np.array(x, dtype=float) for x in many(times))
         else:
             rows = [tuple(x.copy() for x in self.reference.sample(float(tk))) for tk in times]
-            q_d, v_d, a_d = (np.array([r[i] for r in rows]).reshape(-1, self.nv) for i in range(3))
+            q_ref, v_ref, a_ref = (
+                np.array([r[i] for r in rows]).reshape(-1, self.nv) for i in range(3)
+            )
         inside = (times >= 0.0) & (times < self.duration)
         if np.any(inside):
             x = (times[inside] / self.duration)[:, None]
-            q_d[inside] += self._delta(x, self._coef)
-            v_d[inside] += self._delta(x, self._dcoef)
-            a_d[inside] += self._delta(x, self._ddcoef)
-        return q_d, v_d, a_d
+            q_ref[inside] += self._delta(x, self._coef)
+            v_ref[inside] += self._delta(x, self._dcoef)
+            a_ref[inside] += self._delta(x, self._ddcoef)
+        return q_ref, v_ref, a_ref
 
     def describe(self) -> dict[str, Any]:
         """Plain-data record: the wrapped reference's, plus the blend."""

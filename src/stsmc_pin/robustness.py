@@ -1,7 +1,7 @@
 """How far the BF-STA-TSMC can be pushed: the paper's case under faults.
 
 :func:`robustness_study` runs the paper's 2-link case (:func:`~stsmc_pin.config.paper_case_config`: the
-default arm, ``q_d = [sin(pi t), cos(pi t)]``, the paper's disturbance, the
+default arm, ``q_ref = [sin(pi t), cos(pi t)]``, the paper's disturbance, the
 plant integrated to the default tolerance) at 1 kHz with each STA discretization, under one
 fault at a time:
 

@@ -373,7 +373,7 @@ def simulate(
     # v_ref, tau, s, k1, k2][i], so the result takes views of it without a
     # copy and a run's memory stays at one log (8 nv + 1 floats per sample).
     log = np.empty((8, n_samples, nv))
-    log_q, log_qd, log_vd = log[0], log[2], log[3]
+    log_q, log_qref, log_vref = log[0], log[2], log[3]
     stepper.reset(forward_dynamics(plant), np.concatenate([q_init, v_init]), dist, v_max)
     advance, x = stepper.period, stepper.x
     q, v = x[:nv], x[nv:]  # views: the plant step moves them
@@ -383,7 +383,7 @@ def simulate(
     # A reference that evaluates a whole time grid at once (same numbers as
     # sample(t)) fills the q_ref/v_ref logs block by block: no per-sample call.
     sample_many = getattr(reference, "sample_many", None)
-    next_block, a_block, block0 = 0, log_qd, 0
+    next_block, a_block, block0 = 0, log_qref, 0
 
     status, message = "completed", ""
     n_done = 0
@@ -397,19 +397,19 @@ def simulate(
         for k in range(n_samples):
             t = k * dt
             if sample_many is None:
-                q_d, v_d, a_d = sample(t)
-                log_qd[k] = q_d
-                log_vd[k] = v_d
+                q_ref, v_ref, a_ref = sample(t)
+                log_qref[k] = q_ref
+                log_vref[k] = v_ref
             else:
                 if k == next_block:
                     block0, next_block = k, min(k + _BLOCK, n_samples)
                     q_blk, v_blk, a_block = sample_many(t_grid[block0:next_block])
-                    log_qd[block0:next_block] = q_blk
-                    log_vd[block0:next_block] = v_blk
-                q_d, v_d, a_d = log_qd[k], log_vd[k], a_block[k - block0]
+                    log_qref[block0:next_block] = q_blk
+                    log_vref[block0:next_block] = v_blk
+                q_ref, v_ref, a_ref = log_qref[k], log_vref[k], a_block[k - block0]
             if winding is not None:
-                q_d = nearest_winding(q_d, q, winding)
-            tau_c = control(t, q, v, q_d, v_d, a_d)
+                q_ref = nearest_winding(q_ref, q, winding)
+            tau_c = control(t, q, v, q_ref, v_ref, a_ref)
             last = k == n_samples - 1
             # The plant step tests the torque (code 1); test it here when the
             # limit would mask it or no step follows.
@@ -481,7 +481,6 @@ def simulate(
     meta: dict[str, Any] = {
         "controller": str(getattr(controller, "kind", type(controller).__name__)),
         "discretization": getattr(controller, "discretization", None),
-        "preset": getattr(controller, "preset", None),
         "controller_params": _controller_params(controller),
         "rate_hz": 1.0 / dt,
         "dt": dt,

@@ -22,13 +22,16 @@ from stsmc_pin.control.factory import (
 )
 from stsmc_pin.control.gains import (
     SWITCH_MODES,
+    BarrierGainLaw,
     BarrierGainParams,
-    BarrierGains,
+    FixedGainLaw,
     FixedGainParams,
-    FixedGains,
     GainLaw,
-    GainSchedule,
+    GainScheduleParams,
 )
+from stsmc_pin.control.gains import BarrierGains as BarrierGains  # former names
+from stsmc_pin.control.gains import FixedGains as FixedGains
+from stsmc_pin.control.gains import GainSchedule as GainSchedule
 from stsmc_pin.control.sta import (
     DISCRETIZATIONS,
     explicit_sta,
@@ -57,7 +60,7 @@ __all__ = [
     "SURFACES",
     "SWITCH_MODES",
     "BarrierGainParams",
-    "BarrierGains",
+    "BarrierGainLaw",
     "BfStaController",
     "BfStaParams",
     "ComputedTorquePD",
@@ -66,10 +69,10 @@ __all__ = [
     "CtPdParams",
     "FixedGainParams",
     "FixedGainSta",
-    "FixedGains",
+    "FixedGainLaw",
     "FixedStaParams",
     "GainLaw",
-    "GainSchedule",
+    "GainScheduleParams",
     "NonsingularSurface",
     "NonsingularSurfaceParams",
     "SlidingStaController",

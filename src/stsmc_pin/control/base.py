@@ -7,6 +7,7 @@ record a compiled step reads and writes (:class:`ControllerRecord`).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol, cast
@@ -22,7 +23,7 @@ from stsmc_pin.control._validate import joint_vector
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.robot import RobotModel
 
-STEP_ARGUMENTS = ("q", "v", "q_d", "v_d", "a_d", "M", "nle")
+STEP_ARGUMENTS = ("q", "v", "q_ref", "v_ref", "a_ref", "M", "nle")
 """Array arguments of the compiled steps, in order (``M`` and ``nle`` from the robot)."""
 
 
@@ -31,9 +32,9 @@ def check_sizes(
     nv: int,
     q: np.ndarray,
     v: np.ndarray,
-    q_d: np.ndarray,
-    v_d: np.ndarray,
-    a_d: np.ndarray,
+    q_ref: np.ndarray,
+    v_ref: np.ndarray,
+    a_ref: np.ndarray,
     M: np.ndarray,
     nle: np.ndarray,
 ) -> int:
@@ -43,11 +44,11 @@ def check_sizes(
         return 1
     if v.shape[0] != nv:
         return 2
-    if q_d.shape[0] != nv:
+    if q_ref.shape[0] != nv:
         return 3
-    if v_d.shape[0] != nv:
+    if v_ref.shape[0] != nv:
         return 4
-    if a_d.shape[0] != nv:
+    if a_ref.shape[0] != nv:
         return 5
     if M.shape[0] != nv or M.shape[1] != nv:
         return 6
@@ -84,6 +85,34 @@ def as_step_arrays(nv: int, *args: object) -> tuple[np.ndarray, ...]:
         else:
             out.append(joint_vector(value, nv, name))
     return tuple(out)
+
+
+#: The former keywords of a step, by their new name.
+OLD_REFERENCE_NAMES = {"q_d": "q_ref", "v_d": "v_ref", "a_d": "a_ref"}
+
+
+def renamed_reference(
+    q_ref: np.ndarray | None,
+    v_ref: np.ndarray | None,
+    a_ref: np.ndarray | None,
+    old_names: dict[str, np.ndarray],
+) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    """The reference of a step called with the old keywords ``q_d``, ``v_d``, ``a_d``.
+
+    Raises:
+        TypeError: An unknown keyword, or one reference given under both names.
+    """
+    given = {"q_ref": q_ref, "v_ref": v_ref, "a_ref": a_ref}
+    for old, value in old_names.items():
+        new = OLD_REFERENCE_NAMES.get(old)
+        if new is None:
+            raise TypeError(f"step() got an unexpected keyword argument '{old}'")
+        if given[new] is not None:
+            raise TypeError(f"step() got {new} and its old name {old}: give {new} alone")
+        given[new] = value
+    renamed = ", ".join(f"{old} is now {OLD_REFERENCE_NAMES[old]}" for old in old_names)
+    warnings.warn(f"step(): the keyword {renamed}", DeprecationWarning, stacklevel=3)
+    return given["q_ref"], given["v_ref"], given["a_ref"]
 
 
 def size_error(bad: int, nv: int, args: tuple[object, ...]) -> ParameterError:
@@ -170,9 +199,9 @@ class Controller(Protocol):
         t: float,
         q: np.ndarray,
         v: np.ndarray,
-        q_d: np.ndarray,
-        v_d: np.ndarray,
-        a_d: np.ndarray,
+        q_ref: np.ndarray,
+        v_ref: np.ndarray,
+        a_ref: np.ndarray,
     ) -> np.ndarray:
         """One control sample.
 
@@ -181,9 +210,9 @@ class Controller(Protocol):
                 time since its start, see :meth:`reset`).
             q: Measured positions [rad or m], shape (nv,).
             v: Measured velocities [rad/s or m/s], shape (nv,).
-            q_d: Reference positions [rad or m], shape (nv,).
-            v_d: Reference velocities [rad/s or m/s], shape (nv,).
-            a_d: Reference accelerations [rad/s^2 or m/s^2], shape (nv,).
+            q_ref: Reference positions [rad or m], shape (nv,).
+            v_ref: Reference velocities [rad/s or m/s], shape (nv,).
+            a_ref: Reference accelerations [rad/s^2 or m/s^2], shape (nv,).
 
         Returns:
             Joint torques to hold until the next sample [N m or N], shape (nv,).
@@ -276,7 +305,7 @@ def _freeze(record: tuple[Any, ...]) -> None:
 
 
 Kernel = Callable[..., int]
-"""A compiled step: ``kernel(t, q, v, q_d, v_d, a_d, M, nle, record)`` (``record``: a
+"""A compiled step: ``kernel(t, q, v, q_ref, v_ref, a_ref, M, nle, record)`` (``record``: a
 :class:`ControllerRecord`) returns 0, or the 1-based position in
 :data:`STEP_ARGUMENTS` of an argument of the wrong size (leaving the state unchanged)."""
 
@@ -368,11 +397,15 @@ class CompiledController:
         t: float,
         q: np.ndarray,
         v: np.ndarray,
-        q_d: np.ndarray,
-        v_d: np.ndarray,
-        a_d: np.ndarray,
+        q_ref: np.ndarray | None = None,
+        v_ref: np.ndarray | None = None,
+        a_ref: np.ndarray | None = None,
+        **old_names: np.ndarray,
     ) -> np.ndarray:
         """One control sample (see :class:`Controller`).
+
+        The former keywords ``q_d``, ``v_d``, ``a_d`` still work for
+        ``q_ref``, ``v_ref``, ``a_ref``, with a DeprecationWarning.
 
         Returns:
             Torque [N m or N], shape (nv,). The array is the controller's own
@@ -380,7 +413,10 @@ class CompiledController:
 
         Raises:
             ParameterError: An argument that is not numeric or not of size nv.
+            TypeError: An unknown keyword, or a reference given under both names.
         """
+        if old_names:
+            q_ref, v_ref, a_ref = renamed_reference(q_ref, v_ref, a_ref, old_names)
         robot = self.robot
         if self._t0 is None:
             self._t0 = float(t)
@@ -391,10 +427,12 @@ class CompiledController:
             q, v = as_step_arrays(robot.nv, q, v)  # or raises naming the argument
             M, nle = robot.mass_matrix(q), robot.nle(q, v)
         try:
-            bad = self._kernel(t, q, v, q_d, v_d, a_d, M, nle, self._record)
+            bad = self._kernel(t, q, v, q_ref, v_ref, a_ref, M, nle, self._record)
         except TypingError:  # not float arrays: convert, or say which argument is wrong
-            q, v, q_d, v_d, a_d, M, nle = as_step_arrays(robot.nv, q, v, q_d, v_d, a_d, M, nle)
-            bad = self._kernel(t, q, v, q_d, v_d, a_d, M, nle, self._record)
+            q, v, q_ref, v_ref, a_ref, M, nle = as_step_arrays(
+                robot.nv, q, v, q_ref, v_ref, a_ref, M, nle
+            )
+            bad = self._kernel(t, q, v, q_ref, v_ref, a_ref, M, nle, self._record)
         if bad:
-            raise size_error(bad, robot.nv, (q, v, q_d, v_d, a_d, M, nle))
+            raise size_error(bad, robot.nv, (q, v, q_ref, v_ref, a_ref, M, nle))
         return self._tau

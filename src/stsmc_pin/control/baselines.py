@@ -1,6 +1,6 @@
 """Baselines with the :class:`~stsmc_pin.control.base.Controller` interface.
 
-* :class:`ComputedTorquePD`: ``tau = M0 (a_d - Kd de - Kp e) + nle0``.
+* :class:`ComputedTorquePD`: ``tau = M0 (a_ref - Kd de - Kp e) + nle0``.
 * :class:`FixedGainSta`: the paper's eq. (19), the STA with constant gains on
   the same surface as the BF-STA, in any discretization.
 """
@@ -87,7 +87,7 @@ class CtPdParams:
 
 
 class ComputedTorquePD(CompiledController):
-    """Computed torque with PD feedback: ``tau = M0 (a_d - Kd de - Kp e) + nle0``.
+    """Computed torque with PD feedback: ``tau = M0 (a_ref - Kd de - Kp e) + nle0``.
 
     The error dynamics on the nominal model are ``dde + Kd de + Kp e = 0``.
     With ``tau_max`` the torque is clipped to it (the law has no state to
@@ -165,28 +165,28 @@ def _ct_pd_step(
     t: float,
     q: np.ndarray,
     v: np.ndarray,
-    q_d: np.ndarray,
-    v_d: np.ndarray,
-    a_d: np.ndarray,
+    q_ref: np.ndarray,
+    v_ref: np.ndarray,
+    a_ref: np.ndarray,
     M: np.ndarray,
     nle: np.ndarray,
     record: ControllerRecord,
 ) -> int:
-    """``a = a_d - Kd de - Kp e``, ``tau = M a + nle``, clipped to ``tau_max``.
+    """``a = a_ref - Kd de - Kp e``, ``tau = M a + nle``, clipped to ``tau_max``.
 
     ``record.law`` is a :class:`CtPdLaw`, ``record.state`` a :class:`CtPdState`.
 
     Returns:
-        0, or the 1-based position among ``q, v, q_d, v_d, a_d, M, nle`` of
+        0, or the 1-based position among ``q, v, q_ref, v_ref, a_ref, M, nle`` of
         an argument of the wrong size (nothing is changed then).
     """
     law, x = record.law, record.state
     nv = x.a.shape[0]
-    bad = check_sizes(nv, q, v, q_d, v_d, a_d, M, nle)
+    bad = check_sizes(nv, q, v, q_ref, v_ref, a_ref, M, nle)
     if bad:
         return bad
     for j in range(nv):
-        x.a[j] = (-law.kp[j] * (q[j] - q_d[j]) + -law.kd[j] * (v[j] - v_d[j])) + a_d[j]
+        x.a[j] = (-law.kp[j] * (q[j] - q_ref[j]) + -law.kd[j] * (v[j] - v_ref[j])) + a_ref[j]
     computed_torque(M, x.a, nle, x.tau)
     if clip_torque(x.tau, law.tau_max, x.saturated):
         for j in range(nv):

@@ -2,10 +2,10 @@
 
 One sample, per joint (the equations of docs/theory.md)::
 
-    e = q - q_d, de = v - v_d, s = phi(e, de)          (surface.py)
+    e = q - q_ref, de = v - v_ref, s = phi(e, de)          (surface.py)
     k1, k2 = gain law at (t, s)                        (gains.py)
     u, w = STA step from (s, w)                        (sta.py)
-    a = a_d + a_eq(e, de) + b_in(e, de) u              (surface.py)
+    a = a_ref + a_eq(e, de) + b_in(e, de) u              (surface.py)
     tau = M0(q) a + nle0(q, v)
 
 so that ``ds/dt = u`` on the nominal model: one decoupled super-twisting loop
@@ -326,9 +326,9 @@ def _sliding_sta_step(
     t: float,
     q: np.ndarray,
     v: np.ndarray,
-    q_d: np.ndarray,
-    v_d: np.ndarray,
-    a_d: np.ndarray,
+    q_ref: np.ndarray,
+    v_ref: np.ndarray,
+    a_ref: np.ndarray,
     M: np.ndarray,
     nle: np.ndarray,
     record: ControllerRecord,
@@ -341,12 +341,12 @@ def _sliding_sta_step(
     run (one machine code per combination).
 
     Returns:
-        0, or the 1-based position among ``q, v, q_d, v_d, a_d, M, nle`` of
+        0, or the 1-based position among ``q, v, q_ref, v_ref, a_ref, M, nle`` of
         an argument of the wrong size (nothing is changed then).
     """
     law, x = record.law, record.state
     nv = x.s.shape[0]
-    bad = check_sizes(nv, q, v, q_d, v_d, a_d, M, nle)
+    bad = check_sizes(nv, q, v, q_ref, v_ref, a_ref, M, nle)
     if bad:
         return bad
     scheme = law.scheme
@@ -356,7 +356,7 @@ def _sliding_sta_step(
     have_prev = record.have_prev
     held = record.limited  # torque limited at the last sample: hold the schedule
     for j in range(nv):
-        s, a_eq, b_in = surface_terms(law.surface, j, q[j] - q_d[j], v[j] - v_d[j])
+        s, a_eq, b_in = surface_terms(law.surface, j, q[j] - q_ref[j], v[j] - v_ref[j])
         x.s[j] = s
         x.b_in[j] = b_in
         if delay_comp:
@@ -388,7 +388,7 @@ def _sliding_sta_step(
         x.w_prev[j] = x.w[j]
         u, w = sta_update(scheme, s0, x.w[j], k1, k2, d)
         x.u[j], x.w[j] = u, w
-        x.a[j] = command(a_d[j], a_eq, b_in, u)
+        x.a[j] = command(a_ref[j], a_eq, b_in, u)
     if dc:
         record.have_prev = True
     computed_torque(M, x.a, nle, x.tau)

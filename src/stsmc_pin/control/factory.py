@@ -166,7 +166,7 @@ def make_controller(
             (``"terminal"`` or ``"nonsingular"``), ``beta``, ``alpha``,
             ``e_min`` (terminal), ``gamma``, ``de_min`` (nonsingular). STA:
             ``delay_compensation``, ``w0``. ``"bf-sta"``: ``k1``, ``k2`` (a
-            :class:`GainSchedule` or a dict of some of rho, zeta, b, eps,
+            :class:`GainScheduleParams` or a dict of some of rho, zeta, b, eps,
             merged onto the preset's), ``t1``, ``mode``, ``delta``.
             ``"fixed-sta"``: ``k1``, ``k2`` (numbers or per-joint lists).
             ``"ct-pd"``: ``kp``, ``kd``. Per-joint values are a scalar or a

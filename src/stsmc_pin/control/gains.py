@@ -51,7 +51,7 @@ SWITCH_MODES = ("latch", "time", "event")
 
 
 @dataclass(frozen=True)
-class GainSchedule:
+class GainScheduleParams:
     """Ramp-then-barrier schedule of one STA gain, per joint.
 
     Attributes:
@@ -88,7 +88,9 @@ class GainSchedule:
         return {k: as_plain(getattr(self, k)) for k in ("rho", "zeta", "b", "eps")}
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, object], where: str = "gain schedule") -> GainSchedule:
+    def from_dict(
+        cls, data: Mapping[str, object], where: str = "gain schedule"
+    ) -> GainScheduleParams:
         """Build from a dict with the keys rho, zeta, b, eps.
 
         Raises:
@@ -112,28 +114,28 @@ class BarrierGainParams:
             0 < delta < 1.
 
     Raises:
-        ParameterError: ``k1`` or ``k2`` not a :class:`GainSchedule`, ``t1``
+        ParameterError: ``k1`` or ``k2`` not a :class:`GainScheduleParams`, ``t1``
             not a finite number >= 0, ``mode`` not one of
             :data:`SWITCH_MODES`, or ``delta`` not a finite number in (0, 1).
     """
 
-    k1: GainSchedule
-    k2: GainSchedule
+    k1: GainScheduleParams
+    k2: GainScheduleParams
     t1: float = 0.5
     mode: str = "latch"
     delta: float = 0.01
 
     def __init__(
         self,
-        k1: GainSchedule,
-        k2: GainSchedule,
+        k1: GainScheduleParams,
+        k2: GainScheduleParams,
         t1: float = 0.5,
         mode: str = "latch",
         delta: float = 0.01,
     ) -> None:
         for name, sched in (("k1", k1), ("k2", k2)):
-            if not isinstance(sched, GainSchedule):
-                raise ParameterError(f"{name}: expected a GainSchedule, got {sched!r}")
+            if not isinstance(sched, GainScheduleParams):
+                raise ParameterError(f"{name}: expected a GainScheduleParams, got {sched!r}")
         object.__setattr__(self, "k1", k1)
         object.__setattr__(self, "k2", k2)
         object.__setattr__(self, "t1", scalar(t1, "t1", lambda x: x >= 0, ">= 0 [s]"))
@@ -163,7 +165,7 @@ class BarrierGainParams:
             sched = fields.get(name)
             if not isinstance(sched, Mapping):
                 raise ParameterError(f"{name}: expected a table with rho, zeta, b, eps")
-            fields[name] = GainSchedule.from_dict(sched, name)
+            fields[name] = GainScheduleParams.from_dict(sched, name)
         return cls(**fields)  # type: ignore[arg-type]
 
 
@@ -416,7 +418,7 @@ class GainLaw:
         _update(self.record, float(t), s, self._k, self._flags, self.clamp_count)
 
 
-class BarrierGains(GainLaw):
+class BarrierGainLaw(GainLaw):
     """The ramp-then-barrier gain law of BF-STA (see the module docstring).
 
     Args:
@@ -434,8 +436,8 @@ class BarrierGains(GainLaw):
         super().__init__(params, nv)
 
 
-class FixedGains(GainLaw):
-    """Constant STA gains, with the interface of :class:`BarrierGains`.
+class FixedGainLaw(GainLaw):
+    """Constant STA gains, with the interface of :class:`BarrierGainLaw`.
 
     Args:
         params: The gains.
@@ -450,3 +452,9 @@ class FixedGains(GainLaw):
         if not isinstance(params, FixedGainParams):
             raise ParameterError(f"params: expected FixedGainParams, got {params!r}")
         super().__init__(params, nv)
+
+
+# Former names, kept so that code written against them still runs.
+GainSchedule = GainScheduleParams
+BarrierGains = BarrierGainLaw
+FixedGains = FixedGainLaw

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 from pydantic import Field
 
-from stsmc_pin.control.gains import GainSchedule
+from stsmc_pin.control.gains import GainScheduleParams
 from stsmc_pin.control.sta import DISCRETIZATIONS
 from stsmc_pin.control.surface import (
     SURFACES,
@@ -148,10 +148,10 @@ def preset_gain(name: str, index: int, preset: str, nv: int) -> float | tuple[fl
     return (first, *([_SET2[name][index]] * (nv - 1)))
 
 
-def preset_schedule(name: str, preset: str, nv: int) -> GainSchedule:
+def preset_schedule(name: str, preset: str, nv: int) -> GainScheduleParams:
     """The gain schedule ``name`` (k1, k2) of ``preset``."""
     rho, zeta, b = (preset_gain(name, i, preset, nv) for i in range(3))
-    return GainSchedule(rho=rho, zeta=zeta, b=b, eps=_EPS)
+    return GainScheduleParams(rho=rho, zeta=zeta, b=b, eps=_EPS)
 
 
 def override_surface(base: SurfaceParams, over: dict[str, Any]) -> SurfaceParams:
@@ -226,14 +226,14 @@ class ScheduleKeys(Params):
     eps: PerJointPositive | None = Field(None, description="barrier half-width [unit of s]")
 
 
-def override_schedule(base: GainSchedule, value: object, name: str) -> GainSchedule:
-    """``base`` with ``value`` (a :class:`GainSchedule` or some of its keys) applied."""
-    if isinstance(value, GainSchedule):
+def override_schedule(base: GainScheduleParams, value: object, name: str) -> GainScheduleParams:
+    """``base`` with ``value`` (a :class:`GainScheduleParams` or some of its keys) applied."""
+    if isinstance(value, GainScheduleParams):
         return value
     if isinstance(value, ScheduleKeys):
         value = value.to_dict()
     if isinstance(value, Mapping):
-        return GainSchedule.from_dict({**base.to_dict(), **value}, name)
+        return GainScheduleParams.from_dict({**base.to_dict(), **value}, name)
     raise ParameterError(
-        f"{name}: expected a GainSchedule or a table with some of rho, zeta, b, eps; got {value!r}"
+        f"{name}: expected a GainScheduleParams or a table with some of rho, zeta, b, eps; got {value!r}"
     )

@@ -4,7 +4,7 @@ The controller knows ``tau_max`` per joint and returns a torque in
 ``[-tau_max, tau_max]``. In acceleration units (the units of the sliding
 loop ``ds/dt = u``) the feasible set of the STA output is
 
-    U = { u : |M0 (a_d + a_eq + B u) + nle0| <= tau_max }   (B = diag(b_in)),
+    U = { u : |M0 (a_ref + a_eq + B u) + nle0| <= tau_max }   (B = diag(b_in)),
 
 a polytope that moves with ``q``, ``v`` and the reference. Each sample:
 

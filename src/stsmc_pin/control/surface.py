@@ -1,11 +1,11 @@
 """Sliding surfaces and the acceleration that makes ``ds/dt = u``.
 
 Every surface here is a per-joint function ``s = phi(e, de)`` of the tracking
-error ``e = q - q_d`` and its rate ``de = v - v_d``. With ``a`` the commanded
-acceleration, ``dde = a - a_d``, and the surface turns a requested sliding
+error ``e = q - q_ref`` and its rate ``de = v - v_ref``. With ``a`` the commanded
+acceleration, ``dde = a - a_ref``, and the surface turns a requested sliding
 rate ``u`` into
 
-    a = a_d + a_eq(e, de) + b_in(e, de) * u
+    a = a_ref + a_eq(e, de) + b_in(e, de) * u
 
 such that ``ds/dt = u`` on the nominal model. The controller then computes
 ``tau = M0(q) a + nle0(q, v)``. Two surfaces are offered:
@@ -203,7 +203,7 @@ def surface_terms(
         de: Velocity error [rad/s].
 
     Returns:
-        ``(s, a_eq, b_in)`` such that ``a = a_d + a_eq + b_in u`` gives
+        ``(s, a_eq, b_in)`` such that ``a = a_ref + a_eq + b_in u`` gives
         ``ds/dt = u``: ``s`` in [rad/s] (terminal) or [rad] (non-singular),
         ``a_eq`` in [rad/s^2], ``b_in`` 1 (terminal) or in [1/s].
     """
@@ -237,9 +237,9 @@ def nonsingular_terms(
 
 
 @jit
-def command(a_d: float, a_eq: float, b_in: float, u: float) -> float:
-    """The acceleration ``a_d + a_eq + b_in u`` that gives ``ds/dt = u`` [rad/s^2]."""
-    return a_d + a_eq + b_in * u
+def command(a_ref: float, a_eq: float, b_in: float, u: float) -> float:
+    """The acceleration ``a_ref + a_eq + b_in u`` that gives ``ds/dt = u`` [rad/s^2]."""
+    return a_ref + a_eq + b_in * u
 
 
 @jit
@@ -249,9 +249,9 @@ def _update(surface: SurfaceRecord, e: np.ndarray, de: np.ndarray, out: np.ndarr
 
 
 @jit
-def _command(terms: np.ndarray, a_d: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+def _command(terms: np.ndarray, a_ref: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
     for j in range(terms.shape[1]):
-        out[j] = command(a_d[j], terms[1, j], terms[2, j], u[j])
+        out[j] = command(a_ref[j], terms[1, j], terms[2, j], u[j])
 
 
 class Surface:
@@ -295,19 +295,19 @@ class Surface:
         e, de = (joint_vector(x, self.nv, n) for x, n in ((e, "e"), (de, "de")))
         _update(self.record, e, de, self._terms)
 
-    def command(self, a_d: np.ndarray, u: np.ndarray, out: np.ndarray) -> np.ndarray:
+    def command(self, a_ref: np.ndarray, u: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Write into ``out`` the acceleration that gives ``ds/dt = u`` [rad/s^2].
 
         Args:
-            a_d: Reference acceleration [rad/s^2], shape (nv,).
+            a_ref: Reference acceleration [rad/s^2], shape (nv,).
             u: Sliding rate [unit of s / s], shape (nv,).
             out: Output, shape (nv,).
 
         Raises:
             ParameterError: An argument not of shape (nv,).
         """
-        a_d, u = (joint_vector(x, self.nv, n) for x, n in ((a_d, "a_d"), (u, "u")))
-        _command(self._terms, a_d, u, joint_vector(out, self.nv, "out", writable=True))
+        a_ref, u = (joint_vector(x, self.nv, n) for x, n in ((a_ref, "a_ref"), (u, "u")))
+        _command(self._terms, a_ref, u, joint_vector(out, self.nv, "out", writable=True))
         return out
 
 
@@ -317,7 +317,7 @@ class TerminalSurface(Surface):
     ``s = de + beta sig(e)^alpha``, hence
     ``ds/dt = dde + beta alpha |e|^(alpha - 1) de`` and
 
-        a = a_d - beta alpha max(|e|, e_min)^(alpha - 1) de + u.
+        a = a_ref - beta alpha max(|e|, e_min)^(alpha - 1) de + u.
 
     ``ds/dt = u`` holds exactly while ``|e| >= e_min``; the floor keeps the
     term finite when ``e`` crosses zero with ``de != 0`` (``0^(alpha - 1)`` is
@@ -354,7 +354,7 @@ class NonsingularSurface(Surface):
     ``dde = (beta / gamma) |de|^(1 - gamma) (u - de)``, and since
     ``|de|^(1 - gamma) de = sig(de)^(2 - gamma)`` the commanded acceleration is
 
-        a = a_d - (beta / gamma) sig(de)^(2 - gamma)
+        a = a_ref - (beta / gamma) sig(de)^(2 - gamma)
                 + (beta / gamma) max(|de|, de_min)^(1 - gamma) u.
 
     The first (equivalent) term is Feng's and is bounded. The input gain
