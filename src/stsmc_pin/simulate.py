@@ -33,10 +33,12 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any, TextIO
 
 import numpy as np
+from tqdm import tqdm
 
 from stsmc_pin._jit import jit
 from stsmc_pin.control.base import Controller
@@ -56,10 +58,12 @@ DEFAULT_V_MAX = 1e3
 V_MAX_FACTOR = 2.0
 #: Wall time after which an automatic progress bar appears [s].
 PROGRESS_AFTER = 2.0
-# How often (in control samples) the loop looks at the wall clock.
+# How often (in control samples) the loop updates the progress bar.
 _CLOCK_EVERY = 512
 # Samples of the reference evaluated at once when it offers sample_many.
 _BLOCK = 1024
+#: The logged arrays of a run, in the order of the log's rows.
+LOG_ROWS = ("q", "v", "q_ref", "v_ref", "tau", "s", "k1", "k2")
 
 
 def _torque_limit(torque_limit: TorqueLimit, robot: RobotModel) -> np.ndarray | None:
@@ -148,32 +152,25 @@ def _controller_tau_max(controller: Controller) -> list[float | None] | None:
 
 
 class _Progress:
-    """A one-line text progress bar on a stream, shown only when enabled."""
+    """The run's progress bar (tqdm) on a stream, shown only when enabled."""
 
     def __init__(self, stream: TextIO, total: float, mode: bool | None) -> None:
-        self.stream = stream
-        self.total = total
         self.enabled = stream.isatty() if mode is None else mode
-        self.delay = PROGRESS_AFTER if mode is None else 0.0
-        self.shown = False
-
-    def update(self, t: float, elapsed: float) -> None:
-        if not self.enabled or elapsed < self.delay:
-            return
-        frac = min(t / self.total, 1.0) if self.total > 0 else 1.0
-        filled = int(30 * frac)
-        eta = elapsed * (1.0 - frac) / frac if frac > 0 else float("nan")
-        self.stream.write(
-            f"\rsimulating [{'#' * filled}{'.' * (30 - filled)}] t = {t:.3f}/{self.total:g} s"
-            f"  eta {eta:.0f} s "
+        self._bar = tqdm(
+            total=total,
+            file=stream,
+            disable=not self.enabled,
+            delay=PROGRESS_AFTER if mode is None else 0.0,
+            ascii=".#",
+            bar_format="simulating [{bar:30}] t = {n:.3f}/{total:g} s  eta {remaining} ",
         )
-        self.stream.flush()
-        self.shown = True
+
+    def update(self, t: float) -> None:
+        """Show the simulated time ``t`` [s]."""
+        self._bar.update(t - self._bar.n)
 
     def close(self) -> None:
-        if self.shown:
-            self.stream.write("\n")
-            self.stream.flush()
+        self._bar.close()
 
 
 @jit
@@ -340,6 +337,82 @@ def simulate(
         ParameterError: Mismatched sizes or an invalid argument (the message
             names it).
     """
+    setup = _check_arguments(
+        controller,
+        reference,
+        duration,
+        plant,
+        disturbance,
+        (integrator, substeps, plant_tolerance),
+        q0,
+        v0,
+        torque_limit,
+        v_max,
+    )
+    # One log, array-major: log[i] is the (N, nv) array of LOG_ROWS[i], so the
+    # result takes views of it without a copy (8 nv + 1 floats per sample).
+    log = np.empty((len(LOG_ROWS), setup.n_samples, setup.plant.nv))
+    bar = _Progress(sys.stderr, float(setup.t_grid[-1]), progress)
+    wall0 = time.perf_counter()
+    try:
+        outcome = _run_loop(controller, reference, setup, log, check_limits, bar)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - wall0
+    n, n_samples = outcome.samples, setup.n_samples
+    # Views of the log; a run stopped early copies its rows so the rest is freed.
+    arrays = {
+        name: log[i, :n] if n == n_samples else log[i, :n].copy() for i, name in enumerate(LOG_ROWS)
+    }
+    return Result(
+        t=setup.t_grid if n == n_samples else setup.t_grid[:n].copy(),
+        joint_names=controller.robot.joint_names,
+        robot=controller.robot.source,
+        status=outcome.status,
+        message=outcome.message,
+        meta=_run_meta(controller, reference, disturbance, setup, outcome, wall),
+        **arrays,
+    )
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """The checked arguments of a run and what follows from them."""
+
+    plant: RobotModel
+    dt: float
+    duration: float
+    stepper: RungeKutta
+    v_max: float
+    q_init: np.ndarray
+    v_init: np.ndarray
+    limit: np.ndarray | None
+    joint_limits: np.ndarray
+    disturbance: Disturbance | None
+    t_grid: np.ndarray
+
+    @property
+    def n_samples(self) -> int:
+        """Control samples of the run, both ends included."""
+        return len(self.t_grid)
+
+
+def _check_arguments(
+    controller: Controller,
+    reference: Reference,
+    duration: float,
+    plant: RobotModel | None,
+    disturbance: Disturbance | None,
+    integration: tuple[RungeKutta | None, int | None, float | None],
+    q0: Sequence[float] | np.ndarray | None,
+    v0: Sequence[float] | np.ndarray | None,
+    torque_limit: TorqueLimit,
+    v_max: float | None,
+) -> _Setup:
+    """The arguments of :func:`simulate`, checked (the error names the first bad one).
+
+    ``integration`` is ``(integrator, substeps, plant_tolerance)``.
+    """
     robot = controller.robot
     plant = robot.copy() if plant is None else plant
     nv = plant.nv
@@ -356,41 +429,66 @@ def simulate(
         raise ParameterError(
             f"duration: must be a finite time >= the control period {dt} s, got {duration}"
         )
-    stepper = _integrator(integrator, substeps, plant_tolerance)
+    stepper = _integrator(*integration)
     if v_max is None:
         v_max = default_v_max(plant)
     if not (v_max > 0.0):
         raise ParameterError(f"v_max: must be > 0 [rad/s], got {v_max}")
-    q_init = plant.home() if q0 is None else _as_joint_vector(q0, nv, "q0")
-    v_init = np.zeros(nv) if v0 is None else _as_joint_vector(v0, nv, "v0")
-    limit = _torque_limit(torque_limit, robot)
-    joint_limits = _joint_limits(plant)
-    dist = None if disturbance is None or disturbance.is_zero else disturbance
+    return _Setup(
+        plant=plant,
+        dt=dt,
+        duration=float(duration),
+        stepper=stepper,
+        v_max=float(v_max),
+        q_init=plant.home() if q0 is None else _as_joint_vector(q0, nv, "q0"),
+        v_init=np.zeros(nv) if v0 is None else _as_joint_vector(v0, nv, "v0"),
+        limit=_torque_limit(torque_limit, robot),
+        joint_limits=_joint_limits(plant),
+        disturbance=None if disturbance is None or disturbance.is_zero else disturbance,
+        t_grid=np.arange(int(round(duration / dt)) + 1) * dt,
+    )
 
-    n_samples = int(round(duration / dt)) + 1
-    t_grid = np.arange(n_samples) * dt
-    # One log, array-major: log[i] is the (N, nv) array of [q, v, q_ref,
-    # v_ref, tau, s, k1, k2][i], so the result takes views of it without a
-    # copy and a run's memory stays at one log (8 nv + 1 floats per sample).
-    log = np.empty((8, n_samples, nv))
-    log_q, log_qref, log_vref = log[0], log[2], log[3]
-    stepper.reset(forward_dynamics(plant), np.concatenate([q_init, v_init]), dist, v_max)
-    advance, x = stepper.period, stepper.x
+
+@dataclass
+class _Outcome:
+    """How a run ended: status, message, logged samples, the applied-torque limit's hits."""
+
+    status: str
+    message: str
+    samples: int
+    limit_hits: np.ndarray
+
+    def stop(self, status: str, message: str, samples: int | None = None) -> None:
+        """End the run with ``status`` (and, if given, ``samples`` logged)."""
+        self.status, self.message = status, message
+        if samples is not None:
+            self.samples = samples
+
+
+def _run_loop(
+    controller: Controller,
+    reference: Reference,
+    setup: _Setup,
+    log: np.ndarray,
+    check_limits: bool,
+    bar: _Progress,
+) -> _Outcome:
+    """The closed loop, logged into ``log`` sample by sample until the end or a stop."""
+    nv, dt, n_samples, t_grid = setup.plant.nv, setup.dt, setup.n_samples, setup.t_grid
+    limit, joint_limits, names = setup.limit, setup.joint_limits, controller.robot.joint_names
+    advance, x = _start_plant(setup)
     q, v = x[:nv], x[nv:]  # views: the plant step moves them
+    log_qref, log_vref = log[2], log[3]
     tau_sat = np.zeros(nv)
-    limit_hits = np.zeros(nv, dtype=np.int64)
+    out = _Outcome("completed", "", 0, np.zeros(nv, dtype=np.int64))
     sample, control = reference.sample, controller.step
     # A reference that evaluates a whole time grid at once (same numbers as
     # sample(t)) fills the q_ref/v_ref logs block by block: no per-sample call.
     sample_many = getattr(reference, "sample_many", None)
     next_block, a_block, block0 = 0, log_qref, 0
-
-    status, message = "completed", ""
-    n_done = 0
-    bar = _Progress(sys.stderr, float(t_grid[-1]), progress)
-    wall0 = time.perf_counter()
     # Continuous joints: the reference moved by whole turns to the state's, so that
     # the law's q - q_ref is the short way across +-pi (q and q_ref stay angles).
+    robot = controller.robot
     winding = robot.continuous if np.any(robot.continuous) else None
     controller.reset()
     try:
@@ -403,9 +501,7 @@ def simulate(
             else:
                 if k == next_block:
                     block0, next_block = k, min(k + _BLOCK, n_samples)
-                    q_blk, v_blk, a_block = sample_many(t_grid[block0:next_block])
-                    log_qref[block0:next_block] = q_blk
-                    log_vref[block0:next_block] = v_blk
+                    a_block = _fill_block(sample_many, t_grid, block0, next_block, log)
                 q_ref, v_ref, a_ref = log_qref[k], log_vref[k], a_block[k - block0]
             if winding is not None:
                 q_ref = nearest_winding(q_ref, q, winding)
@@ -416,77 +512,117 @@ def simulate(
             if (limit is not None or last) and not math.isfinite(tau_c @ tau_c):
                 code = 1
             else:
-                if limit is None:
-                    tau = tau_c  # used before the controller's next step overwrites it
-                else:
-                    tau = np.clip(tau_c, -limit, limit, out=tau_sat)
-                    limit_hits += tau != tau_c
+                tau = _applied_torque(tau_c, limit, tau_sat, out.limit_hits)
                 signals = controller.signals
                 if _log_sample(log, k, x, tau, signals.s, signals.k1, signals.k2):
                     raise _output_error(nv, tau=tau, s=signals.s, k1=signals.k1, k2=signals.k2)
-                n_done = k + 1
-                if check_limits:
-                    bad = _limit_violation(x, joint_limits)
-                    if bad:
-                        status = "limit_exceeded"
-                        message = _violation_message(t, bad, x, joint_limits, robot.joint_names)
-                        break
+                out.samples = k + 1
+                if check_limits and (bad := _limit_violation(x, joint_limits)):
+                    out.stop("limit_exceeded", _violation_message(t, bad, x, joint_limits, names))
+                    break
                 if last:
                     break
                 code = advance(t, (k + 1) * dt, tau)
             if code == 1:
-                n_done = k
-                status = "diverged"
-                message = (
-                    f"diverged at t = {t:.6g} s: the controller returned a non-finite torque "
-                    f"{_fmt(tau_c)} at q = {_fmt(q)}, v = {_fmt(v)}"
-                )
+                out.stop("diverged", _bad_torque_message(t, tau_c, q, v), samples=k)
                 break
             if code == 3:  # the adaptive plant's step cap: the state is short of t_k+1
-                status = "step_limit"
-                message = _step_limit_message(stepper, t, (k + 1) * dt, q, v)
+                out.stop("step_limit", _step_limit_message(setup.stepper, t, (k + 1) * dt, q, v))
                 break
-            if code == 2:  # the cheap test fired: the exact one decides
-                t_next = (k + 1) * dt
-                if not np.all(np.isfinite(x)):
-                    reason = "non-finite state"
-                elif np.max(np.abs(v)) > v_max:
-                    reason = f"|v| > v_max = {v_max:g}"
-                else:
-                    reason = ""
-                if reason:
-                    status = "diverged"
-                    message = (
-                        f"diverged at t = {t_next:.6g} s: {reason}, q = {_fmt(q)}, v = {_fmt(v)} "
-                        f"(last logged sample t = {t:.6g} s)"
-                    )
-                    break
+            # code 2: the cheap test fired, the exact one decides
+            if code == 2 and (message := _divergence_message(t, (k + 1) * dt, x, v, setup.v_max)):
+                out.stop("diverged", message)
+                break
             if k % _CLOCK_EVERY == 0 and bar.enabled:
-                bar.update(t, time.perf_counter() - wall0)
+                bar.update(t)
     except KeyboardInterrupt:
-        status = "interrupted"
-        t_last = t_grid[n_done - 1] if n_done else 0.0
-        message = f"interrupted at t = {t_last:.6g} s, q = {_fmt(log_q[max(n_done - 1, 0)])}"
-    finally:
-        bar.close()
-    wall = time.perf_counter() - wall0
+        out.stop("interrupted", _interrupt_message(out.samples, t_grid, log[0]))
+    return out
 
-    n = n_done
-    names = ("q", "v", "q_ref", "v_ref", "tau", "s", "k1", "k2")
-    # Views of the log; a run stopped early copies its rows so the rest is freed.
-    arrays = {
-        name: log[i, :n] if n == n_samples else log[i, :n].copy() for i, name in enumerate(names)
-    }
+
+def _start_plant(setup: _Setup) -> tuple[Callable[[float, float, np.ndarray], int], np.ndarray]:
+    """Reset the integrator at the initial state: its period step and its state ``[q, v]``."""
+    stepper = setup.stepper
+    stepper.reset(
+        forward_dynamics(setup.plant),
+        np.concatenate([setup.q_init, setup.v_init]),
+        setup.disturbance,
+        setup.v_max,
+    )
+    return stepper.period, stepper.x
+
+
+def _interrupt_message(n_done: int, t_grid: np.ndarray, log_q: np.ndarray) -> str:
+    t_last = t_grid[n_done - 1] if n_done else 0.0
+    return f"interrupted at t = {t_last:.6g} s, q = {_fmt(log_q[max(n_done - 1, 0)])}"
+
+
+def _fill_block(
+    sample_many: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]],
+    t_grid: np.ndarray,
+    start: int,
+    stop: int,
+    log: np.ndarray,
+) -> np.ndarray:
+    """Log the reference of samples ``start:stop`` at once; return their accelerations."""
+    q_blk, v_blk, a_blk = sample_many(t_grid[start:stop])
+    log[2, start:stop] = q_blk
+    log[3, start:stop] = v_blk
+    return a_blk
+
+
+def _applied_torque(
+    tau_c: np.ndarray, limit: np.ndarray | None, out: np.ndarray, hits: np.ndarray
+) -> np.ndarray:
+    """The torque the actuators apply: ``tau_c`` clipped to ``limit``, the hits counted."""
+    if limit is None:
+        return tau_c  # used before the controller's next step overwrites it
+    tau = np.clip(tau_c, -limit, limit, out=out)
+    hits += tau != tau_c
+    return tau
+
+
+def _bad_torque_message(t: float, tau_c: np.ndarray, q: np.ndarray, v: np.ndarray) -> str:
+    return (
+        f"diverged at t = {t:.6g} s: the controller returned a non-finite torque "
+        f"{_fmt(tau_c)} at q = {_fmt(q)}, v = {_fmt(v)}"
+    )
+
+
+def _divergence_message(t: float, t_next: float, x: np.ndarray, v: np.ndarray, v_max: float) -> str:
+    """Why the state at ``t_next`` diverged, or "" if the exact test clears it."""
+    if not np.all(np.isfinite(x)):
+        reason = "non-finite state"
+    elif np.max(np.abs(v)) > v_max:
+        reason = f"|v| > v_max = {v_max:g}"
+    else:
+        return ""
+    return (
+        f"diverged at t = {t_next:.6g} s: {reason}, q = {_fmt(x[: v.shape[0]])}, v = {_fmt(v)} "
+        f"(last logged sample t = {t:.6g} s)"
+    )
+
+
+def _run_meta(
+    controller: Controller,
+    reference: Reference,
+    disturbance: Disturbance | None,
+    setup: _Setup,
+    outcome: _Outcome,
+    wall: float,
+) -> dict[str, Any]:
+    """The run's record: controller, rates, plant, limits and hits, wall time."""
+    robot, plant, n, dt = controller.robot, setup.plant, outcome.samples, setup.dt
     signals = controller.signals
-    meta: dict[str, Any] = {
+    return {
         "controller": str(getattr(controller, "kind", type(controller).__name__)),
         "discretization": getattr(controller, "discretization", None),
         "controller_params": _controller_params(controller),
         "rate_hz": 1.0 / dt,
         "dt": dt,
-        **_integrator_meta(stepper, dt),
-        "duration": float(duration),
-        "t_end": float(t_grid[n - 1]) if n else 0.0,
+        **_integrator_meta(setup.stepper, dt),
+        "duration": setup.duration,
+        "t_end": float(setup.t_grid[n - 1]) if n else 0.0,
         "samples": n,
         "plant_mass_scale": plant.mass_scale.tolist(),
         "plant_joint_effects": plant.joint_effects(),
@@ -496,23 +632,14 @@ def simulate(
         "continuous_joints": [
             j for j, c in zip(robot.joint_names, robot.continuous, strict=True) if c
         ],
-        "q0": q_init.tolist(),
-        "v0": v_init.tolist(),
-        "torque_limit": None if limit is None else _plain(limit),
+        "q0": setup.q_init.tolist(),
+        "v0": setup.v_init.tolist(),
+        "torque_limit": None if setup.limit is None else _plain(setup.limit),
         "tau_max": _controller_tau_max(controller),
         "effort_limit": _plain(robot.effort_limit),
-        "velocity_limit": _plain(joint_limits[2]),
-        "torque_limit_hits": limit_hits.tolist(),
+        "velocity_limit": _plain(setup.joint_limits[2]),
+        "torque_limit_hits": outcome.limit_hits.tolist(),
         "barrier_clamp_hits": np.asarray(signals.clamp_count, dtype=np.int64).tolist(),
-        "v_max": float(v_max),
+        "v_max": setup.v_max,
         "wall_time_s": wall,
     }
-    return Result(
-        t=t_grid if n == n_samples else t_grid[:n].copy(),
-        joint_names=robot.joint_names,
-        robot=robot.source,
-        status=status,
-        message=message,
-        meta=meta,
-        **arrays,
-    )
