@@ -283,49 +283,19 @@ def build_scene(
             finite sample.
         RobotModelError: The robot cannot be rebuilt.
     """
-    robot = RobotModel.from_source(result.robot)
-    if robot.joint_names != list(result.joint_names):
-        raise ReplayError(
-            f"result joints {list(result.joint_names)} do not match the rebuilt robot's "
-            f"{robot.joint_names} (robot source {result.robot.to_dict()})"
-        )
+    robot = _replay_robot(result)
     n_ok = _finite_prefix(result)
     if n_ok == 0:
         raise ReplayError("result: no sample with finite q and q_ref to replay")
     times = frame_times(result.t[:n_ok], fps, time_scale)
     q, q_ref = _resample(result, times)
-
-    model, data = robot.model, robot.data
-    visual_model = robot.visual_model()
-    visual_data = visual_model.createData()
-    viz = MeshcatVisualizer(model, None, visual_model, data=data, visual_data=visual_data)
-    viz.initViewer(viewer=vis[ROOT])
-    # Pinocchio converts URDF primitives and meshes (textures as data URLs).
-    viz.loadViewerModel(rootNodeName="robot")
-    # The initial transform carries each mesh's scale, which the animation's
-    # position/quaternion tracks leave untouched.
-    viz.display(q[0])
-
+    viz = _load_robot(vis, robot, q[0])
+    visual_model = viz.visual_model
     joint, tip = tracked_point(robot, visual_model, result)
     names = [
         viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in visual_model.geometryObjects
     ]
-    n_frames, n_geometries = len(times), len(names)
-    positions = np.empty((n_geometries, n_frames, 3))
-    quaternions = np.empty((n_geometries, n_frames, 4))
-    tip_actual = np.empty((n_frames, 3))
-    tip_ref = np.empty((n_frames, 3))
-    for k in range(n_frames):
-        pin.forwardKinematics(model, data, q[k])
-        pin.updateGeometryPlacements(model, data, visual_model, visual_data)
-        for i, placement in enumerate(visual_data.oMg):
-            positions[i, k] = placement.translation
-            quaternions[i, k] = pin.Quaternion(placement.rotation).coeffs()  # x, y, z, w
-        tip_actual[k] = (data.oMi[joint] * tip).translation
-        pin.forwardKinematics(model, data, q_ref[k])
-        tip_ref[k] = (data.oMi[joint] * tip).translation
-    points = [np.zeros((1, 3)), positions.reshape(-1, 3), tip_actual, tip_ref]
-
+    positions, quaternions, tip_actual, tip_ref = _frames(viz, joint, tip, q, q_ref)
     clips = [
         (vis[ROOT][name].path.lower(), [(".position", "vector3", positions[i]),
                                         (".quaternion", "quaternion", quaternions[i])])
@@ -336,11 +306,62 @@ def build_scene(
         clips.append(
             (vis[ROOT]["reference/marker"].path.lower(), [(".position", "vector3", tip_ref)])
         )
+    points = [np.zeros((1, 3)), positions.reshape(-1, 3), tip_actual, tip_ref]
     vis["/Cameras/default/rotated/<object>"].set_property(
         "position", _to_three(_camera_position(np.vstack(points)))
     )
     vis.window.send(CompactAnimation(clips, fps))
     return len(times)
+
+
+def _replay_robot(result: Result) -> RobotModel:
+    """The run's robot rebuilt from ``result.robot``, checked against the logged joints."""
+    robot = RobotModel.from_source(result.robot)
+    if robot.joint_names != list(result.joint_names):
+        raise ReplayError(
+            f"result joints {list(result.joint_names)} do not match the rebuilt robot's "
+            f"{robot.joint_names} (robot source {result.robot.to_dict()})"
+        )
+    return robot
+
+
+def _load_robot(vis: meshcat.Visualizer, robot: RobotModel, q0: np.ndarray) -> MeshcatVisualizer:
+    """Pinocchio's meshcat view of ``robot`` under :data:`ROOT`, shown at ``q0``."""
+    visual_model = robot.visual_model()
+    viz = MeshcatVisualizer(
+        robot.model, None, visual_model, data=robot.data, visual_data=visual_model.createData()
+    )
+    viz.initViewer(viewer=vis[ROOT])
+    # Pinocchio converts URDF primitives and meshes (textures as data URLs).
+    viz.loadViewerModel(rootNodeName="robot")
+    # The initial transform carries each mesh's scale, which the animation's
+    # position/quaternion tracks leave untouched.
+    viz.display(q0)
+    return viz
+
+
+def _frames(
+    viz: MeshcatVisualizer, joint: int, tip: pin.SE3, q: np.ndarray, q_ref: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per frame: each geometry's position and quaternion (x, y, z, w), the tip's actual
+    and reference positions [m]; shapes (n_geometries, n_frames, 3 or 4), (n_frames, 3)."""
+    model, data = viz.model, viz.data
+    visual_model, visual_data = viz.visual_model, viz.visual_data
+    n_frames, n_geometries = len(q), len(visual_model.geometryObjects)
+    positions = np.empty((n_geometries, n_frames, 3))
+    quaternions = np.empty((n_geometries, n_frames, 4))
+    tip_actual = np.empty((n_frames, 3))
+    tip_ref = np.empty((n_frames, 3))
+    for k in range(n_frames):
+        pin.forwardKinematics(model, data, q[k])
+        pin.updateGeometryPlacements(model, data, visual_model, visual_data)
+        for i, placement in enumerate(visual_data.oMg):
+            positions[i, k] = placement.translation
+            quaternions[i, k] = pin.Quaternion(placement.rotation).coeffs()
+        tip_actual[k] = (data.oMi[joint] * tip).translation
+        pin.forwardKinematics(model, data, q_ref[k])
+        tip_ref[k] = (data.oMi[joint] * tip).translation
+    return positions, quaternions, tip_actual, tip_ref
 
 
 def _to_three(p: np.ndarray) -> list[float]:

@@ -398,7 +398,18 @@ def case_changes(
 ) -> dict[str, Any]:
     """The configuration keys (dotted) that one run of the study sets on the paper's case.
 
-    Arguments as :func:`run_case`.
+    Args:
+        discretization: ``"implicit"``, ``"implicit-dc"`` or ``"explicit"``.
+        mass_scale: Plant masses and inertias relative to the model.
+        delay: Computation delay [samples].
+        delay_compensation: The controller's delay compensation.
+        sigma_q: Position noise [rad]; velocity noise ``sigma_q * RATE`` [rad/s].
+        torque_limit: Per-joint bound on the applied torque [N m]; None: none.
+        friction: Coulomb friction on each of the plant's joints, unknown
+            to the controller [N m].
+        damping: Viscous damping on each of the plant's joints, unknown to
+            the controller [N m s/rad].
+        seed: Seed of the noise.
     """
     changes: dict[str, Any] = {
         "controller.discretization": discretization,
@@ -423,51 +434,22 @@ def _case_tables(duration: float) -> dict[str, Any]:
     return paper_case_config("bf-sta", RATE, None, duration)
 
 
-def run_case(
-    discretization: str,
-    *,
-    duration: float = FULL_DURATION,
-    mass_scale: float = 1.0,
-    delay: int = 0,
-    delay_compensation: bool = False,
-    sigma_q: float = 0.0,
-    torque_limit: Sequence[float] | None = None,
-    friction: float = 0.0,
-    damping: float = 0.0,
-    seed: int = NOISE_SEED,
-) -> Result:
+def run_case(discretization: str, *, duration: float = FULL_DURATION, **faults: Any) -> Result:
     """One run of the paper's case at :data:`RATE` with the BF-STA under one set of faults.
 
     Args:
         discretization: ``"implicit"``, ``"implicit-dc"`` or ``"explicit"``.
         duration: Simulated time [s].
-        mass_scale: Plant masses and inertias relative to the model.
-        delay: Computation delay [samples].
-        delay_compensation: The controller's delay compensation.
-        sigma_q: Position noise [rad]; velocity noise ``sigma_q * RATE`` [rad/s].
-        torque_limit: Per-joint bound on the applied torque [N m]; None: none.
-        friction: Coulomb friction on each of the plant's joints, unknown
-            to the controller [N m].
-        damping: Viscous damping on each of the plant's joints, unknown to
-            the controller [N m s/rad].
-        seed: Seed of the noise.
+        **faults: The faults, as the keywords of :func:`case_changes`
+            (``mass_scale``, ``delay``, ``delay_compensation``, ``sigma_q``,
+            ``torque_limit``, ``friction``, ``damping``, ``seed``).
 
     Raises:
         ConfigError: An invalid argument (named by its configuration key).
+        TypeError: An unknown fault keyword.
     """
-    changes = case_changes(
-        discretization,
-        mass_scale=mass_scale,
-        delay=delay,
-        delay_compensation=delay_compensation,
-        sigma_q=sigma_q,
-        torque_limit=torque_limit,
-        friction=friction,
-        damping=damping,
-        seed=seed,
-    )
     tables = _case_tables(duration)
-    for key, value in changes.items():
+    for key, value in case_changes(discretization, **faults).items():
         tables = set_key(tables, key, value)
     return Experiment.from_dict(tables).run(progress=False)
 
@@ -628,114 +610,130 @@ def _study(
     mc_dir: str | os.PathLike[str] | None,
 ) -> RobustnessReport:
     wall0 = time.perf_counter()
-    inertia = QUICK_INERTIA if quick else INERTIA_FACTORS
-    noise = QUICK_NOISE if quick else NOISE_LEVELS
-    fractions = QUICK_TORQUE if quick else TORQUE_FRACTIONS
-    frictions = QUICK_FRICTION if quick else FRICTION_LEVELS
-    dampings = QUICK_DAMPING if quick else DAMPING_LEVELS
-    cases: list[Case] = []
-
-    def run(planned: Sequence[_Planned]) -> list[Case]:
-        sweep = Sweep.from_cases(_case_tables(dur), [p.changes for p in planned])
-        by_index: dict[int, Case] = {}
-
-        def finished(rec: RunRecord) -> None:
-            p = planned[rec.index]
-            if rec.metrics is None:  # the run raised: the study's own cases never should
-                raise ParameterError(f"{p.fault} {p.level} {p.discretization}: {rec.message}")
-            case = Case(
-                p.fault,
-                p.level,
-                p.discretization,
-                p.value,
-                _verdict(rec.status, rec.metrics),
-                rec.metrics,
-                p.settings,
-            )
-            by_index[rec.index] = case
-            if on_case is not None:
-                on_case(case)
-
-        run_sweep(sweep, keep_metrics=True, on_record=finished, **engine)
-        return [by_index[i] for i in range(len(planned))]
-
-    def plan(fault: str, level: str, disc: str, value: float, **settings: Any) -> _Planned:
-        keys = {"mass_scale", "delay", "delay_compensation", "sigma_q", "torque_limit", "seed"}
-        keys |= {"friction", "damping"}
-        fault_args = {k: v for k, v in settings.items() if k in keys}
-        if "delay_samples" in settings:
-            fault_args["delay"] = settings["delay_samples"]
-        shown = {k: v for k, v in settings.items() if k != "delay"}
-        return _Planned(fault, level, disc, value, case_changes(disc, **fault_args), shown)
-
     # The nominal runs come first: the torque limits are fractions of the peak
     # torque of the implicit one (else of the first that completed).
-    nominal = run([plan("nominal", "none", d, 0.0) for d in discretizations])
-    cases += nominal
+    nominal = _run_planned(
+        [_plan("nominal", "none", d, 0.0) for d in discretizations], dur, on_case, engine
+    )
     peaks = {
         c.discretization: list(c.metrics["peak_torque"]) for c in nominal if c.verdict != "diverged"
     }
     peak = peaks.get("implicit", next(iter(peaks.values()), None))
-    planned: list[_Planned] = []
-    for factor in inertia:
-        for disc in discretizations:
-            planned.append(plan("inertia", f"{factor:g}x", disc, factor, mass_scale=factor))
-    for index, (label, samples_, compensation) in enumerate(DELAY_CASES):
-        for disc in discretizations:
-            planned.append(
-                plan(
-                    "delay",
-                    label,
-                    disc,
-                    float(index),
-                    delay_samples=samples_,
-                    delay_compensation=compensation,
-                )
-            )
-    for sigma in noise:
-        for disc in discretizations:
-            level = f"{_sci(sigma)} rad, {_sci(sigma * RATE)} rad/s"
-            planned.append(
-                plan(
-                    "noise",
-                    level,
-                    disc,
-                    sigma,
-                    sigma_q=sigma,
-                    sigma_v=sigma * RATE,
-                    seed=NOISE_SEED,
-                )
-            )
-    if peak is not None:
-        for fraction in fractions:
-            limit = [fraction * p for p in peak]
-            level = f"{fraction:g} ({', '.join(f'{x:.0f}' for x in limit)} N m)"
-            for disc in discretizations:
-                planned.append(plan("torque limit", level, disc, fraction, torque_limit=limit))
-    for friction in frictions:
-        for disc in discretizations:
-            planned.append(plan("friction", f"{friction:g} N m", disc, friction, friction=friction))
-    for damping in dampings:
-        for disc in discretizations:
-            level = f"{damping:g} N m s/rad"
-            planned.append(plan("damping", level, disc, damping, damping=damping))
-    cases += run(planned)
-    report = RobustnessReport(cases, dur, RATE, quick, 0.0)
+    planned = _fault_plans(quick, discretizations, peak)
+    report = RobustnessReport(
+        nominal + _run_planned(planned, dur, on_case, engine), dur, RATE, quick, 0.0
+    )
     if monte_carlo:
-        n = (
-            (QUICK_MONTE_CARLO_SAMPLES if quick else MONTE_CARLO_SAMPLES)
-            if samples is None
-            else samples
-        )
-        for name in MONTE_CARLO_CASES:
-            sweep = monte_carlo_sweep(name, samples=n, duration=dur)
-            folder = None
-            if mc_dir is not None:
-                folder = Path(mc_dir) / f"monte-carlo-{name}{'-quick' if quick else ''}"
-            result = run_sweep(sweep, folder, **engine)
-            report.monte_carlo += monte_carlo_summary(name, sweep, result.rows)
+        report.monte_carlo = _monte_carlo(quick, samples, dur, mc_dir, engine)
     report.wall_time = time.perf_counter() - wall0
     return report
+
+
+def _plan(
+    fault: str,
+    level: str,
+    disc: str,
+    value: float,
+    shown: dict[str, Any] | None = None,
+    **faults: Any,
+) -> _Planned:
+    """One run to make: its faults (:func:`case_changes` keywords) and what the report shows."""
+    settings = faults if shown is None else shown
+    return _Planned(fault, level, disc, value, case_changes(disc, **faults), settings)
+
+
+def _fault_plans(
+    quick: bool, discretizations: Sequence[str], peak: list[float] | None
+) -> list[_Planned]:
+    """The one-fault runs, fault by fault, each level with every discretization.
+
+    ``peak``: the nominal peak torque per joint [N m] the torque limits are
+    fractions of; None (every nominal run diverged): no torque-limit runs.
+    """
+    planned: list[_Planned] = []
+    for factor in QUICK_INERTIA if quick else INERTIA_FACTORS:
+        planned += [
+            _plan("inertia", f"{factor:g}x", d, factor, mass_scale=factor) for d in discretizations
+        ]
+    shown: dict[str, Any]
+    for index, (label, delay, compensation) in enumerate(DELAY_CASES):
+        shown = {"delay_samples": delay, "delay_compensation": compensation}
+        planned += [
+            _plan(
+                "delay", label, d, float(index), shown, delay=delay, delay_compensation=compensation
+            )
+            for d in discretizations
+        ]
+    for sigma in QUICK_NOISE if quick else NOISE_LEVELS:
+        level = f"{_sci(sigma)} rad, {_sci(sigma * RATE)} rad/s"
+        shown = {"sigma_q": sigma, "sigma_v": sigma * RATE, "seed": NOISE_SEED}
+        planned += [
+            _plan("noise", level, d, sigma, shown, sigma_q=sigma, seed=NOISE_SEED)
+            for d in discretizations
+        ]
+    fractions = () if peak is None else QUICK_TORQUE if quick else TORQUE_FRACTIONS
+    for fraction in fractions:
+        limit = [fraction * p for p in peak or ()]
+        level = f"{fraction:g} ({', '.join(f'{x:.0f}' for x in limit)} N m)"
+        planned += [
+            _plan("torque limit", level, d, fraction, torque_limit=limit) for d in discretizations
+        ]
+    for friction in QUICK_FRICTION if quick else FRICTION_LEVELS:
+        planned += [
+            _plan("friction", f"{friction:g} N m", d, friction, friction=friction)
+            for d in discretizations
+        ]
+    for damping in QUICK_DAMPING if quick else DAMPING_LEVELS:
+        planned += [
+            _plan("damping", f"{damping:g} N m s/rad", d, damping, damping=damping)
+            for d in discretizations
+        ]
+    return planned
+
+
+def _run_planned(
+    planned: Sequence[_Planned],
+    dur: float,
+    on_case: Callable[[Case], None] | None,
+    engine: dict[str, Any],
+) -> list[Case]:
+    """Run ``planned`` as one sweep; the cases in the order planned."""
+    sweep = Sweep.from_cases(_case_tables(dur), [p.changes for p in planned])
+    by_index: dict[int, Case] = {}
+
+    def finished(rec: RunRecord) -> None:
+        p = planned[rec.index]
+        if rec.metrics is None:  # the run raised: the study's own cases never should
+            raise ParameterError(f"{p.fault} {p.level} {p.discretization}: {rec.message}")
+        verdict = _verdict(rec.status, rec.metrics)
+        case = Case(p.fault, p.level, p.discretization, p.value, verdict, rec.metrics, p.settings)
+        by_index[rec.index] = case
+        if on_case is not None:
+            on_case(case)
+
+    run_sweep(sweep, keep_metrics=True, on_record=finished, **engine)
+    return [by_index[i] for i in range(len(planned))]
+
+
+def _monte_carlo(
+    quick: bool,
+    samples: int | None,
+    dur: float,
+    mc_dir: str | os.PathLike[str] | None,
+    engine: dict[str, Any],
+) -> list[dict[str, Any]]:
+    """The Monte Carlo of combined uncertainties, every case: :func:`monte_carlo_summary` rows."""
+    if samples is None:
+        samples = QUICK_MONTE_CARLO_SAMPLES if quick else MONTE_CARLO_SAMPLES
+    rows: list[dict[str, Any]] = []
+    for name in MONTE_CARLO_CASES:
+        sweep = monte_carlo_sweep(name, samples=samples, duration=dur)
+        folder = None
+        if mc_dir is not None:
+            folder = Path(mc_dir) / f"monte-carlo-{name}{'-quick' if quick else ''}"
+        result = run_sweep(sweep, folder, **engine)
+        rows += monte_carlo_summary(name, sweep, result.rows)
+    return rows
 
 
 def write_report(report: RobustnessReport, out_dir: str | os.PathLike[str]) -> list[Path]:

@@ -104,62 +104,75 @@ def two_link_urdf(
     """
     import yourdfpy
 
-    params = {"m1": m1, "m2": m2, "r1": r1, "r2": r2}
-    params |= {"effort_limit": effort_limit, "velocity_limit": velocity_limit}
-    for name, value in params.items():
-        if not (np.isfinite(value) and value > 0.0):
-            raise ParameterError(
-                f"two_link_urdf: {name} must be a positive finite number, got {value!r}"
-            )
-    colors = {
-        "rod": yourdfpy.Material(
-            name="rod", color=yourdfpy.Color(rgba=np.array([0.6, 0.6, 0.65, 1.0]))
-        ),
-        "mass": yourdfpy.Material(
-            name="mass", color=yourdfpy.Color(rgba=np.array([0.85, 0.3, 0.1, 1.0]))
-        ),
-        "base": yourdfpy.Material(
-            name="base", color=yourdfpy.Color(rgba=np.array([0.2, 0.2, 0.2, 1.0]))
-        ),
-    }
-    base = yourdfpy.Link(
-        name="base_link",
-        visuals=[
-            yourdfpy.Visual(
-                name="base_pivot",
-                origin=np.eye(4),
-                geometry=yourdfpy.Geometry(sphere=yourdfpy.Sphere(radius=0.05)),
-                material=colors["base"],
-            )
-        ],
+    _check_positive(
+        m1=m1, m2=m2, r1=r1, r2=r2, effort_limit=effort_limit, velocity_limit=velocity_limit
     )
-    links = [base, _arm_link("link1", m1, r1, colors), _arm_link("link2", m2, r2, colors)]
-    axis = np.array([0.0, -1.0, 0.0])
+    colors = _materials()
+    links = [_base_link(colors), _arm_link("link1", m1, r1, colors)]
+    links.append(_arm_link("link2", m2, r2, colors))
     limit = yourdfpy.Limit(effort=effort_limit, velocity=velocity_limit, lower=-np.pi, upper=np.pi)
     joints = [
-        yourdfpy.Joint(
-            name="joint1",
-            type="revolute",
-            parent="base_link",
-            child="link1",
-            origin=np.eye(4),
-            axis=axis,
-            limit=limit,
-        ),
-        yourdfpy.Joint(
-            name="joint2",
-            type="revolute",
-            parent="link1",
-            child="link2",
-            origin=_translation(r1),
-            axis=axis,
-            limit=limit,
-        ),
+        _joint("joint1", "base_link", "link1", np.eye(4), limit),
+        _joint("joint2", "link1", "link2", _translation(r1), limit),
     ]
     robot = yourdfpy.Robot(
         name="two_link", links=links, joints=joints, materials=list(colors.values())
     )
     return yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
+
+
+def _check_positive(**params: float) -> None:
+    """Raise ParameterError naming the first value that is not a positive finite number."""
+    for name, value in params.items():
+        if not (np.isfinite(value) and value > 0.0):
+            raise ParameterError(
+                f"two_link_urdf: {name} must be a positive finite number, got {value!r}"
+            )
+
+
+def _materials() -> dict[str, yourdfpy.Material]:
+    """The arm's colours: rods, masses and the base pivot."""
+    import yourdfpy
+
+    rgba = {
+        "rod": (0.6, 0.6, 0.65, 1.0),
+        "mass": (0.85, 0.3, 0.1, 1.0),
+        "base": (0.2, 0.2, 0.2, 1.0),
+    }
+    return {
+        name: yourdfpy.Material(name=name, color=yourdfpy.Color(rgba=np.array(color)))
+        for name, color in rgba.items()
+    }
+
+
+def _base_link(colors: dict[str, yourdfpy.Material]) -> yourdfpy.Link:
+    """The fixed base: no mass, a sphere at the first joint."""
+    import yourdfpy
+
+    pivot = yourdfpy.Visual(
+        name="base_pivot",
+        origin=np.eye(4),
+        geometry=yourdfpy.Geometry(sphere=yourdfpy.Sphere(radius=0.05)),
+        material=colors["base"],
+    )
+    return yourdfpy.Link(name="base_link", visuals=[pivot])
+
+
+def _joint(
+    name: str, parent: str, child: str, origin: np.ndarray, limit: yourdfpy.Limit
+) -> yourdfpy.Joint:
+    """A revolute joint about ``-y`` (see the module docstring)."""
+    import yourdfpy
+
+    return yourdfpy.Joint(
+        name=name,
+        type="revolute",
+        parent=parent,
+        child=child,
+        origin=origin,
+        axis=np.array([0.0, -1.0, 0.0]),
+        limit=limit,
+    )
 
 
 def two_link_urdf_string(**kwargs: float) -> str:
