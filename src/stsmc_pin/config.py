@@ -105,33 +105,8 @@ So an empty file is the paper's case, and a file naming only a robot (and
 perhaps a trajectory kind) tracks a 0.3 rad, 0.5 Hz sine about home with the
 BF-STA and the "paper" preset.
 
-Gains and tuning: the controller's gains are in acceleration units (the
-closed loop is ``ds/dt = u + M0^-1 (torque error)``), so the presets carry
-over to any arm unchanged: what differs between arms is the size of the
-model error and disturbance once divided by the inertia. With the "paper"
-preset, the default "implicit" scheme at 1 kHz and a plant 20 % heavier
-than the model, the UR5 and Panda examples and random 3- to 6-joint chains
-tracked with an RMS error after 1 s between 3e-5 and 2.2e-4 rad on their
-worst joint (tests/test_any_arm.py holds them below 1e-3).
-What to tune first:
-
-1. Start at rest on the trajectory. The default sine starts at home with
-   velocity ``2 pi frequency amplitude`` while the arm is at rest; by
-   default (``blend = 0.5``) the reference is blended in from the arm's
-   state. With ``blend = 0`` the first samples correct that jump with a
-   torque peak several times the steady torque (and with ``torque_limit =
-   "urdf"`` the clipped arm can lose the trajectory). ``phase = pi/2`` (a
-   cosine) with ``initial_q = offset + amplitude``, waypoints (at rest at
-   the ends) or a quintic start at rest with no blend needed.
-2. The error floor: the implicit scheme leaves ``|s|`` of about
-   ``h |delta|`` (``h = 1 / rate``, ``delta`` the disturbance in
-   acceleration units), i.e. ``|e|`` of about ``(|s| / beta)^(1 / alpha)``.
-   Raise ``rate``, or choose ``discretization = "implicit-dc"``, which
-   compensates the measured disturbance and lowers the floor to about
-   ``h^2 |d delta / dt|`` (1e-4 to 1e-8 rad on the UR5 example).
-3. ``beta``, then the barrier values ``b`` of ``[controller.k1]`` and
-   ``[controller.k2]``, then ``rho`` and ``eps``, as the controller
-   package's notes say (:mod:`stsmc_pin.control.factory`).
+Tuning advice (what to change first, and why the presets carry over to any
+arm) is in docs/tutorials/tuning.md.
 
 :meth:`Experiment.to_toml` writes the fully resolved configuration (every
 default filled in, every per-joint value spelled out, paths absolute), which

@@ -69,9 +69,8 @@ RATE = 1000.0
 #: A run converges when every joint keeps ``|e|`` at or below this after 1 s [rad].
 CONVERGED_BOUND = 0.01
 #: ...and its chattering (RMS of the torque above 1/20 of the rate, after 1 s) is
-#: at most this fraction of its peak torque after 1 s, per joint. In the study
-#: the fault-free and well-handled runs stay below 3e-5 and every chattering
-#: one (noise, marginal inner loop, bang-bang under a torque limit) above 0.05.
+#: at most this fraction of its peak torque after 1 s, per joint (docs/robustness.md
+#: shows where the study's runs fall on either side of it).
 CHATTER_BOUND = 0.01
 #: Plant inertia factors (plant = model x factor).
 INERTIA_FACTORS = (0.5, 0.6, 0.7, 0.75, 0.8, 0.9, 1.25, 1.5, 2.0)

@@ -26,14 +26,10 @@ force over the last sample (``u_(k-1)``, or ``u_(k-2)`` with delay
 compensation); with delay compensation the prediction also adds ``h d_k``.
 ``d = 0`` at the first sample after a reset.
 
-Use delay compensation only when the loop really has that sample of delay.
-Measured on the paper's case at 1 kHz (RK4 plant, paper disturbance): with a
-one-sample delay, "implicit" without compensation hits the clamp and
-diverges, with it the RMS error after 1 s is about 3e-5 rad; without delay,
-compensation makes the deadbeat inner loop ``u_k = -s_k / h - u_(k-1)``
-unstable (root -1.618) and the run diverges. On a delayed plant the
-compensated "implicit" level is about ``2 h |delta|`` (the prediction ignores
-the disturbance), "implicit-dc" keeps about ``h^2 |d delta / dt|``.
+Use delay compensation only when the loop really has that sample of delay:
+without one it makes the deadbeat inner loop unstable. docs/theory.md
+(section 5, "One sample of computation delay") derives why, and
+docs/robustness.md gives the measured runs with and without a delay.
 """
 
 from __future__ import annotations
@@ -109,14 +105,9 @@ from stsmc_pin.fields import Number, choice_field
 from stsmc_pin.robot import RobotModel
 
 DEFAULT_DISCRETIZATION = "implicit"
-"""The STA discretization used unless one is given. Chosen over
-``"implicit-dc"`` by closed-loop measurement: implicit-dc is far more accurate
-(RMS error after 1 s of about 2e-8 rad against 1e-5 on the paper's case, 2e-7
-against 1e-4 on the Panda with a 20 % heavier plant) but it differentiates s,
-so it amplifies measurement noise (2.5x the torque ripple), and it diverges
-when the model is more than about 4/3 of the plant's inertia, where implicit
-holds to about 2x. The default favours robustness; pick implicit-dc for
-accuracy on a well-measured arm whose model is not heavier than the plant."""
+"""The STA discretization used unless one is given: the more robust of the two
+implicit schemes (docs/theory.md, "Which scheme is the default", gives the
+measurements behind the choice)."""
 
 
 def check_dt(dt: object) -> float:
