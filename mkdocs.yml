@@ -1,11 +1,16 @@
 # Documentation site: `mkdocs build --strict` (run by .ci/run). Builds offline:
-# no web fonts (theme.font: false), no CDN script; equations are plain text.
+# no web fonts (theme.font: false), no CDN script; equations are LaTeX in the
+# pages, turned into MathML at build time by docs/_hooks/mathml.py (latex2mathml).
 site_name: stsmc_pin
 site_description: BF-STA-TSMC trajectory tracking for any URDF arm, on Pinocchio
 strict: true
-# The griffe extension is build code, not a page.
+# The griffe extension and the hooks are build code, not pages.
 exclude_docs: |
   _griffe/
+  _hooks/
+
+hooks:
+  - docs/_hooks/mathml.py
 
 theme:
   name: material

@@ -38,6 +38,7 @@ import sysconfig
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -325,3 +326,43 @@ def test_api_reference_turns_sphinx_roles_into_code() -> None:
     spec.loader.exec_module(module)
     text = "See :class:`~stsmc_pin.robot.RobotModel` and :func:`make_controller`, as::\n\n    code"
     assert module.strip_roles(text) == "See `RobotModel` and `make_controller`, as:\n\n    code"
+
+
+def _math_hook() -> Any:
+    """The docs' math hook of mkdocs.yml (docs/_hooks/mathml.py), loaded as a module."""
+    spec = importlib.util.spec_from_file_location("mathml_hook", DOCS / "_hooks" / "mathml.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_math_hook_typesets_formulas_and_leaves_code_alone() -> None:
+    hook = _math_hook()
+    page = (
+        "Inline \\(e = q - q_{\\mathrm{ref}}\\), in code `\\(x\\)`.\n\n"
+        "$$\n\\dot s = u + \\delta\n$$\n\n"
+        "```text\n$$\nnot a formula\n$$\n```\n"
+    )
+    html = hook.to_mathml(hook.to_placeholders(page, "test.md"), "test.md")
+    assert html.count("<math") == 2
+    assert 'display="block"><mrow><mover><mi>s</mi>' in html  # s with a dot over it
+    assert '<mi>q</mi><mrow><mrow><mi mathvariant="normal">r</mi>' in html  # q_ref
+    assert "`\\(x\\)`" in html and "```text\n$$\nnot a formula\n$$\n```" in html
+    for bad in ("\\left( x", "\\foo x"):  # a syntax error; a command it does not know
+        with pytest.raises(ValueError, match=r"test\.md: cannot typeset"):
+            hook.to_placeholders(f"$$\n{bad}\n$$\n", "test.md")
+    with pytest.raises(ValueError, match="not closed"):
+        hook.to_placeholders("$$\nx\n", "test.md")
+
+
+@pytest.mark.parametrize("page", ["theory.md", "configuration.md", "tutorials/metrics.md"])
+def test_every_display_equation_of_a_page_becomes_mathml(page: str) -> None:
+    """Each ``$$`` block of the page typesets to block MathML (no LaTeX left over)."""
+    hook = _math_hook()
+    text = (DOCS / page).read_text(encoding="utf-8")
+    blocks = sum(1 for line in text.split("\n") if line.strip() == "$$") // 2
+    assert blocks > 0
+    html = hook.to_mathml(hook.to_placeholders(text, page), page)
+    assert html.count('display="block"') == blocks
+    assert "mathmlformula" not in html and "\\begin{" not in html
