@@ -141,7 +141,7 @@ TABLEAUX = {t.name: t for t in (RK4, BOGACKI_SHAMPINE_32, DORMAND_PRINCE_54)}
 
 # What _stage does after forming the next state (``mode``).
 _STORE, _REUSE, _ERROR, _ACCEPT = 0, 1, 2, 3
-# What _attempt returns for a non-finite torque (nothing else done).
+# What a step's stages return for a non-finite torque (nothing else done).
 _BAD_TORQUE = -1.0
 
 
@@ -304,26 +304,19 @@ class RungeKutta:
     def _restart(self) -> None:
         """Reset what a subclass carries from one period to the next (nothing here)."""
 
-    def _attempt(self, t: float, dt_step: float, tau: np.ndarray, reuse: bool, last: int) -> float:
-        """The stages of one step of ``dt_step`` [s] from ``(t, x)``; the candidate state goes to ``y``.
-
-        Args:
-            t: Time of ``x`` [s].
-            dt_step: The step [s].
-            tau: The held torque [N m].
-            reuse: Stage 0's derivative is already in ``k_0`` (first same as
-                last, or a retry of a rejected step).
-            last: The last stage's mode, ``_ERROR`` or ``_ACCEPT``.
-
-        Returns:
-            As :func:`_stage` for the last stage, or ``_BAD_TORQUE`` if
-            ``tau`` is not finite (nothing else done; tested only when stage
-            0's acceleration is not finite, so a finite step pays nothing).
-        """
-        return self._stages(t, dt_step, tau, reuse, last)
-
     def _make_stages(self) -> Callable[[float, float, np.ndarray, bool, int], float]:
-        """:meth:`_attempt` as a closure over this run's buffers (no attribute look-ups per stage)."""
+        """The stages of one step, as a closure over this run's buffers (no attribute look-ups).
+
+        The closure ``stages(t, dt_step, tau, reuse, last)`` runs the stages of
+        one step of ``dt_step`` [s] from ``(t, x)`` with the held torque ``tau``
+        [N m] and puts the candidate state in ``y``. ``reuse``: stage 0's
+        derivative is already in ``k_0`` (first same as last, or a retry of a
+        rejected step); ``last``: the last stage's mode, ``_ERROR`` or
+        ``_ACCEPT``. It returns as :func:`_stage` for the last stage, or
+        ``_BAD_TORQUE`` if ``tau`` is not finite (nothing else done; tested
+        only when stage 0's acceleration is not finite, so a finite step pays
+        nothing).
+        """
         fd, dist, w, rows, v2, stage = (
             self._fd,
             self._dist,

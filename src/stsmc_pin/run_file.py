@@ -116,7 +116,7 @@ def check_layout(
         ResultFileError: Naming the array, its shape or type, and what is expected.
     """
     where = f"result file {path}"
-    t_shape, t_dtype = arrays["t"]
+    t_shape, _ = arrays["t"]
     if len(t_shape) != 1 or t_shape[0] < 1:
         raise ResultFileError(f"{where}: t: expected a 1-D array of N >= 1 times, got {t_shape}")
     names_shape, names_dtype = arrays["joint_names"]

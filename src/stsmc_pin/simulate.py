@@ -163,6 +163,10 @@ class _Progress:
             delay=PROGRESS_AFTER if mode is None else 0.0,
             ascii=".#",
             bar_format="simulating [{bar:30}] t = {n:.3f}/{total:g} s  eta {remaining} ",
+            # A fixed size: on a terminal that reports none (a bare pty) tqdm
+            # would trim the line (under 100 characters) to nothing.
+            ncols=120,
+            nrows=24,
         )
 
     def update(self, t: float) -> None:
