@@ -462,11 +462,9 @@ class _Outcome:
     samples: int
     limit_hits: np.ndarray
 
-    def stop(self, status: str, message: str, samples: int | None = None) -> None:
-        """End the run with ``status`` (and, if given, ``samples`` logged)."""
+    def stop(self, status: str, message: str) -> None:
+        """End the run with ``status``."""
         self.status, self.message = status, message
-        if samples is not None:
-            self.samples = samples
 
 
 def _run_loop(
@@ -485,6 +483,7 @@ def _run_loop(
     log_qref, log_vref = log[2], log[3]
     tau_sat = np.zeros(nv)
     out = _Outcome("completed", "", 0, np.zeros(nv, dtype=np.int64))
+    limit_hits, n_done = out.limit_hits, 0
     sample, control = reference.sample, controller.step
     # A reference that evaluates a whole time grid at once (same numbers as
     # sample(t)) fills the q_ref/v_ref logs block by block: no per-sample call.
@@ -516,11 +515,16 @@ def _run_loop(
             if (limit is not None or last) and not math.isfinite(tau_c @ tau_c):
                 code = 1
             else:
-                tau = _applied_torque(tau_c, limit, tau_sat, out.limit_hits)
+                # The applied torque (inline: this loop is the simulator's cost).
+                if limit is None:
+                    tau = tau_c  # used before the controller's next step overwrites it
+                else:
+                    tau = np.clip(tau_c, -limit, limit, out=tau_sat)
+                    limit_hits += tau != tau_c
                 signals = controller.signals
                 if _log_sample(log, k, x, tau, signals.s, signals.k1, signals.k2):
                     raise _output_error(nv, tau=tau, s=signals.s, k1=signals.k1, k2=signals.k2)
-                out.samples = k + 1
+                n_done = k + 1
                 if check_limits and (bad := _limit_violation(x, joint_limits)):
                     out.stop("limit_exceeded", _violation_message(t, bad, x, joint_limits, names))
                     break
@@ -528,7 +532,8 @@ def _run_loop(
                     break
                 code = advance(t, (k + 1) * dt, tau)
             if code == 1:
-                out.stop("diverged", _bad_torque_message(t, tau_c, q, v), samples=k)
+                n_done = k
+                out.stop("diverged", _bad_torque_message(t, tau_c, q, v))
                 break
             if code == 3:  # the adaptive plant's step cap: the state is short of t_k+1
                 out.stop("step_limit", _step_limit_message(setup.stepper, t, (k + 1) * dt, q, v))
@@ -540,7 +545,8 @@ def _run_loop(
             if k % _CLOCK_EVERY == 0 and bar.enabled:
                 bar.update(t)
     except KeyboardInterrupt:
-        out.stop("interrupted", _interrupt_message(out.samples, t_grid, log[0]))
+        out.stop("interrupted", _interrupt_message(n_done, t_grid, log[0]))
+    out.samples = n_done
     return out
 
 
@@ -573,17 +579,6 @@ def _fill_block(
     log[2, start:stop] = q_blk
     log[3, start:stop] = v_blk
     return a_blk
-
-
-def _applied_torque(
-    tau_c: np.ndarray, limit: np.ndarray | None, out: np.ndarray, hits: np.ndarray
-) -> np.ndarray:
-    """The torque the actuators apply: ``tau_c`` clipped to ``limit``, the hits counted."""
-    if limit is None:
-        return tau_c  # used before the controller's next step overwrites it
-    tau = np.clip(tau_c, -limit, limit, out=out)
-    hits += tau != tau_c
-    return tau
 
 
 def _bad_torque_message(t: float, tau_c: np.ndarray, q: np.ndarray, v: np.ndarray) -> str:

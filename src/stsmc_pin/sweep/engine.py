@@ -256,128 +256,15 @@ def run_sweep(
     if workers is not None and (isinstance(workers, bool) or workers < 1):
         raise ConfigError(f"workers: expected an integer >= 1, got {workers!r}")
     columns = sweep_columns(sweep, METRIC_COLUMNS)
-    runs_file: RunsFile | None = None
-    done: dict[int, dict[str, str]] = {}
-    if out is not None:
-        if sweep.cases is not None:
-            raise ConfigError("out_dir: a sweep of listed cases runs in memory only")
-        out.mkdir(parents=True, exist_ok=True)
-        _prepare(out, sweep)
-        runs_file = RunsFile(out / "runs.csv", columns)
-        done = runs_file.open()
+    runs_file, done = _open_runs(sweep, out, columns)
     todo = deque(i for i in range(sweep.n_runs) if i not in done)
-    rows = dict(done)
-    records: dict[int, RunRecord] = {}
-    base_dir = str(sweep.base_dir)
-
-    local: LocalPool | None = None
-    pool: Executor
-    owned = False
-    if isinstance(executor, LocalPool):
-        local = executor
-    elif executor is None:
-        n = default_workers() if workers is None else workers
-        if n > 1 and len(todo) > 1:
-            local, owned = LocalPool(min(n, len(todo))), True
-    if local is not None:
-        if todo:
-            local.warm_up(sweep)
-        pool, window = local.pool, local.workers
-    elif executor is None:
-        pool, window = _Inline(), 1
-    else:
-        pool, window = _as_executor(executor)
-
-    def task(i: int) -> RunTask:
-        values = sweep.values(i)
-        return RunTask(i, sweep.run_tables(values), base_dir, keep_runs, keep_metrics)
-
-    def record(rec: RunRecord) -> None:
-        cells = [
-            rec.index,
-            *sweep.cells(sweep.values(rec.index)),
-            rec.status,
-            *(rec.values[c] for c in METRIC_COLUMNS),
-            rec.message,
-            f"{rec.wall_s:.3f}",
-        ]
-        if rec.result is not None and out is not None:
-            rec.result.save(out / "runs" / f"{rec.index:06d}" / "run.npz")
-            rec.result = None  # saved: do not hold every run in memory
-        if runs_file is not None:
-            rows[rec.index] = runs_file.append(cells)
-        else:
-            from stsmc_pin.sweep.runs import format_row
-
-            rows[rec.index] = dict(zip(columns, _parse_line(format_row(cells)), strict=True))
-        records[rec.index] = rec
-        bar.update(1)
-        if on_record is not None:
-            on_record(rec)
-
-    deaths: Counter[int] = Counter()
-    isolate: deque[int] = deque()  # runs whose worker died: retried one at a time
-    pending: dict[Future[RunRecord], int] = {}
-    lost: list[int] = []
+    local, owned, pool, window = _executor_for(executor, workers, sweep, len(todo))
     bar = _progress_bar(sweep.n_runs, len(done), progress)
+    rows = _Rows(sweep, columns, out, runs_file, dict(done), bar, on_record)
+    tasks = _Tasks(sweep, keep_runs, keep_metrics)
     try:
-        while todo or pending or isolate:
-            limit = 1 if isolate else window
-            while len(pending) < limit and (isolate or todo):
-                i = isolate.popleft() if isolate else todo.popleft()
-                pending[pool.submit(execute, task(i))] = i
-            finished, _ = wait(list(pending), return_when=FIRST_COMPLETED)
-            broken = False
-            for future in finished:
-                i = pending.pop(future)
-                try:
-                    rec = future.result()
-                except BrokenProcessPool:
-                    broken = True
-                    if local is None:
-                        lost.append(i)
-                        continue
-                    deaths[i] += 1
-                    if deaths[i] >= MAX_WORKER_DEATHS:
-                        record(_died(i, deaths[i]))
-                    else:
-                        isolate.append(i)
-                    continue
-                except CancelledError:
-                    lost.append(i)
-                    continue
-                except Exception as exc:
-                    # execute() never raises: this is the executor. Dask's KilledWorker
-                    # means the run killed its workers; anything else (a closed
-                    # connection) loses the run, which a rerun runs again.
-                    if type(exc).__name__ == "KilledWorker":
-                        message = f"its worker processes died ({_one_line(exc)})"
-                        record(RunRecord(i, ERROR, dict.fromkeys(METRIC_COLUMNS), message, 0.0))
-                    else:
-                        lost.append(i)
-                    continue
-                if rec.status == "interrupted":  # a worker saw Ctrl-C: stop here
-                    raise KeyboardInterrupt
-                record(rec)
-            if broken and local is not None:
-                # Every future of a broken pool fails: collect them, then start a new pool.
-                for future in list(pending):
-                    i = pending.pop(future)
-                    try:
-                        record(future.result())
-                    except Exception:
-                        deaths[i] += 1
-                        isolate.append(i)
-                local.renew()
-                pool = local.pool
-            elif broken:
-                raise SweepError(
-                    "the executor broke (a worker process died); the rows written are kept: "
-                    "rerun the same sweep to continue"
-                )
+        lost = _Driver(pool, window, local, tasks, rows).run(todo)
     except BaseException:
-        for future in pending:
-            future.cancel()
         if local is not None:
             local.renew() if not owned else local.stop()
         raise
@@ -387,8 +274,8 @@ def run_sweep(
             local.stop()
         if runs_file is not None:
             runs_file.close()
-    result = SweepResult(sweep, dict(sorted(rows.items())), records)
-    result.ran = len(records)
+    result = SweepResult(sweep, dict(sorted(rows.rows.items())), rows.records)
+    result.ran = len(rows.records)
     result.summary = summarize(sweep, result.rows)
     if out is not None:
         result.files = write_outputs(sweep, result, out, figures=figures)
@@ -399,6 +286,201 @@ def run_sweep(
             "the rows written are kept: rerun the same sweep to continue"
         )
     return result
+
+
+def _open_runs(
+    sweep: Sweep, out: Path | None, columns: list[str]
+) -> tuple[RunsFile | None, dict[int, dict[str, str]]]:
+    """The runs file of ``out`` (created, or checked to hold this sweep) and its rows."""
+    if out is None:
+        return None, {}
+    if sweep.cases is not None:
+        raise ConfigError("out_dir: a sweep of listed cases runs in memory only")
+    out.mkdir(parents=True, exist_ok=True)
+    _prepare(out, sweep)
+    runs_file = RunsFile(out / "runs.csv", columns)
+    return runs_file, runs_file.open()
+
+
+def _executor_for(
+    executor: Any, workers: int | None, sweep: Sweep, n_todo: int
+) -> tuple[LocalPool | None, bool, Executor, int]:
+    """``(local pool or None, whether this call owns it, executor, runs kept in flight)``."""
+    local: LocalPool | None = None
+    owned = False
+    if isinstance(executor, LocalPool):
+        local = executor
+    elif executor is None:
+        n = default_workers() if workers is None else workers
+        if n > 1 and n_todo > 1:
+            local, owned = LocalPool(min(n, n_todo)), True
+    if local is not None:
+        if n_todo:
+            local.warm_up(sweep)
+        return local, owned, local.pool, local.workers
+    if executor is None:
+        return None, False, _Inline(), 1
+    return (None, False, *_as_executor(executor))
+
+
+@dataclass
+class _Tasks:
+    """The task of each run of a sweep."""
+
+    sweep: Sweep
+    keep_runs: bool
+    keep_metrics: bool
+
+    def __call__(self, i: int) -> RunTask:
+        tables = self.sweep.run_tables(self.sweep.values(i))
+        return RunTask(i, tables, str(self.sweep.base_dir), self.keep_runs, self.keep_metrics)
+
+
+@dataclass
+class _Rows:
+    """Where each finished run goes: its row (runs.csv or memory), its run.npz, the bar."""
+
+    sweep: Sweep
+    columns: list[str]
+    out: Path | None
+    runs_file: RunsFile | None
+    rows: dict[int, dict[str, str]]
+    bar: Any
+    on_record: Callable[[RunRecord], None] | None
+    records: dict[int, RunRecord] = field(default_factory=dict)
+
+    def record(self, rec: RunRecord) -> None:
+        """Write ``rec``'s row (and run.npz when kept), then tell the caller."""
+        cells = [
+            rec.index,
+            *self.sweep.cells(self.sweep.values(rec.index)),
+            rec.status,
+            *(rec.values[c] for c in METRIC_COLUMNS),
+            rec.message,
+            f"{rec.wall_s:.3f}",
+        ]
+        if rec.result is not None and self.out is not None:
+            rec.result.save(self.out / "runs" / f"{rec.index:06d}" / "run.npz")
+            rec.result = None  # saved: do not hold every run in memory
+        if self.runs_file is not None:
+            self.rows[rec.index] = self.runs_file.append(cells)
+        else:
+            from stsmc_pin.sweep.runs import format_row
+
+            row = _parse_line(format_row(cells))
+            self.rows[rec.index] = dict(zip(self.columns, row, strict=True))
+        self.records[rec.index] = rec
+        self.bar.update(1)
+        if self.on_record is not None:
+            self.on_record(rec)
+
+
+class _Driver:
+    """Keeps runs in flight on an executor and records them as they finish.
+
+    A local pool whose worker died is replaced: its runs in flight are run
+    again one at a time, and a run whose worker dies
+    :data:`MAX_WORKER_DEATHS` times is recorded as an error. On another
+    executor a broken pool stops the sweep, and a cancelled run or a closed
+    connection loses the run (a rerun runs it).
+    """
+
+    def __init__(
+        self,
+        pool: Executor,
+        window: int,
+        local: LocalPool | None,
+        task: Callable[[int], RunTask],
+        rows: _Rows,
+    ) -> None:
+        self.pool, self.window, self.local = pool, window, local
+        self.task, self.record = task, rows.record
+        self.deaths: Counter[int] = Counter()
+        self.isolate: deque[int] = deque()  # runs whose worker died: retried one at a time
+        self.pending: dict[Future[RunRecord], int] = {}
+        self.lost: list[int] = []
+
+    def run(self, todo: deque[int]) -> list[int]:
+        """Run ``todo``; return the runs lost."""
+        pending, isolate = self.pending, self.isolate
+        try:
+            while todo or pending or isolate:
+                limit = 1 if isolate else self.window
+                while len(pending) < limit and (isolate or todo):
+                    queue = isolate if isolate else todo
+                    i = queue.popleft()
+                    try:
+                        pending[self.pool.submit(execute, self.task(i))] = i
+                    except BrokenProcessPool:  # a worker died since the last wait
+                        queue.appendleft(i)
+                        self._after_break()
+                        limit = 1 if isolate else self.window
+                if not pending:
+                    continue
+                finished, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+                broken = False
+                for future in finished:
+                    broken |= self._collect(future, pending.pop(future))
+                if broken:
+                    self._after_break()
+        except BaseException:
+            for future in pending:
+                future.cancel()
+            raise
+        return self.lost
+
+    def _collect(self, future: Future[RunRecord], i: int) -> bool:
+        """Record run ``i`` from its finished future; True if the pool broke."""
+        try:
+            rec = future.result()
+        except BrokenProcessPool:
+            if self.local is None:
+                self.lost.append(i)
+            else:
+                self._worker_died(i)
+            return True
+        except CancelledError:
+            self.lost.append(i)
+            return False
+        except Exception as exc:
+            # execute() never raises: this is the executor. Dask's KilledWorker
+            # means the run killed its workers; anything else (a closed
+            # connection) loses the run, which a rerun runs again.
+            if type(exc).__name__ == "KilledWorker":
+                message = f"its worker processes died ({_one_line(exc)})"
+                self.record(RunRecord(i, ERROR, dict.fromkeys(METRIC_COLUMNS), message, 0.0))
+            else:
+                self.lost.append(i)
+            return False
+        if rec.status == "interrupted":  # a worker saw Ctrl-C: stop here
+            raise KeyboardInterrupt
+        self.record(rec)
+        return False
+
+    def _worker_died(self, i: int) -> None:
+        self.deaths[i] += 1
+        if self.deaths[i] >= MAX_WORKER_DEATHS:
+            self.record(_died(i, self.deaths[i]))
+        else:
+            self.isolate.append(i)
+
+    def _after_break(self) -> None:
+        """A broken local pool: collect its failed futures, then start a new pool."""
+        if self.local is None:
+            raise SweepError(
+                "the executor broke (a worker process died); the rows written are kept: "
+                "rerun the same sweep to continue"
+            )
+        # Every future of a broken pool fails: collect them, then start a new pool.
+        for future in list(self.pending):
+            i = self.pending.pop(future)
+            try:
+                self.record(future.result())
+            except Exception:
+                self.deaths[i] += 1
+                self.isolate.append(i)
+        self.local.renew()
+        self.pool = self.local.pool
 
 
 def _one_line(exc: BaseException) -> str:

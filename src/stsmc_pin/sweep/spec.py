@@ -146,6 +146,27 @@ def set_key(tables: Mapping[str, Any], key: str, value: Any) -> dict[str, Any]:
 
 def _parse_vary(key: object, spec: object, resolved: Mapping[str, Any], nv: int) -> Vary:
     name = f'sweep.vary."{key}"'
+    key, spec, kind, per_joint = _vary_kind(name, key, spec)
+    raw = spec[kind]
+    where = f"{name}.{kind}"
+    if not isinstance(raw, list):
+        raise ConfigError(f"{where}: expected a list, got {_describe(raw)}")
+    found, current = _lookup(resolved, key)
+    joint_key = bool(
+        found
+        and isinstance(current, list)
+        and len(current) == nv
+        and all(_is_number(x) for x in current)
+    )
+    if kind in ("uniform", "loguniform", "normal"):
+        args = _range(where, kind, raw)
+        width = nv if (joint_key and per_joint) else 0
+        return Vary(key, kind, args, per_joint and joint_key, width)
+    return _listed(key, where, kind, raw, per_joint and joint_key, nv)
+
+
+def _vary_kind(name: str, key: object, spec: object) -> tuple[str, dict[str, Any], str, bool]:
+    """One ``[sweep.vary]`` entry checked: its key, table, distribution and ``per_joint``."""
     if not isinstance(key, str) or "." not in key or key.split(".")[0] not in SECTIONS:
         raise ConfigError(
             f"{name}: expected a dotted configuration key whose first part is a table "
@@ -167,37 +188,31 @@ def _parse_vary(key: object, spec: object, resolved: Mapping[str, Any], nv: int)
             f"{name}: expected exactly one of {', '.join(DISTRIBUTIONS)}, got "
             f"{', '.join(kinds) if kinds else 'none'}"
         )
-    kind = kinds[0]
-    raw = spec[kind]
-    where = f"{name}.{kind}"
     per_joint = spec.get("per_joint", True)
     if not isinstance(per_joint, bool):
         raise ConfigError(f"{name}.per_joint: expected true or false, got {_describe(per_joint)}")
-    if kind == "grid" and "per_joint" in spec:
+    if kinds[0] == "grid" and "per_joint" in spec:
         raise ConfigError(f"{name}.per_joint: only for random draws, not with grid")
-    if not isinstance(raw, list):
-        raise ConfigError(f"{where}: expected a list, got {_describe(raw)}")
-    found, current = _lookup(resolved, key)
-    joint_key = (
-        found
-        and isinstance(current, list)
-        and len(current) == nv
-        and all(_is_number(x) for x in current)
-    )
-    if kind in ("uniform", "loguniform", "normal"):
-        if len(raw) != 2 or not all(_is_number(x) for x in raw):
-            what = "[mean, sd]" if kind == "normal" else "[lo, hi]"
-            raise ConfigError(f"{where}: expected {what}, two finite numbers, got {raw!r}")
-        a, b = float(raw[0]), float(raw[1])
-        if kind == "normal" and b < 0.0:
-            raise ConfigError(f"{where}: the standard deviation must be >= 0, got {b:g}")
-        if kind != "normal" and b < a:
-            raise ConfigError(f"{where}: expected lo <= hi, got [{a:g}, {b:g}]")
-        if kind == "loguniform" and a <= 0.0:
-            raise ConfigError(f"{where}: expected 0 < lo <= hi, got [{a:g}, {b:g}]")
-        args: tuple[Any, ...] = (a, b)
-        width = nv if (joint_key and per_joint) else 0
-        return Vary(key, kind, args, per_joint and bool(joint_key), width)
+    return key, spec, kinds[0], per_joint
+
+
+def _range(where: str, kind: str, raw: list[Any]) -> tuple[float, float]:
+    """The two numbers of a uniform, log-uniform (``[lo, hi]``) or normal (``[mean, sd]``)."""
+    if len(raw) != 2 or not all(_is_number(x) for x in raw):
+        what = "[mean, sd]" if kind == "normal" else "[lo, hi]"
+        raise ConfigError(f"{where}: expected {what}, two finite numbers, got {raw!r}")
+    a, b = float(raw[0]), float(raw[1])
+    if kind == "normal" and b < 0.0:
+        raise ConfigError(f"{where}: the standard deviation must be >= 0, got {b:g}")
+    if kind != "normal" and b < a:
+        raise ConfigError(f"{where}: expected lo <= hi, got [{a:g}, {b:g}]")
+    if kind == "loguniform" and a <= 0.0:
+        raise ConfigError(f"{where}: expected 0 < lo <= hi, got [{a:g}, {b:g}]")
+    return a, b
+
+
+def _listed(key: str, where: str, kind: str, raw: list[Any], per_joint: bool, nv: int) -> Vary:
+    """A grid or choice: its values, whole vectors as one column per entry."""
     if not raw:
         raise ConfigError(f"{where}: expected at least one value")
     lengths = {len(v) for v in raw if isinstance(v, list)}
@@ -208,7 +223,7 @@ def _parse_vary(key: object, spec: object, resolved: Mapping[str, Any], nv: int)
     if lengths:  # whole vectors as values: one column per entry, drawn as a whole
         return Vary(key, kind, tuple(raw), False, lengths.pop())
     numeric = all(_is_number(v) for v in raw)
-    if kind == "choice" and per_joint and joint_key and numeric:
+    if kind == "choice" and per_joint and numeric:
         return Vary(key, kind, tuple(raw), True, nv)
     return Vary(key, kind, tuple(raw), False, 0)
 
@@ -227,6 +242,44 @@ def _per_joint_probe(
     except ConfigError:
         return vary
     return Vary(vary.key, vary.kind, vary.args, True, nv)
+
+
+def _split_sweep_table(data: object) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A sweep file's experiment tables and its ``[sweep]`` table."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"sweep file: expected tables, got {_describe(data)}")
+    table = data.get("sweep")
+    if not isinstance(table, dict):
+        raise ConfigError(
+            "sweep: a sweep file needs a [sweep] table (samples, seed, [sweep.vary])"
+            if table is None
+            else f"sweep: expected a table, got {_describe(table)}"
+        )
+    return {k: v for k, v in data.items() if k != "sweep"}, table
+
+
+def _check_points(vary: Sequence[Vary], tables: Mapping[str, Any], base: Path) -> None:
+    """Build the configuration at each check point of each varied key (the key named if refused)."""
+    for v in vary:
+        for point in v.check_points():
+            try:
+                Experiment.from_dict(set_key(tables, v.key, point), base)
+            except ConfigError as exc:
+                raise ConfigError(
+                    f'sweep.vary."{v.key}": the value {point!r} is refused: {exc}'
+                ) from None
+
+
+def _draws_noise_seed(
+    vary: Sequence[Vary], experiment: Experiment, tables: Mapping[str, Any]
+) -> bool:
+    """Whether each run draws its own noise seed: noise is on and no seed is fixed."""
+    keys = {v.key for v in vary}
+    noisy = bool(keys & set(_NOISE_KEYS)) or any(
+        any(experiment.config["faults"][k.split(".")[1]]) for k in _NOISE_KEYS
+    )
+    fixed_seed = NOISE_SEED_KEY in keys or "noise_seed" in tables.get("faults", {})
+    return noisy and not fixed_seed
 
 
 @dataclass(frozen=True)
@@ -289,16 +342,7 @@ class Sweep:
             ConfigError: The first bad key or value, named.
         """
         base = Path.cwd() if base_dir is None else Path(base_dir)
-        if not isinstance(data, Mapping):
-            raise ConfigError(f"sweep file: expected tables, got {_describe(data)}")
-        tables = {k: v for k, v in data.items() if k != "sweep"}
-        table = data.get("sweep")
-        if not isinstance(table, dict):
-            raise ConfigError(
-                "sweep: a sweep file needs a [sweep] table (samples, seed, [sweep.vary])"
-                if table is None
-                else f"sweep: expected a table, got {_describe(table)}"
-            )
+        tables, table = _split_sweep_table(data)
         reader = _Table("sweep", table)
         samples = reader.integer("samples", 1, low=1)
         seed = reader.integer("seed", 0, low=0)
@@ -319,19 +363,7 @@ class Sweep:
             _per_joint_probe(_parse_vary(k, v, experiment.config, nv), v, tables, base, nv)
             for k, v in vary_table.items()
         )
-        for v in vary:
-            for point in v.check_points():
-                try:
-                    Experiment.from_dict(set_key(tables, v.key, point), base)
-                except ConfigError as exc:
-                    raise ConfigError(
-                        f'sweep.vary."{v.key}": the value {point!r} is refused: {exc}'
-                    ) from None
-        keys = {v.key for v in vary}
-        noisy = bool(keys & set(_NOISE_KEYS)) or any(
-            any(experiment.config["faults"][k.split(".")[1]]) for k in _NOISE_KEYS
-        )
-        fixed_seed = NOISE_SEED_KEY in keys or "noise_seed" in tables.get("faults", {})
+        _check_points(vary, tables, base)
         return cls(
             tables=tables,
             base_dir=base,
@@ -340,7 +372,7 @@ class Sweep:
             vary=vary,
             success_bound=None if bound is None else float(bound),
             nv=nv,
-            draw_noise_seed=noisy and not fixed_seed,
+            draw_noise_seed=_draws_noise_seed(vary, experiment, tables),
         )
 
     @classmethod
