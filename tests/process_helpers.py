@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import pty
+import re
 import select
 import subprocess
 import sys
@@ -12,11 +13,17 @@ from collections.abc import Callable
 from pathlib import Path
 
 
-def read_until(fd: int, marker: bytes | None, timeout: float) -> bytes:
-    """Read ``fd`` until ``marker`` shows up (None: until EOF) or ``timeout`` seconds pass."""
+def read_until(fd: int, marker: bytes | re.Pattern[bytes] | None, timeout: float) -> bytes:
+    """Read ``fd`` until ``marker`` shows up or matches (None: until EOF) or ``timeout`` passes [s]."""
+
+    def found(seen: bytes) -> bool:
+        if marker is None:
+            return False
+        return marker in seen if isinstance(marker, bytes) else bool(marker.search(seen))
+
     seen = b""
     deadline = time.monotonic() + timeout
-    while (marker is None or marker not in seen) and time.monotonic() < deadline:
+    while not found(seen) and time.monotonic() < deadline:
         if select.select([fd], [], [], 0.1)[0]:
             try:
                 chunk = os.read(fd, 4096)

@@ -15,15 +15,14 @@ import json
 import os
 import pty
 import re
-import select
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from process_helpers import read_until
 
 from stsmc_pin import result as result_module
 from stsmc_pin.cli import EXIT_INTERRUPTED, main
@@ -463,22 +462,6 @@ def test_interrupted_save_keeps_the_previous_run(
     assert _leftovers(tmp_path) == []
 
 
-def _read_until(fd: int, marker: re.Pattern[bytes] | None, timeout: float) -> bytes:
-    """Read ``fd`` until ``marker`` matches (None: until EOF) or ``timeout`` seconds pass."""
-    seen = b""
-    deadline = time.monotonic() + timeout
-    while (marker is None or not marker.search(seen)) and time.monotonic() < deadline:
-        if select.select([fd], [], [], 0.1)[0]:
-            try:
-                chunk = os.read(fd, 4096)
-            except OSError:  # EIO: the child closed the terminal
-                break
-            if not chunk:
-                break
-            seen += chunk
-    return seen
-
-
 def test_ctrl_c_during_a_run_saves_the_partial_result(tmp_path: Path) -> None:
     # 600 s of simulated time take 20-40 s of wall time. stderr is a
     # terminal, so the run shows its progress bar after 2 s of wall time: the
@@ -498,10 +481,10 @@ def test_ctrl_c_during_a_run_saves_the_partial_result(tmp_path: Path) -> None:
     os.close(slave)
     try:
         running = re.compile(rb"simulating \[.*t = (?:[2-9]|\d{2,})\.\d+/")  # t >= 2 s
-        started = _read_until(master, running, timeout=120.0)
+        started = read_until(master, running, timeout=120.0)
         assert running.search(started), started
         proc.send_signal(signal.SIGINT)
-        rest = _read_until(master, None, timeout=120.0)  # to EOF: the command has ended
+        rest = read_until(master, None, timeout=120.0)  # to EOF: the command has ended
         proc.wait(timeout=30)
     finally:
         os.close(master)
