@@ -198,9 +198,11 @@ def test_without_the_plugin_the_cli_names_the_kinds_it_knows(tmp_path: Path) -> 
         capture_output=True, text=True, timeout=600, check=False,
     )  # fmt: skip
     assert proc.returncode == 2
+    # Both unknown kinds, reported at once: the count, then one line each.
     assert proc.stderr.strip().splitlines() == [
-        "stsmc-pin run: error: trajectory.kind: 'ramp-test' unknown; accepted: "
-        + ", ".join(REFERENCES)
+        "stsmc-pin run: error: 2 problems:",
+        "  trajectory.kind: 'ramp-test' unknown; accepted: " + ", ".join(REFERENCES),
+        "  controller.kind: 'gpd-test' unknown; accepted: " + ", ".join(CONTROLLERS),
     ]
 
 

@@ -710,7 +710,7 @@ class _TaskParams(ReferenceParams):
     default_blend: ClassVar[float] = 0.0
     needs_robot: ClassVar[bool] = True
 
-    frame: Text | None = Field(None, description="a frame of the model (required), e.g. tool0")
+    frame: Text | None = Field(None, description="a frame of the model, e.g. tool0 (required)")
     tolerance: Positive = Field(
         DEFAULT_TOLERANCE, description="[m and rad] largest accepted pose error"
     )

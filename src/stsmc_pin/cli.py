@@ -34,6 +34,8 @@ from stsmc_pin import __version__, interrupts
 from stsmc_pin.config import (
     Experiment,
     is_paper_case,
+    json_schema,
+    key_tables,
     output_bytes,
     paper_case_config,
     run_experiment,
@@ -892,7 +894,40 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sweep(subparsers, common)
     _add_tune(subparsers, common)
     _add_check(subparsers, common)
+    _add_schema(subparsers, common)
     return parser
+
+
+# ----------------------------------------------------------------- schema
+
+
+def _add_schema(subparsers: Any, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "schema",
+        parents=[common],
+        help="print the JSON Schema of configuration files (for editors such as Taplo)",
+        description=(
+            "Print the JSON Schema (draft 2020-12) of an experiment configuration, with the "
+            "kinds declared now (plugins included): save it and point your editor's TOML "
+            "support at it (docs/configuration.md, 'Checking a file in your editor')."
+        ),
+    )
+    p.add_argument(
+        "--markdown",
+        action="store_true",
+        help="print the key tables of docs/configuration.md instead",
+    )
+    p.set_defaults(func=cmd_schema)
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    """``stsmc-pin schema``: the configuration's JSON Schema, or its key tables."""
+    if args.markdown:
+        for name, table in key_tables().items():
+            print(f"<!-- keys {name} -->\n{table}\n<!-- /keys -->\n")
+    else:
+        print(json.dumps(json_schema(), indent=2))
+    return 0
 
 
 PLUGIN_HELP = (
@@ -926,6 +961,10 @@ def _error_lines(exc: StsmcError) -> list[str]:
         if exc.more:
             lines.append(f"  ... and {exc.more} more")
         return lines
+    # A configuration's problems (the schema's, all at once): the count, then one each.
+    problems = getattr(exc, "problems", None) or []
+    if len(problems) > 1:
+        return [f"{len(problems)} problems:", *(f"  {one_line(p)}" for p in problems)]
     return [one_line(str(exc))]
 
 

@@ -7,6 +7,8 @@ parameter, file or key and say what is accepted.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 
 class StsmcError(Exception):
     """Base class of every error raised by stsmc_pin."""
@@ -60,7 +62,28 @@ class ParameterError(StsmcError, ValueError):
 
 
 class ConfigError(StsmcError):
-    """An experiment configuration (TOML) is invalid; the message names the key."""
+    """An experiment configuration (TOML) is invalid; the message names the key.
+
+    Args:
+        message: One problem, or several (one line each, key first).
+
+    Attributes:
+        problems: The problems, one line each.
+    """
+
+    def __init__(self, message: str | Sequence[str]) -> None:
+        # A ConfigProblemsError (a model file's problems) has set its own problems.
+        if not hasattr(self, "problems"):
+            self.problems = [message] if isinstance(message, str) else list(message)
+            message = join_problems(self.problems)
+        super().__init__(message)
+
+
+def join_problems(lines: Sequence[str]) -> str:
+    """One message for ``lines``: the line itself, or their count then one per line."""
+    if len(lines) == 1:
+        return lines[0]
+    return "\n".join([f"{len(lines)} problems:", *lines])
 
 
 class ConfigProblemsError(ModelProblemsError, ConfigError):

@@ -262,9 +262,15 @@ FAULTS: Registry[type[FaultParams]] = Registry("fault")
 class NoiseParams(FaultParams):
     """:class:`MeasurementNoise`."""
 
-    sigma_q: PerJointNonNegative = Field(0.0, description="[rad] position noise deviation")
-    sigma_v: PerJointNonNegative = Field(0.0, description="[rad/s] velocity noise deviation")
-    noise_seed: Count = Field(DEFAULT_NOISE_SEED, description="seed of the noise")
+    sigma_q: PerJointNonNegative = Field(
+        0.0, description="standard deviation of Gaussian noise on the measured positions [rad]"
+    )
+    sigma_v: PerJointNonNegative = Field(
+        0.0, description="the same on the measured velocities [rad/s]"
+    )
+    noise_seed: Count = Field(
+        DEFAULT_NOISE_SEED, description="seed of that noise (a run repeats bit for bit)"
+    )
 
     def active(self) -> bool:
         return bool(np.any(np.asarray(self.sigma_q)) or np.any(np.asarray(self.sigma_v)))
@@ -282,7 +288,11 @@ class NoiseParams(FaultParams):
 class DelayParams(FaultParams):
     """:class:`ComputationDelay`."""
 
-    delay: Count = Field(0, description="computation delay [control samples]")
+    delay: Count = Field(
+        0,
+        description="computation delay [control samples]: the torque computed at sample k is "
+        "applied from sample k + delay (zero before); delay_compensation is made for one",
+    )
 
     def active(self) -> bool:
         return self.delay > 0

@@ -20,7 +20,7 @@ import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, ValidationInfo
 from pydantic_core import PydanticCustomError
 
-from stsmc_pin.errors import ParameterError
+from stsmc_pin.errors import ParameterError, join_problems
 
 P = TypeVar("P", bound="Params")
 
@@ -178,22 +178,22 @@ def choice_field(choices: Sequence[str]) -> Any:
     """The type of a key that is one of ``choices`` (strings)."""
     return Annotated[
         str,
-        BeforeValidator(partial(_choice, choices=tuple(choices))),
         Field(json_schema_extra={"enum": list(choices)}),
+        BeforeValidator(partial(_choice, choices=tuple(choices))),
     ]
 
 
 Number = Annotated[float, BeforeValidator(_number_field)]
 """A finite number."""
-NonNegative = Annotated[float, BeforeValidator(partial(_number_field, low=0.0)), Field(ge=0.0)]
+NonNegative = Annotated[float, Field(ge=0.0), BeforeValidator(partial(_number_field, low=0.0))]
 """A finite number >= 0."""
 Positive = Annotated[
-    float, BeforeValidator(partial(_number_field, low=0.0, low_open=True)), Field(gt=0.0)
+    float, Field(gt=0.0), BeforeValidator(partial(_number_field, low=0.0, low_open=True))
 ]
 """A finite number > 0."""
-Count = Annotated[int, BeforeValidator(partial(_integer, low=0)), Field(ge=0)]
+Count = Annotated[int, Field(ge=0), BeforeValidator(partial(_integer, low=0))]
 """An integer >= 0."""
-PositiveCount = Annotated[int, BeforeValidator(partial(_integer, low=1)), Field(ge=1)]
+PositiveCount = Annotated[int, Field(ge=1), BeforeValidator(partial(_integer, low=1))]
 """An integer >= 1."""
 Flag = Annotated[bool, BeforeValidator(_flag)]
 """``true`` or ``false``."""
@@ -201,7 +201,7 @@ Text = Annotated[str, BeforeValidator(_text)]
 """A string."""
 Texts = Annotated[list[str], BeforeValidator(_texts)]
 """A list of strings."""
-Point = Annotated[list[float], BeforeValidator(_point), Field(min_length=3, max_length=3)]
+Point = Annotated[list[float], Field(min_length=3, max_length=3), BeforeValidator(_point)]
 """Three numbers ``[x, y, z]``."""
 PerJoint = Annotated[float | list[float], BeforeValidator(_joint_field)]
 """A number (every joint) or one number per joint."""
@@ -258,11 +258,7 @@ def validate(model: type[P], data: object, nv: int | None = None, where: str = "
         raise ParameterError(joined(problems(exc, model, where))) from None
 
 
-def joined(lines: Sequence[str]) -> str:
-    """One message for ``lines``: the line itself, or their count then one per line."""
-    if len(lines) == 1:
-        return lines[0]
-    return "\n".join([f"{len(lines)} problems:", *lines])
+joined = join_problems
 
 
 def _sub_model(model: type[BaseModel] | None, key: object) -> type[BaseModel] | None:

@@ -401,7 +401,10 @@ class ReferenceParams(Params):
     needs_robot: ClassVar[bool] = False
 
     blend: NonNegative | None = Field(
-        None, description="time [s] over which a start away from the initial state is blended in"
+        None,
+        description="[s] (0.5; 0 for paper and the task-space kinds): a reference that would "
+        "start away from the initial state is blended in from it over blend seconds; 0 turns "
+        "it off",
     )
 
     def resolved(self, ctx: ReferenceContext) -> Self:
@@ -473,8 +476,8 @@ class SineParams(ReferenceParams):
 class QuinticParams(ReferenceParams):
     """:class:`QuinticReference`: rest to rest from ``q0`` to ``q1`` over ``[t0, t1]``."""
 
-    q0: PerJoint | None = Field(None, description="[rad] (initial_q)")
-    q1: PerJoint | None = Field(None, description="[rad] (q0 + 0.3)")
+    q0: PerJoint | None = Field(None, description="start [rad] (initial_q)")
+    q1: PerJoint | None = Field(None, description="goal [rad] (q0 + 0.3)")
     t0: NonNegative = Field(0.0, description="[s]")
     t1: Number | None = Field(None, description="[s] (t0 + half the duration)")
 
@@ -528,7 +531,7 @@ class WaypointsParams(ReferenceParams):
     """:class:`WaypointsReference`: joint positions at times, through a cubic spline."""
 
     times: Times = Field(description="[s], at least 2, increasing")
-    positions: list[list[float]] = Field(description="[rad], one row of joint positions per time")
+    positions: list[list[float]] = Field(description="[rad] one row of joint positions per time")
     bc_type: Annotated[Literal["clamped", "natural"], BeforeValidator(_bc_type)] = Field(
         "clamped", description="clamped: zero velocity at both ends; natural: zero acceleration"
     )

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from stsmc_pin.config import tomllib
+from stsmc_pin.config.schema import tomllib
 from stsmc_pin.errors import ConfigError, SweepError
 from stsmc_pin.result import write_text_atomic
 from stsmc_pin.sweep.runs import ERROR, METRIC_COLUMNS, RunRecord, RunsFile, RunTask, execute

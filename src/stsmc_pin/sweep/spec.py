@@ -35,9 +35,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import Field
 
-from stsmc_pin.config import SECTIONS, Experiment, _describe, _Table, read_toml, to_toml
+from stsmc_pin.config import SECTIONS, Experiment, _describe, read_toml, to_toml
+from stsmc_pin.config.schema import validated
 from stsmc_pin.errors import ConfigError
+from stsmc_pin.fields import Count, Params, Positive, PositiveCount
 
 #: Distributions of ``[sweep.vary]``: random ones, then the grid.
 RANDOM_KINDS = ("uniform", "loguniform", "normal", "choice")
@@ -49,6 +52,17 @@ _NOISE_KEYS = ("faults.sigma_q", "faults.sigma_v")
 
 def _is_number(x: object) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(float(x))
+
+
+class SweepTable(Params):
+    """The ``[sweep]`` table (its ``vary`` entries are checked against the experiment)."""
+
+    samples: PositiveCount = Field(1, description="runs drawn (times the grid's points)")
+    seed: Count = Field(0, description="seed of the draws")
+    success_bound: Positive | None = Field(
+        None, description="[rad] a completed run succeeds if its max |e| after 1 s is at most this"
+    )
+    vary: Any = Field(default_factory=dict, description="dotted key to its distribution")
 
 
 @dataclass(frozen=True)
@@ -343,16 +357,9 @@ class Sweep:
         """
         base = Path.cwd() if base_dir is None else Path(base_dir)
         tables, table = _split_sweep_table(data)
-        reader = _Table("sweep", table)
-        samples = reader.integer("samples", 1, low=1)
-        seed = reader.integer("seed", 0, low=0)
-        bound = (
-            reader.number("success_bound", 0.0, low=0.0, low_open=True)
-            if reader.has("success_bound")
-            else None
-        )
-        vary_table = reader.raw("vary") if reader.has("vary") else {}
-        reader.finish()
+        reader = validated(SweepTable, "sweep", table, None)
+        samples, seed, bound = reader.samples, reader.seed, reader.success_bound
+        vary_table = reader.vary
         if not isinstance(vary_table, dict):
             raise ConfigError(
                 f"sweep.vary: expected a table of dotted keys, got {_describe(vary_table)}"
