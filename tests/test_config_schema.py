@@ -129,7 +129,8 @@ def test_the_cli_prints_the_count_then_one_line_per_problem(
     assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
     assert capsys.readouterr().err.splitlines() == [
         "stsmc-pin run: error: 2 problems:",
-        "  simulation.rate: expected a number, got the string 'fast'",
-        "  faults.jitter: unknown key; valid keys here: sigma_q, sigma_v, noise_seed, delay",
+        "stsmc-pin run: error:   simulation.rate: expected a number, got the string 'fast'",
+        "stsmc-pin run: error:   faults.jitter: unknown key; valid keys here: sigma_q, sigma_v, "
+        "noise_seed, delay",
     ]
     assert not (tmp_path / "o").exists()

@@ -201,8 +201,10 @@ def test_without_the_plugin_the_cli_names_the_kinds_it_knows(tmp_path: Path) -> 
     # Both unknown kinds, reported at once: the count, then one line each.
     assert proc.stderr.strip().splitlines() == [
         "stsmc-pin run: error: 2 problems:",
-        "  trajectory.kind: 'ramp-test' unknown; accepted: " + ", ".join(REFERENCES),
-        "  controller.kind: 'gpd-test' unknown; accepted: " + ", ".join(CONTROLLERS),
+        "stsmc-pin run: error:   trajectory.kind: 'ramp-test' unknown; accepted: "
+        + ", ".join(REFERENCES),
+        "stsmc-pin run: error:   controller.kind: 'gpd-test' unknown; accepted: "
+        + ", ".join(CONTROLLERS),
     ]
 
 
