@@ -44,6 +44,7 @@ nav:
   - Developers:
       - Testing the law from outside: developers/testing.md
       - "The compiled law: records and kinds": developers/kernel.md
+      - The mutation run: developers/mutation.md
   - API reference:
       - Overview: api/index.md
       - stsmc_pin.robot: api/robot.md

@@ -5,16 +5,22 @@ nothing from ``stsmc_pin``. Every formula is the one the theory page states
 (section numbers below), written the plain way: numpy over the joints,
 ``np.where`` for the branches, the positive root of the implicit step's
 quadratic from the textbook formula refined by Newton steps (the package
-uses a cancellation-free rewrite), the 2-link dynamics in closed form, and a
-classic RK4 of its own.
+uses a cancellation-free rewrite), the 2-link dynamics in closed form with
+the joint effects of section 1 (damping, tanh-smoothed Coulomb friction,
+armature), the actuator limits of section 5b (the request scaled into the
+torque box by the largest feasible factor found from each joint's interval,
+the conditioned STA integral, the held gain schedule), and a classic RK4 of
+its own (or SciPy's DOP853 per control period, for the adaptive plant).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.integrate import solve_ivp
 
 # ------------------------------------------------------------ 1. the 2-link arm
 M1, M2, R1, R2, GRAVITY = 10.0, 1.0, 1.0, 1.0, 9.8
@@ -33,17 +39,44 @@ def two_link_terms(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return M, C, G
 
 
-def two_link_accel(q0: float, q1: float, v0: float, v1: float, t0: float, t1: float):
-    """``a = M^-1 (tau - C v - G)`` of the 2-link arm, scalars in and out (the RK4's hot path)."""
+@dataclass(frozen=True)
+class JointEffects:
+    """Per-joint damping ``d`` [N m s/rad], Coulomb friction ``f`` [N m], armature ``I_a`` [kg m^2].
+
+    The plant of section 1: ``(M + diag(I_a)) a + C v + G + d v + f tanh(v / v_s) = tau``.
+    """
+
+    damping: tuple[float, float] = (0.0, 0.0)
+    friction: tuple[float, float] = (0.0, 0.0)
+    armature: tuple[float, float] = (0.0, 0.0)
+    v_s: float = 0.01
+
+
+RIGID = JointEffects()
+
+
+def two_link_accel(
+    q0: float,
+    q1: float,
+    v0: float,
+    v1: float,
+    t0: float,
+    t1: float,
+    fx: JointEffects = RIGID,
+) -> tuple[float, float]:
+    """``a`` of the 2-link arm with joint effects ``fx``, scalars in and out (the RK4's hot path)."""
     c1, s1 = math.cos(q1), math.sin(q1)
     a22 = M2 * R2 * R2
     a12 = a22 + M2 * R1 * R2 * c1
-    a11 = (M1 + M2) * R1 * R1 + 2.0 * a12 - a22
+    a11 = (M1 + M2) * R1 * R1 + 2.0 * a12 - a22 + fx.armature[0]
+    a22 += fx.armature[1]
     h = M2 * R1 * R2 * s1
     g2 = M2 * R2 * GRAVITY * math.cos(q0 + q1)
     g1 = (M1 + M2) * R1 * GRAVITY * math.cos(q0) + g2
-    r0 = t0 - (-h * v1 * v0 - h * (v0 + v1) * v1) - g1
-    r1 = t1 - h * v0 * v0 - g2
+    loss0 = fx.damping[0] * v0 + fx.friction[0] * math.tanh(v0 / fx.v_s)
+    loss1 = fx.damping[1] * v1 + fx.friction[1] * math.tanh(v1 / fx.v_s)
+    r0 = t0 - (-h * v1 * v0 - h * (v0 + v1) * v1) - g1 - loss0
+    r1 = t1 - h * v0 * v0 - g2 - loss1
     det = a11 * a22 - a12 * a12
     return (a22 * r0 - a12 * r1) / det, (a11 * r1 - a12 * r0) / det
 
@@ -83,6 +116,7 @@ class Law:
     discretization: str = "implicit"
     delay_compensation: bool = False
     w0: np.ndarray | float = 0.0
+    tau_max: np.ndarray | None = None  # section 5b; None: no limit
 
 
 def paper_law(nv: int = 2, **changes: object) -> Law:
@@ -102,7 +136,7 @@ def paper_law(nv: int = 2, **changes: object) -> Law:
 
 
 def surface(law: Law, e: np.ndarray, de: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``s`` and the terms of ``a = a_ref + a_eq + b_in u`` (section 2)."""
+    """``s`` and the terms of ``a = a_d + a_eq + b_in u`` (section 2)."""
     if law.surface == "terminal":
         alpha = law.p
         s = de + law.beta * sig(e, alpha)
@@ -183,8 +217,44 @@ def implicit_step(s, w, h, k1, k2, d=0.0):
     return s_next, u, w_next, sigma
 
 
+def scale_into_box(
+    M0: np.ndarray, nle0: np.ndarray, a: np.ndarray, tau_max: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Section 5b, step 3: ``(a_sat, tau_sat, lam)`` for a request ``a`` whose torque leaves the box.
+
+    ``tau(lam) = nle0 + lam M0 a`` is within the bounds on an interval of
+    ``lam`` per joint; ``lam`` is the largest number in [0, 1] that every
+    joint's interval holds. When there is none (holding still is outside the
+    box and no point of the segment is in it), ``nle0`` is clipped and
+    ``a_sat`` is the acceleration that torque gives.
+    """
+    slope = M0 @ a  # d tau / d lam
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ends = np.stack([(-tau_max - nle0) / slope, (tau_max - nle0) / slope])
+    flat = slope == 0.0  # constant torque: all of [0, 1] or nothing
+    inside = np.abs(nle0) <= tau_max
+    lo = np.where(flat, np.where(inside, 0.0, np.inf), ends.min(axis=0))
+    hi = np.where(flat, np.where(inside, 1.0, -np.inf), ends.max(axis=0))
+    low, lam = max(0.0, float(lo.max())), min(1.0, float(hi.min()))
+    if lam < low:
+        tau_sat = np.clip(nle0, -tau_max, tau_max)
+        return np.linalg.solve(M0, tau_sat - nle0), tau_sat, 0.0
+    return lam * a, nle0 + lam * slope, lam
+
+
+def conditioned_integral(w: np.ndarray, u_sat: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """Section 5b, step 4: ``w + clip(u_sat - w, -step, step)``."""
+    return w + np.clip(u_sat - w, -step, step)
+
+
 class PlainController:
-    """The sampled sliding-mode STA controller of sections 3-5, in plain numpy."""
+    """The sampled sliding-mode STA controller of sections 3-5b, in plain numpy.
+
+    After :meth:`step`, ``limited`` says whether the torque was limited (5b
+    step 2), ``infeasible`` whether no point from holding still to the
+    request was in the box,
+    and ``held`` whether the gains were held at this sample (5b step 5).
+    """
 
     def __init__(self, law: Law, nv: int, h: float) -> None:
         self.law, self.nv, self.h = law, nv, h
@@ -198,6 +268,9 @@ class PlainController:
         self.u_prev = np.zeros(nv)  # u_(k-2)
         self.s_prev: np.ndarray | None = None
         self.s = self.k1 = self.k2 = np.zeros(nv)
+        self.t0: float | None = None  # the schedule runs on t - t0 - h n_held
+        self.n_held = 0
+        self.limited = self.infeasible = self.held = False
 
     def step(self, t, q, v, q_ref, v_ref, a_ref, M0, nle0) -> np.ndarray:
         """``tau = M0 (a_ref + a_eq + b_in u) + nle0`` (section 3) at sample time ``t``."""
@@ -211,23 +284,44 @@ class PlainController:
         s0 = s
         if law.delay_compensation:
             s0 = s + h * u_last + (h * d if law.discretization == "implicit-dc" else 0.0)
-        k1, k2 = gains(law, self.gain_state, t, s0)
+        if self.t0 is None:
+            self.t0 = t
+        self.held = self.limited  # the torque was limited at the last sample
+        if self.held:
+            k1, k2 = self.k1, self.k2
+            self.n_held += 1
+            self.gain_state.clamp_hit = np.zeros(self.nv, dtype=bool)  # not evaluated
+        else:
+            k1, k2 = gains(law, self.gain_state, t - self.t0 - h * self.n_held, s0)
         if law.discretization == "explicit":
             u, w = explicit_step(s0, self.w, h, k1, k2)
         else:
             _, u, w, _ = implicit_step(s0, self.w, h, k1, k2, d)
+        a = a_ref + a_eq + b_in * u
+        tau = M0 @ a + nle0
+        tau_max = law.tau_max
+        self.limited = tau_max is not None and bool(np.any(np.abs(tau) > tau_max))
+        self.infeasible = False
+        if self.limited:
+            assert tau_max is not None
+            a_sat, tau, lam = scale_into_box(M0, nle0, a, tau_max)
+            self.infeasible = lam == 0.0 and bool(np.any(np.abs(nle0) > tau_max))
+            u = u + (a_sat - a) / b_in  # the rate the limited torque gives
+            w = conditioned_integral(self.w, u, h * k2)
         self.u_prev, self.u, self.w = u_last, u, w
         self.s_prev, self.s, self.k1, self.k2 = s, s, k1, k2
-        a = a_ref + a_eq + b_in * u
-        return M0 @ a + nle0
+        return tau
 
 
 # ------------------------------------------------------------ 6. the paper's case
 def paper_reference(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``q_ref = [sin(pi t), cos(pi t)]`` and its two derivatives."""
+    """``q_d = [sin(pi t), cos(pi t)]`` and its two derivatives."""
     c, s = math.cos(math.pi * t), math.sin(math.pi * t)
     w = math.pi
     return np.array([s, c]), w * np.array([c, -s]), -(w * w) * np.array([s, c])
+
+
+Disturbance = Callable[[float], tuple[float, float]]
 
 
 def paper_disturbance(t: float) -> tuple[float, float]:
@@ -236,13 +330,36 @@ def paper_disturbance(t: float) -> tuple[float, float]:
     return math.sin(arg), math.cos(arg)
 
 
+def sine_disturbance(amplitude: float, frequency: float) -> Disturbance:
+    """``amplitude sin(2 pi frequency t)`` on every joint [N m]."""
+
+    def tau_d(t: float) -> tuple[float, float]:
+        x = amplitude * math.sin(2.0 * math.pi * frequency * t)
+        return x, x
+
+    return tau_d
+
+
 def paper_closed_loop(
-    law: Law, duration: float = 5.0, rate: float = 1000.0, substeps: int = 10
+    law: Law,
+    duration: float = 5.0,
+    rate: float = 1000.0,
+    substeps: int = 10,
+    effects: JointEffects = RIGID,
+    disturbance: Disturbance = paper_disturbance,
+    integrator: str = "rk4",
 ) -> dict[str, np.ndarray]:
-    """The paper's case: the plain controller on the closed-form arm, RK4 with the torque held.
+    """The paper's case: the plain controller on the closed-form arm, the torque held.
+
+    The controller's model is the rigid arm; the plant has the joint
+    ``effects`` and clips its torque to ``law.tau_max`` (section 6). The
+    plant is integrated with ``substeps`` classic RK4 steps per period
+    (``integrator = "rk4"``), or by SciPy's DOP853 at a 1e-12 tolerance per
+    period (``"dop853"``).
 
     Returns the logs ``t, q, v, tau, s, k1, k2`` at the control samples, as
-    the package's ``Result`` holds them.
+    the package's ``Result`` holds them, and ``limited``, ``infeasible``,
+    ``held`` (bool per sample).
     """
     dt = 1.0 / rate
     hp = dt / substeps
@@ -250,39 +367,67 @@ def paper_closed_loop(
     ctrl = PlainController(law, 2, dt)
     q, v = [0.0, 0.0], [0.0, 0.0]
     log = {k: np.zeros((n, 2)) for k in ("q", "v", "tau", "s", "k1", "k2")}
+    flags = {k: np.zeros(n, dtype=bool) for k in ("limited", "infeasible", "held")}
     for k in range(n):
         t = k * dt
         qa, va = np.array(q), np.array(v)
         M, C, G = two_link_terms(qa, va)
         tau = ctrl.step(t, qa, va, *paper_reference(t), M, C @ va + G)
+        if law.tau_max is not None:
+            tau = np.clip(tau, -law.tau_max, law.tau_max)
         for name, value in (("q", qa), ("v", va), ("tau", tau), ("s", ctrl.s)):
             log[name][k] = value
         log["k1"][k], log["k2"][k] = ctrl.k1, ctrl.k2
+        for name in flags:
+            flags[name][k] = getattr(ctrl, name)
         if k == n - 1:
             break
-        t0, t1 = float(tau[0]), float(tau[1])
-        (q0, q1), (v0, v1) = q, v
-        for j in range(substeps):
-            ts = t + j * hp
-            d0 = paper_disturbance(ts)
-            dm = paper_disturbance(ts + 0.5 * hp)
-            d1 = paper_disturbance(ts + hp)
-            a1 = two_link_accel(q0, q1, v0, v1, t0 + d0[0], t1 + d0[1])
-            b = 0.5 * hp
-            a2 = two_link_accel(
-                q0 + b * v0, q1 + b * v1, v0 + b * a1[0], v1 + b * a1[1], t0 + dm[0], t1 + dm[1]
-            )
-            qb0, qb1 = q0 + b * (v0 + b * a1[0]), q1 + b * (v1 + b * a1[1])
-            vb0, vb1 = v0 + b * a2[0], v1 + b * a2[1]
-            a3 = two_link_accel(qb0, qb1, vb0, vb1, t0 + dm[0], t1 + dm[1])
-            qc0, qc1 = q0 + hp * vb0, q1 + hp * vb1
-            vc0, vc1 = v0 + hp * a3[0], v1 + hp * a3[1]
-            a4 = two_link_accel(qc0, qc1, vc0, vc1, t0 + d1[0], t1 + d1[1])
-            # x' = [v, a]: the stage velocities are the stage states' v.
-            q0 += hp / 6.0 * (v0 + 2.0 * (v0 + b * a1[0]) + 2.0 * vb0 + vc0)
-            q1 += hp / 6.0 * (v1 + 2.0 * (v1 + b * a1[1]) + 2.0 * vb1 + vc1)
-            v0 += hp / 6.0 * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0])
-            v1 += hp / 6.0 * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1])
-        q, v = [q0, q1], [v0, v1]
+        if integrator == "dop853":
+            q, v = _dop853_period(q, v, t, dt, tau, effects, disturbance)
+        else:
+            q, v = _rk4_period(q, v, t, hp, substeps, tau, effects, disturbance)
     log["t"] = np.arange(n) * dt
-    return log
+    return {**log, **flags}
+
+
+def _rk4_period(q, v, t, hp, substeps, tau, fx, disturbance):
+    """``substeps`` classic RK4 steps of ``hp`` with ``tau`` held, the disturbance at the stages."""
+    t0, t1 = float(tau[0]), float(tau[1])
+    (q0, q1), (v0, v1) = q, v
+    for j in range(substeps):
+        ts = t + j * hp
+        d0 = disturbance(ts)
+        dm = disturbance(ts + 0.5 * hp)
+        d1 = disturbance(ts + hp)
+        a1 = two_link_accel(q0, q1, v0, v1, t0 + d0[0], t1 + d0[1], fx)
+        b = 0.5 * hp
+        a2 = two_link_accel(
+            q0 + b * v0, q1 + b * v1, v0 + b * a1[0], v1 + b * a1[1], t0 + dm[0], t1 + dm[1], fx
+        )
+        qb0, qb1 = q0 + b * (v0 + b * a1[0]), q1 + b * (v1 + b * a1[1])
+        vb0, vb1 = v0 + b * a2[0], v1 + b * a2[1]
+        a3 = two_link_accel(qb0, qb1, vb0, vb1, t0 + dm[0], t1 + dm[1], fx)
+        qc0, qc1 = q0 + hp * vb0, q1 + hp * vb1
+        vc0, vc1 = v0 + hp * a3[0], v1 + hp * a3[1]
+        a4 = two_link_accel(qc0, qc1, vc0, vc1, t0 + d1[0], t1 + d1[1], fx)
+        # x' = [v, a]: the stage velocities are the stage states' v.
+        q0 += hp / 6.0 * (v0 + 2.0 * (v0 + b * a1[0]) + 2.0 * vb0 + vc0)
+        q1 += hp / 6.0 * (v1 + 2.0 * (v1 + b * a1[1]) + 2.0 * vb1 + vc1)
+        v0 += hp / 6.0 * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0])
+        v1 += hp / 6.0 * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1])
+    return [q0, q1], [v0, v1]
+
+
+def _dop853_period(q, v, t, dt, tau, fx, disturbance):
+    """One control period with ``tau`` held, by SciPy's DOP853 at a 1e-12 tolerance."""
+    t0, t1 = float(tau[0]), float(tau[1])
+
+    def rhs(ts: float, x: np.ndarray) -> list[float]:
+        d = disturbance(ts)
+        a = two_link_accel(x[0], x[1], x[2], x[3], t0 + d[0], t1 + d[1], fx)
+        return [x[2], x[3], a[0], a[1]]
+
+    sol = solve_ivp(rhs, (t, t + dt), [*q, *v], method="DOP853", rtol=1e-12, atol=1e-12)
+    assert sol.success, sol.message
+    x = sol.y[:, -1]
+    return [float(x[0]), float(x[1])], [float(x[2]), float(x[3])]

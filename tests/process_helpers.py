@@ -12,18 +12,28 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+#: Bounds on waiting for a child [s]: hang guards only, generous for a loaded
+#: machine (a fresh process imports Pinocchio and loads or compiles its kernels).
+START_WAIT = 600.0
+END_WAIT = 600.0
 
-def read_until(fd: int, marker: bytes | re.Pattern[bytes] | None, timeout: float) -> bytes:
-    """Read ``fd`` until ``marker`` shows up or matches (None: until EOF) or ``timeout`` passes [s]."""
+_BAR_TIME = re.compile(rb"simulating \[[#.]*\] t = (\d+\.\d+)/")
 
-    def found(seen: bytes) -> bool:
-        if marker is None:
-            return False
-        return marker in seen if isinstance(marker, bytes) else bool(marker.search(seen))
 
+def bar_past(t_min: float) -> Callable[[bytes], bool]:
+    """Whether the output shows a progress bar at simulated time ``t >= t_min`` [s]."""
+
+    def seen(output: bytes) -> bool:
+        return any(float(t) >= t_min for t in _BAR_TIME.findall(output))
+
+    return seen
+
+
+def read_until(fd: int, until: Callable[[bytes], bool] | None, timeout: float) -> bytes:
+    """Read ``fd`` until ``until(output so far)`` holds (None: until EOF) or ``timeout`` passes."""
     seen = b""
     deadline = time.monotonic() + timeout
-    while not found(seen) and time.monotonic() < deadline:
+    while (until is None or not until(seen)) and time.monotonic() < deadline:
         if select.select([fd], [], [], 0.1)[0]:
             try:
                 chunk = os.read(fd, 4096)
@@ -36,13 +46,20 @@ def read_until(fd: int, marker: bytes | re.Pattern[bytes] | None, timeout: float
 
 
 def signal_while_simulating(
-    args: list[str], cwd: Path, sig: int, meanwhile: Callable[[], None] | None = None
+    args: list[str],
+    cwd: Path,
+    sig: int,
+    meanwhile: Callable[[], None] | None = None,
+    t_min: float = 0.5,
 ) -> tuple[int, str]:
-    """Run ``stsmc-pin ARGS``; send ``sig`` once it shows its progress bar; (status, stderr).
+    """Run ``stsmc-pin ARGS``; send ``sig`` once it has simulated ``t_min``; (status, stderr).
 
     stderr is a terminal, so a run shows its progress bar once it has
-    simulated for 2 s: the signal is sent only then, when the simulation is
-    surely running (after ``meanwhile()``, if given).
+    simulated for 2 s of wall time (on a loaded machine the first bar may
+    show t = 0): the signal is sent when a bar shows ``t >= t_min``
+    [simulated s], when the simulation is surely running (after
+    ``meanwhile()``, if given). Nothing is timed: the waits are bounded by
+    :data:`START_WAIT` and :data:`END_WAIT` only.
     """
     master, slave = pty.openpty()
     proc = subprocess.Popen(
@@ -54,13 +71,14 @@ def signal_while_simulating(
     )
     os.close(slave)
     try:
-        started = read_until(master, b"simulating [", timeout=120.0)
-        assert b"simulating [" in started, started
+        running = bar_past(t_min)
+        started = read_until(master, running, timeout=START_WAIT)
+        assert running(started), started
         if meanwhile is not None:
             meanwhile()
         proc.send_signal(sig)
-        rest = read_until(master, None, timeout=120.0)  # to EOF: the command has ended
-        proc.wait(timeout=30)
+        rest = read_until(master, None, timeout=END_WAIT)  # to EOF: the command has ended
+        proc.wait(timeout=END_WAIT)
     finally:
         os.close(master)
         if proc.poll() is None:

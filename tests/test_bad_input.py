@@ -12,8 +12,6 @@ and Ctrl-C during a run.
 from __future__ import annotations
 
 import json
-import os
-import pty
 import re
 import signal
 import subprocess
@@ -22,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from process_helpers import read_until
+from process_helpers import signal_while_simulating
 
 from stsmc_pin import result as result_module
 from stsmc_pin.cli import EXIT_INTERRUPTED, main
@@ -463,35 +461,14 @@ def test_interrupted_save_keeps_the_previous_run(
 
 
 def test_ctrl_c_during_a_run_saves_the_partial_result(tmp_path: Path) -> None:
-    # 600 s of simulated time take 20-40 s of wall time. stderr is a
-    # terminal, so the run shows its progress bar after 2 s of wall time: the
-    # signal is sent once the bar shows t >= 2 s, when the simulation is surely
-    # running and past the first second checked below (on a loaded machine
-    # the first bar may come at t = 0).
+    # 600 s of simulated time take 20-40 s of wall time. The signal is sent
+    # once the progress bar shows t >= 2 s: the simulation is surely running
+    # and past the first second checked below, however slow the machine.
     (tmp_path / "long.toml").write_text("[simulation]\nduration = 600.0\n")
     out = tmp_path / "out"
-    master, slave = pty.openpty()
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "stsmc_pin.cli", "run", "long.toml", "--out", str(out)],
-        cwd=tmp_path,
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=slave,
-    )
-    os.close(slave)
-    try:
-        running = re.compile(rb"simulating \[.*t = (?:[2-9]|\d{2,})\.\d+/")  # t >= 2 s
-        started = read_until(master, running, timeout=120.0)
-        assert running.search(started), started
-        proc.send_signal(signal.SIGINT)
-        rest = read_until(master, None, timeout=120.0)  # to EOF: the command has ended
-        proc.wait(timeout=30)
-    finally:
-        os.close(master)
-        if proc.poll() is None:
-            proc.kill()
-    err = (started + rest).decode(errors="replace")
-    assert proc.returncode == EXIT_INTERRUPTED, err
+    args = ["run", "long.toml", "--out", str(out)]
+    code, err = signal_while_simulating(args, tmp_path, signal.SIGINT, t_min=2.0)
+    assert code == EXIT_INTERRUPTED, err
     assert "Traceback" not in err and "interrupted at t = " in err
     result = Result.load(out / "run.npz")
     assert result.status == "interrupted"

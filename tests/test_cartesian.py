@@ -13,6 +13,7 @@ import math
 import re
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -343,6 +344,16 @@ def ur5_run() -> tuple[Experiment, Result]:
     return experiment, experiment.run(progress=False)
 
 
+def _completed_on_a_heavier_plant(
+    run: tuple[Experiment, Result],
+) -> tuple[Experiment, Result, dict[str, Any]]:
+    """The run, checked complete on the configured 20 % heavier plant, and its trajectory table."""
+    experiment, result = run
+    assert result.completed
+    np.testing.assert_allclose(experiment.plant.mass_scale, 1.2)
+    return experiment, result, experiment.config["trajectory"]
+
+
 def _ee_rms_after_1s(robot: RobotModel, frame: str, result: Result, p_des: np.ndarray) -> float:
     steady = result.t >= 1.0
     err = [
@@ -356,10 +367,7 @@ def _ee_rms_after_1s(robot: RobotModel, frame: str, result: Result, p_des: np.nd
 def test_panda_closed_loop_draws_the_circle_with_a_heavier_plant(
     panda_run: tuple[Experiment, Result],
 ) -> None:
-    experiment, result = panda_run
-    assert result.completed
-    np.testing.assert_allclose(experiment.plant.mass_scale, 1.2)
-    traj = experiment.config["trajectory"]
+    experiment, result, traj = _completed_on_a_heavier_plant(panda_run)
     robot = experiment.robot
     p0 = fk(robot, traj["frame"], np.array(experiment.config["simulation"]["initial_q"]))
     p_des = circle_points(
@@ -390,10 +398,7 @@ def test_panda_closed_loop_draws_the_circle_with_a_heavier_plant(
 def test_ur5_closed_loop_passes_the_waypoints_with_a_heavier_plant(
     ur5_run: tuple[Experiment, Result],
 ) -> None:
-    experiment, result = ur5_run
-    assert result.completed
-    np.testing.assert_allclose(experiment.plant.mass_scale, 1.2)
-    traj = experiment.config["trajectory"]
+    experiment, result, traj = _completed_on_a_heavier_plant(ur5_run)
     times = np.array(traj["times"])
     spline = CubicSpline(times, np.array(traj["positions"]), axis=0, bc_type="clamped")
     p_des = spline(np.clip(result.t, times[0], times[-1]))

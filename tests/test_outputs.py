@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -20,13 +21,14 @@ from process_helpers import signal_while_simulating
 
 from stsmc_pin import outputs
 from stsmc_pin.cli import EXIT_TERMINATED, main
+from stsmc_pin.config import Experiment
 from stsmc_pin.errors import OutputError
 from stsmc_pin.interrupts import Terminated, interrupt_on_signals
 from stsmc_pin.outputs import MARKER, output_folder
 from stsmc_pin.result import Result, atomic_write
 
-#: Hang guard for a child process [s].
-WAIT = 300.0
+#: Hang guard for a child process [s] (generous: a loaded machine).
+WAIT = 600.0
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:
@@ -72,57 +74,68 @@ def _fill(fs: Path, leave_bytes: int) -> None:
         handle.write(bytes(max(0, free - leave_bytes)))
 
 
+@dataclass
+class RunA:
+    """Run A written into the small file system ``fs``: its folder and its files."""
+
+    fs: Path
+    out: Path
+    files: dict[str, bytes]
+
+    def run_b(self, duration: float) -> int:
+        """``stsmc-pin run`` of B into A's folder; its exit status."""
+        return main(
+            ["run", str(_config(self.fs.parent, "b.toml", duration)), "--out", str(self.out)]
+        )
+
+    def assert_kept(self) -> None:
+        """A's files, unchanged, and nothing temporary left on the file system."""
+        assert _snapshot(self.out) == self.files and _leftovers(self.fs) == []
+
+
 @pytest.fixture
-def run_a(small_fs: Path, capsys: pytest.CaptureFixture[str]) -> tuple[Path, dict[str, bytes]]:
-    """Run A written into the small file system: its folder and its files."""
+def run_a(small_fs: Path, capsys: pytest.CaptureFixture[str]) -> RunA:
     out = small_fs / "out"
     assert main(["run", str(_config(small_fs.parent, "a.toml", 0.3)), "--out", str(out)]) == 0
     capsys.readouterr()
-    return out, _snapshot(out)
+    return RunA(small_fs, out, _snapshot(out))
 
 
 def test_full_disk_is_found_before_simulating_and_keeps_run_a(
-    run_a: tuple[Path, dict[str, bytes]], small_fs: Path, capsys: pytest.CaptureFixture[str]
+    run_a: RunA, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    out, before = run_a
-    _fill(small_fs, 4 * 2**20)
-    started = time.monotonic()
-    config = _config(small_fs.parent, "b.toml", 600.0)  # would run for half a minute
-    assert main(["run", str(config), "--out", str(out)]) == 2
+    _fill(run_a.fs, 4 * 2**20)
+
+    def simulated(*args: object, **kwargs: object) -> None:
+        pytest.fail("B was simulated before its output folder was checked")
+
+    monkeypatch.setattr(Experiment, "run", simulated)
+    assert run_a.run_b(600.0) == 2
     err = capsys.readouterr().err
-    assert time.monotonic() - started < 20.0
-    assert err.count("\n") == 1 and str(out) in err and "MB free on its file system" in err
-    assert _snapshot(out) == before and _leftovers(small_fs) == []
+    assert err.count("\n") == 1 and str(run_a.out) in err and "MB free on its file system" in err
+    run_a.assert_kept()
 
 
 def test_disk_full_while_writing_names_the_file_and_keeps_run_a(
-    run_a: tuple[Path, dict[str, bytes]],
-    small_fs: Path,
-    capsys: pytest.CaptureFixture[str],
-    monkeypatch: pytest.MonkeyPatch,
+    run_a: RunA, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    out, before = run_a
     # The estimate can be wrong: let the run start with 100 kB free.
     monkeypatch.setattr(outputs, "check_free_space", lambda *args: None)
-    _fill(small_fs, 100_000)
-    assert main(["run", str(_config(small_fs.parent, "b.toml", 0.4)), "--out", str(out)]) == 2
+    _fill(run_a.fs, 100_000)
+    assert run_a.run_b(0.4) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "No space left on device" in err
     # The file named is the real one, in the output folder, not a temporary stand-in.
     named = err.split("error: ", 1)[1].split(": No space")[0]
-    assert Path(named).parent == out and ".tmp" not in named
-    assert _snapshot(out) == before and _leftovers(small_fs) == []
+    assert Path(named).parent == run_a.out and ".tmp" not in named
+    run_a.assert_kept()
 
 
 def test_ctrl_c_while_writing_figures_keeps_run_a(
-    run_a: tuple[Path, dict[str, bytes]],
-    small_fs: Path,
-    capsys: pytest.CaptureFixture[str],
-    monkeypatch: pytest.MonkeyPatch,
+    run_a: RunA, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from stsmc_pin import figures
 
-    out, before = run_a
     real = figures.write_figures
 
     def one_then_ctrl_c(result: Result, folder: Path) -> list[Path]:
@@ -130,10 +143,10 @@ def test_ctrl_c_while_writing_figures_keeps_run_a(
         raise KeyboardInterrupt  # ...and Ctrl-C arrives before the page
 
     monkeypatch.setattr(figures, "write_figures", one_then_ctrl_c)
-    assert main(["run", str(_config(small_fs.parent, "b.toml", 0.4)), "--out", str(out)]) == 130
+    assert run_a.run_b(0.4) == 130
     assert "interrupted" in capsys.readouterr().err
     # Not B's run.npz, metrics and figures next to A's page: A, whole.
-    assert _snapshot(out) == before and _leftovers(small_fs) == []
+    run_a.assert_kept()
 
 
 def test_read_only_folder_is_found_before_simulating(

@@ -44,8 +44,8 @@ CHROMIUM_FLAGS = (
     "--disable-dev-shm-usage",
     "--window-size=800,600",
 )
-#: Hang guard for one Chromium run [s].
-CHROMIUM_WAIT = 120.0
+#: Hang guard for one Chromium run [s] (generous: a loaded machine).
+CHROMIUM_WAIT = 300.0
 
 #: Collects script errors from the start, and after the scene has loaded
 #: writes every network resource the page fetched (Resource Timing lists
@@ -196,15 +196,17 @@ def without_legend(mask: np.ndarray) -> np.ndarray:
 
 
 def test_screenshots_show_the_arm_moving(chromium: str, workdir: Path, two_link_page: Path) -> None:
-    """Two screenshots of the playing page, 2 s apart: the arm is drawn, in two poses.
+    """Two screenshots of the playing page, 2 s of its clock apart: the arm is drawn, in two poses.
 
     Taken over DevTools in real time: with --virtual-time-budget the
     animation clock at the screenshot turned out unrelated to the budget
     (rendered frames are rare in virtual time), so poses were not predictable.
+    The shots are taken paused, at the start and once the page's own clock
+    has moved on by 2 s, so a slow machine sees the same poses.
     """
     import tornado.websocket
 
-    async def shots(ws_url: str) -> tuple[list[np.ndarray], list[float]]:
+    async def shots(ws_url: str) -> tuple[list[np.ndarray], list[float], float, float]:
         conn = await tornado.websocket.websocket_connect(ws_url, max_message_size=1 << 26)
         tools = DevTools(conn)
         deadline = time.monotonic() + CHROMIUM_WAIT
@@ -212,20 +214,36 @@ def test_screenshots_show_the_arm_moving(chromium: str, workdir: Path, two_link_
         while not await tools.evaluate(loaded):
             assert time.monotonic() < deadline, "the page never loaded its animation"
             await asyncio.sleep(0.1)
-        images, times = [], []
-        for pause in (0.0, 2.0):
-            await asyncio.sleep(pause)
-            images.append(await tools.screenshot())
-            times.append(float(await tools.evaluate("viewer.animator.actions[0].time")))
+        animator = "viewer.animator"
+        clock = f"{animator}.actions[0].time"
+        # The first shot at the start of the run, paused, wherever the clock
+        # was after a slow load.
+        await tools.evaluate(f"{animator}.pause(); {animator}.seek(0)")
+        images = [await tools.screenshot()]
+        times = [float(await tools.evaluate(clock))]
+        # Play until the page's own clock has moved on by 2 s, then pause for
+        # the second shot: the same poses however slow the machine.
+        started = time.monotonic()
+        await tools.evaluate(f"{animator}.play()")
+        while float(await tools.evaluate(clock)) < 2.0:
+            assert time.monotonic() - started < CHROMIUM_WAIT, "the animation does not play"
+            await asyncio.sleep(0.05)
+        await tools.evaluate(f"{animator}.pause()")
+        wall = time.monotonic() - started  # the clock ran no longer than this
+        images.append(await tools.screenshot())
+        times.append(float(await tools.evaluate(clock)))
+        duration = float(await tools.evaluate(f"{animator}.duration"))
         conn.close()
-        return images, times
+        return images, times, wall, duration
 
     with devtools_page(chromium, workdir, two_link_page) as ws_url:
-        (early, late), (t_early, t_late) = asyncio.run(shots(ws_url))
+        (early, late), (t_early, t_late), wall, duration = asyncio.run(shots(ws_url))
     for name, image in (("early", early), ("late", late)):  # kept for a look after a failure
         Image.fromarray(image.astype(np.uint8)).save(workdir / f"shot-{name}.png")
-    # It plays: the animation clock moved on by about the 2 s waited, and the run lasts 6 s.
-    assert 1.0 < t_late - t_early < 4.0 and t_late < 6.0
+    # It plays in real time: its clock reached 2 s, no faster than the wall
+    # clock, and the run lasts 6 s.
+    assert t_early == 0.0 and 2.0 <= t_late <= wall + 0.1, (t_early, t_late, wall)
+    assert duration == pytest.approx(6.0, abs=0.05) and t_late < duration
     masks = [without_legend(arm_pixels(image)) for image in (early, late)]
     for image, mask in zip((early, late), masks, strict=True):
         assert image.shape[1] == 800 and image.shape[0] > 300  # the viewport

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import io
 import os
 import re
 import signal
@@ -21,8 +22,8 @@ from replay_helpers import synthetic_run
 from stsmc_pin.replay import LoopbackServer, ReplayError, play_live
 from stsmc_pin.robot import RobotModel
 
-#: Long enough for a slow CI machine to import pinocchio and start; a hang guard only.
-PROCESS_WAIT = 60.0
+#: Long enough for a slow, loaded machine to import pinocchio and start; a hang guard only.
+PROCESS_WAIT = 300.0
 
 
 def listening_sockets(pid: int) -> list[tuple[str, int]]:
@@ -124,17 +125,34 @@ def test_live_scene_reaches_a_browser_connection(two_link: RobotModel) -> None:
     assert times.tolist() == list(range(61))
 
 
+class _SocketsWhenServing(io.StringIO):
+    """Where ``play_live`` prints its URL: samples this process's sockets as the URL comes.
+
+    The URL is printed once the server is up and the scene sent, and the
+    server then serves on: the sample is taken while it surely serves,
+    however slow the set-up.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.sockets: list[list[tuple[str, int]]] = []
+
+    def write(self, text: str) -> int:
+        if "http://" in text:
+            self.sockets.append(listening_sockets(os.getpid()))
+        return super().write(text)
+
+
 def test_play_live_serves_for_a_while_then_closes(two_link: RobotModel) -> None:
     run = synthetic_run(two_link, duration=1.0)
-    seen: list[list[tuple[str, int]]] = []
-    sampler = threading.Timer(0.8, lambda: seen.append(listening_sockets(os.getpid())))
-    sampler.start()
-    url = play_live(run, serve_for=2.0, out=open(os.devnull, "w"))  # noqa: SIM115
-    sampler.join()
-    # While serving (sampled after 0.8 s of set-up and serving): loopback only.
-    assert _port(url) in {p for _, p in seen[0]}
-    assert all(address == "127.0.0.1" for address, _ in seen[0]), seen
-    assert not [p for _, p in seen[0] if port_is_listening(p)]
+    out = _SocketsWhenServing()
+    url = play_live(run, serve_for=1.0, out=out)
+    assert len(out.sockets) == 1 and url in out.getvalue()
+    # While serving: loopback only; once play_live returns, closed.
+    seen = out.sockets[0]
+    assert _port(url) in {p for _, p in seen}
+    assert all(address == "127.0.0.1" for address, _ in seen), seen
+    assert not [p for _, p in seen if port_is_listening(p)]
 
 
 def test_unanswered_zmq_url_fails_within_the_timeout(two_link: RobotModel) -> None:

@@ -31,6 +31,7 @@ import io
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -53,6 +54,14 @@ TARGETS = (
     ("control/sta.py", "implicit_sta"),
     ("control/bfsta.py", "_sliding_sta_step"),
     ("control/base.py", "computed_torque"),
+    ("control/limits.py", "exceeds"),
+    ("control/limits.py", "clip_torque"),
+    ("control/limits.py", "solve_spd"),
+    ("control/limits.py", "scale_into_limits"),
+    ("control/limits.py", "condition"),
+    ("plant.py", "joint_loss"),
+    ("plant.py", "_net_torque"),
+    ("plant.py", "forward_dynamics"),
     ("integrators.py", "_stage"),
     ("integrators.py", "_accept"),
     ("integrators.py", "RungeKutta._make_stages"),
@@ -61,9 +70,15 @@ TARGETS = (
 )
 
 #: The fast subset: the law against the plain implementation, the barrier in
-#: closed loop, the gain and STA unit tests, the plant against its oracles.
+#: closed loop, the saturation law, the gain and STA unit tests, the plant
+#: against its oracles.
 SUBSET = (
     "tests/test_law_independent.py",
+    "tests/test_limits_independent.py",
+    "tests/test_control_limits.py::test_no_active_limit_gives_bit_identical_torques",
+    "tests/test_control_limits.py::test_saturated_step_is_feasible_scaled_and_its_rate_is_what_the_model_gives",
+    "tests/test_control_limits.py::test_ct_pd_clips",
+    "tests/test_control_limits.py::test_no_windup_while_saturated",
     "tests/test_control_gains.py",
     "tests/test_control_sta.py",
     "tests/test_barrier_closed_loop.py",
@@ -79,14 +94,36 @@ SUBSET = (
     "tests/test_integrators.py::test_adaptive_counts_its_aba_calls",
     "tests/test_integrators.py::test_step_shortened_to_end_on_the_sample",
     "tests/test_integrators.py::test_non_finite_torque_leaves_the_state",
+    "tests/test_plant.py::test_forward_dynamics_matches_the_closed_form",
+    "tests/test_plant.py::test_each_effect_alone",
+    "tests/test_plant.py::test_simulated_run_matches_the_closed_form",
+    "tests/test_plant.py::test_friction_velocity_scale",
+    "tests/test_plant.py::test_a_rigid_plant_is_unchanged",
 )
 
-PLANT_TESTS = tuple(
-    f
-    for f in SUBSET
-    if f.startswith(("tests/test_simulate", "tests/test_fast", "tests/test_div", "tests/test_int"))
-)
-PLANT_FILES = ("simulate.py", "integrators.py")
+#: The tests run first for a mutant of each file (most mutants die in the first few).
+FIRST = {
+    "simulate.py": ("tests/test_simulate", "tests/test_fast", "tests/test_div", "tests/test_int"),
+    "integrators.py": (
+        "tests/test_int",
+        "tests/test_fast",
+        "tests/test_div",
+        "tests/test_simulate",
+    ),
+    "plant.py": ("tests/test_plant", "tests/test_int", "tests/test_fast"),
+    "control/limits.py": ("tests/test_limits_independent", "tests/test_control_limits"),
+}
+
+
+def _ordered(file: str) -> list[str]:
+    """:data:`SUBSET` with the tests of ``file`` first (:data:`FIRST`), in their order."""
+    first = FIRST.get(file, ())
+
+    def rank(test: str) -> int:
+        return next((i for i, prefix in enumerate(first) if test.startswith(prefix)), len(first))
+
+    return sorted(SUBSET, key=rank)
+
 
 _BINOP_SWAPS: dict[type[ast.operator], type[ast.operator]] = {
     ast.Add: ast.Sub,
@@ -323,12 +360,40 @@ def _function(module: types.ModuleType, function: str) -> Any:
     return vars(getattr(module, owner[0]))[name] if owner else getattr(module, name)
 
 
-def run_in_process(selected: list[tuple[Mutant, str]]) -> None:
+class _MutantTimeoutError(Exception):
+    """Raised in the running test when a mutant's subset takes longer than its timeout."""
+
+
+@contextlib.contextmanager
+def _alarm(seconds: float) -> Any:
+    """Raise :class:`_MutantTimeoutError` in the main thread after ``seconds`` (a mutant that hangs).
+
+    Yields a list that holds True once the alarm went off.
+    """
+    fired: list[bool] = []
+
+    def ring(signum: int, frame: object) -> None:
+        fired.append(True)
+        signal.setitimer(signal.ITIMER_REAL, 5.0)  # again, should a test swallow it
+        raise _MutantTimeoutError(f"timeout after {seconds:g} s")
+
+    previous = signal.signal(signal.SIGALRM, ring)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield fired
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def run_in_process(selected: list[tuple[Mutant, str]], timeout: float) -> None:
     """Each mutant as plain Python in this process: its function's code swapped, pytest run.
 
     With ``NUMBA_DISABLE_JIT=1`` every compiled function is the plain Python
     function, called through the same object from every module, so swapping
     its ``__code__`` mutates every caller; nothing is re-imported or compiled.
+    A mutant whose subset runs longer than ``timeout`` [s] (an adaptive step
+    that never ends, say) is stopped by an alarm and counted killed.
     """
     assert os.environ.get("NUMBA_DISABLE_JIT") == "1"
     import stsmc_pin
@@ -348,13 +413,19 @@ def run_in_process(selected: list[tuple[Mutant, str]]) -> None:
         t0 = time.perf_counter()
         fn.__code__ = _mutated_code(m, mutated, module)
         try:  # do not edit the tree meanwhile: pytest reads the test files from it
-            if m.named:  # every closed-loop test, not only the first that fails
-                failed = _pytest(list(CLOSED_LOOP))
-            else:  # the tests of the mutated part first: most mutants die in seconds
-                plant = m.file in PLANT_FILES
-                failed = _pytest(["-x", *sorted(SUBSET, key=lambda f: (f in PLANT_TESTS) != plant)])
+            with _alarm(timeout) as fired:
+                if m.named:  # every closed-loop test, not only the first that fails
+                    failed = _pytest(list(CLOSED_LOOP))
+                else:  # the tests of the mutated part first: most mutants die in seconds
+                    failed = _pytest(["-x", *_ordered(m.file)])
+        except (_MutantTimeoutError, SystemExit):  # the alarm outside a test: pytest stopped
+            if not fired:
+                raise
+            failed = ["(outside a test)"]
         finally:
             fn.__code__ = original
+        if fired:
+            failed = [f"timeout after {timeout:g} s in {', '.join(failed)}"]
         m.status, m.killed_by = ("killed", ", ".join(failed)) if failed else ("survived", "")
         m.seconds = time.perf_counter() - t0
         print(
@@ -387,8 +458,7 @@ def run(selected: list[tuple[Mutant, str]], timeout: float, compiled: bool) -> N
             if m.named:  # every closed-loop test, not only the first that fails
                 args = [a for a in cmd if a != "-x"] + list(CLOSED_LOOP)
             else:  # the tests of the mutated part first: most mutants die in seconds
-                plant = m.file in PLANT_FILES
-                args = cmd + sorted(SUBSET, key=lambda f: (f in PLANT_TESTS) != plant)
+                args = cmd + _ordered(m.file)
             done = subprocess.run(
                 args, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
             )
@@ -411,7 +481,7 @@ def main() -> None:
     parser.add_argument("--only", nargs="*", default=[], help="file or file:function to mutate")
     parser.add_argument("--list", action="store_true", help="list the mutants without running")
     parser.add_argument("--json", type=Path, help="write the results here")
-    parser.add_argument("--timeout", type=float, default=600.0, help="per mutant [s]")
+    parser.add_argument("--timeout", type=float, default=400.0, help="per mutant [s]")
     parser.add_argument(
         "--compiled", action="store_true", help="run the mutants compiled (default: plain Python)"
     )
@@ -426,7 +496,7 @@ def main() -> None:
     if args.compiled:
         run(selected, args.timeout, compiled=True)
     elif os.environ.get("NUMBA_DISABLE_JIT") == "1":
-        run_in_process(selected)
+        run_in_process(selected, args.timeout)
     else:  # plain Python needs the variable before numba is imported: start again with it
         env = {**os.environ, "NUMBA_DISABLE_JIT": "1", "MPLBACKEND": "Agg"}
         raise SystemExit(subprocess.call([sys.executable, *sys.argv], env=env))

@@ -165,9 +165,10 @@ def scale_into_limits(
     ``lam`` in [0, 1] with ``|tau(lam)| <= tau_max``: every joint's
     acceleration is scaled by the same ``lam``, so the arm keeps the
     direction of its request (no coupled joint is thrown by another's clip).
-    When even ``lam = 0`` is infeasible (some ``|nle_j| > tau_max_j``: the
-    arm cannot hold itself), the torque at ``lam = 0`` is clipped and ``a``
-    is what it gives, ``M^-1 (tau - nle)``.
+    When no ``lam`` in [0, 1] is feasible (some ``|nle_j| > tau_max_j``: the
+    arm cannot hold itself, and no point of the segment is in the box), the
+    torque at ``lam = 0`` is clipped and ``a`` is what it gives,
+    ``M^-1 (tau - nle)``.
 
     Args:
         M: Model inertia [kg m^2] (upper triangle read).
@@ -179,18 +180,25 @@ def scale_into_limits(
         W: (nv, nv) work array (used only when the arm cannot hold itself).
 
     Returns:
-        ``lam`` (0 when the arm cannot hold itself).
+        ``lam`` (0 when no point of the segment is in the box).
     """
     n = a.shape[0]
-    lam = 1.0
+    # Each joint's torque is in its box on an interval of lam; lam is the
+    # largest point of [0, 1] in all of them. When nle_j is outside the box
+    # that interval does not hold 0, and may hold no point of [0, 1].
+    low, lam = 0.0, 1.0
     for j in range(n):
-        if abs(tau[j]) > tau_max[j]:
+        d = tau[j] - nle[j]
+        if d == 0.0:
             if abs(nle[j]) > tau_max[j]:
-                lam = -1.0  # not even holding still is feasible
-                break
-            bound = math.copysign(tau_max[j], tau[j])
-            lam = min(lam, (bound - nle[j]) / (tau[j] - nle[j]))
-    if lam >= 0.0:
+                lam = -1.0  # this joint's torque cannot move into the box
+            continue
+        lo = (-tau_max[j] - nle[j]) / d
+        hi = (tau_max[j] - nle[j]) / d
+        if d < 0.0:
+            lo, hi = hi, lo
+        low, lam = max(low, lo), min(lam, hi)
+    if lam >= low:
         for j in range(n):
             t_j = (tau[j] - nle[j]) * lam + nle[j]
             at_bound[j] = abs(t_j) >= tau_max[j] * (1.0 - 1e-12)  # the binding joints
