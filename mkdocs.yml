@@ -67,6 +67,7 @@ nav:
       - stsmc_pin.metrics: api/metrics.md
       - stsmc_pin.figures: api/figures.md
       - stsmc_pin.replay: api/replay.md
+      - stsmc_pin.visual: api/visual.md
       - stsmc_pin.robustness: api/robustness.md
       - stsmc_pin.sweep: api/sweep.md
       - stsmc_pin.tune: api/tune.md

@@ -110,7 +110,7 @@ def test_every_problem_is_reported_at_once_key_first() -> None:
         "controller.mode: 'late' unknown; accepted: latch, time, event",
         "faults.delay: expected an integer >= 0, got -1",
     ]
-    assert str(info.value).splitlines() == [f"{len(problems)} problems:", *problems]
+    assert str(info.value) == f"{len(problems)} problems: " + "; ".join(problems)
 
 
 def test_at_most_ten_problems_are_reported() -> None:

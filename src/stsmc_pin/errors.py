@@ -80,10 +80,14 @@ class ConfigError(StsmcError):
 
 
 def join_problems(lines: Sequence[str]) -> str:
-    """One message for ``lines``: the line itself, or their count then one per line."""
+    """One line for ``lines``: the line itself, or their count then each, ``; ``-separated.
+
+    The message stays one line (logs, ``str(error)``); the CLI prints
+    :attr:`ConfigError.problems` one per line.
+    """
     if len(lines) == 1:
         return lines[0]
-    return "\n".join([f"{len(lines)} problems:", *lines])
+    return f"{len(lines)} problems: " + "; ".join(lines)
 
 
 class ConfigProblemsError(ModelProblemsError, ConfigError):
