@@ -6,6 +6,9 @@ mutate them (their ``model``); take ``robot.copy()`` or ``robot.perturbed(...)``
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from typing import Any
+
 import pytest
 
 from stsmc_pin.robot import RobotModel
@@ -30,3 +33,20 @@ def ur5() -> RobotModel:
 def panda() -> RobotModel:
     """Panda from example-robot-data with both fingers locked."""
     return RobotModel.from_example("panda", locked_joints=PANDA_FINGERS)
+
+
+@pytest.fixture
+def dask_client() -> Iterator[Any]:
+    """A Dask client of a 2-process ``LocalCluster`` bound to 127.0.0.1 (no dashboard)."""
+    distributed = pytest.importorskip("distributed")  # in the dev extra: always there in CI
+    with (
+        distributed.LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        yield client

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -258,22 +259,11 @@ def test_wilson_interval_matches_scipy() -> None:
 
 
 @pytest.mark.slow
-def test_local_pool_and_dask_give_the_same_rows(tmp_path: Path) -> None:
-    distributed = pytest.importorskip("distributed")  # in the dev extra: always there in CI
+def test_local_pool_and_dask_give_the_same_rows(tmp_path: Path, dask_client: Any) -> None:
     sweep = Sweep.from_toml(_write(tmp_path, BASE + VARY))
     inline = run_sweep(sweep, workers=1, progress=False)
     pool = run_sweep(sweep, tmp_path / "pool", workers=2, progress=False, figures=False)
-    with (
-        distributed.LocalCluster(
-            n_workers=2,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-        ) as cluster,
-        distributed.Client(cluster) as client,
-    ):
-        dask = run_sweep(sweep, tmp_path / "dask", executor=client, progress=False, figures=False)
+    dask = run_sweep(sweep, tmp_path / "dask", executor=dask_client, progress=False, figures=False)
     assert _without_wall(pool.rows) == _without_wall(inline.rows)
     assert _without_wall(dask.rows) == _without_wall(inline.rows)
     assert _without_wall(_rows(tmp_path / "dask" / "runs.csv")) == _without_wall(pool.rows)

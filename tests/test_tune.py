@@ -406,25 +406,14 @@ def test_per_joint_parameters_are_one_optuna_parameter_per_joint(tmp_path: Path)
     assert Experiment.from_dict(tables, tmp_path).config["controller"]["beta"] == [3.0, 4.0]
 
 
-def test_dask_gives_the_same_trials_as_this_process(tmp_path: Path) -> None:
-    distributed = pytest.importorskip("distributed")
+def test_dask_gives_the_same_trials_as_this_process(tmp_path: Path, dask_client: Any) -> None:
     path = _write(tmp_path, POOR.format(trials=3))
     run_tune(TuneSpec.from_toml(path), tmp_path / "inline", workers=1, progress=False, report=False)
-    with (
-        distributed.LocalCluster(
-            n_workers=2,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-        ) as cluster,
-        distributed.Client(cluster) as client,
-    ):
-        run_tune(
-            TuneSpec.from_toml(path),
-            tmp_path / "dask",
-            executor=client,
-            progress=False,
-            report=False,
-        )
+    run_tune(
+        TuneSpec.from_toml(path),
+        tmp_path / "dask",
+        executor=dask_client,
+        progress=False,
+        report=False,
+    )
     assert _trials(tmp_path / "dask") == _trials(tmp_path / "inline")
