@@ -48,13 +48,13 @@ def _config(robot: str, kind: str, duration: float) -> dict[str, Any]:
     source: dict[str, Any] = {"example": robot}
     if robot == "panda":
         source["locked_joints"] = list(PANDA_FINGERS)
-    trajectory: dict[str, Any] = {"kind": "sine"}
+    reference: dict[str, Any] = {"kind": "sine"}
     if "blend" in REFERENCES["sine"].key_names():  # once the start blend exists: off
-        trajectory["blend"] = 0.0
+        reference["blend"] = 0.0
     return {
         "robot": source,
         "plant": {"mass_scale": 1.2},
-        "trajectory": trajectory,
+        "reference": reference,
         "controller": controller,
         "simulation": {"duration": duration, "torque_limit": "urdf"},
     }

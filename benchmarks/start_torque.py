@@ -4,7 +4,7 @@ Usage: ``python benchmarks/start_torque.py [--duration 1.0] [--blend 0 0.5 1]``
 
 For every example configuration and a file naming only a robot (the UR5,
 the Panda), the first ``--duration`` seconds with no torque limit, once per
-``[trajectory] blend`` value: the worst joint's peak ``|tau|`` as a fraction
+``[reference] blend`` value: the worst joint's peak ``|tau|`` as a fraction
 of its URDF effort limit, and the peak ``|v|``. The paper's case keeps its
 own start (it is not blended: its default ``blend`` is 0), so every row
 of it shows the same numbers.
@@ -49,13 +49,13 @@ def main() -> None:
         for blend in args.blend:
             tables = {table: dict(entries) for table, entries in data.items()}
             tables.setdefault("simulation", {}).update(duration=args.duration, torque_limit="none")
-            if tables.get("trajectory", {}).get("kind") != "paper":
-                tables.setdefault("trajectory", {})["blend"] = blend
+            if tables.get("reference", {}).get("kind") != "paper":
+                tables.setdefault("reference", {})["blend"] = blend
             experiment = Experiment.from_dict(tables, base)
             result = experiment.run(progress=False)
             ratio = np.abs(result.tau).max(axis=0) / experiment.robot.effort_limit
             joint = experiment.robot.joint_names[int(ratio.argmax())]
-            used = experiment.config["trajectory"]["blend"]
+            used = experiment.config["reference"]["blend"]
             print(
                 f"| {name} | {used:g} | {result.status} | {ratio.max():.3f} | {joint} "
                 f"| {np.abs(result.v).max():.2f} |"

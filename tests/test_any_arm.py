@@ -95,7 +95,7 @@ def test_a_urdf_never_seen_tracks_a_sine(tmp_path: Path, seed: int) -> None:
         {
             "robot": {"urdf": str(urdf)},
             "plant": {"mass_scale": 1.2},
-            "trajectory": {"kind": "sine"},
+            "reference": {"kind": "sine"},
             "simulation": {"duration": 3.0},
         }
     )

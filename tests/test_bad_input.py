@@ -118,8 +118,8 @@ CONFIG_CASES: dict[str, tuple[str, str]] = {
         "controller.model_friction: expected true or false",
     ),
     "outside_joint_limits": (
-        '[robot]\nurdf = "URDF"\n[trajectory]\nkind = "quintic"\nq1 = 2.0\n',
-        "trajectory: joint 'j1' would be at ",
+        '[robot]\nurdf = "URDF"\n[reference]\nkind = "quintic"\nq1 = 2.0\n',
+        "reference: joint 'j1' would be at ",
     ),
 }
 

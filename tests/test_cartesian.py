@@ -292,30 +292,30 @@ def test_without_pink_the_message_names_the_extra(
         make_reference("circle", ur5, frame="tool0", center=[0.5, 0.1, 0.4], radius=0.05)
     config = {
         "robot": {"example": "ur5"},
-        "trajectory": {"kind": "circle", "frame": "tool0", "center": [0.5, 0, 0.4], "radius": 0.1},
+        "reference": {"kind": "circle", "frame": "tool0", "center": [0.5, 0, 0.4], "radius": 0.1},
     }
-    with pytest.raises(ConfigError, match=r"trajectory\.kind: 'circle': .*stsmc_pin\[task\]"):
+    with pytest.raises(ConfigError, match=r"reference\.kind: 'circle': .*stsmc_pin\[task\]"):
         Experiment.from_dict(config)
 
 
 # ------------------------------------------------------------- from TOML
 @pytest.mark.parametrize(
-    ("trajectory", "start"),
+    ("keys", "start"),
     [
-        ({"frame": "tool9"}, "trajectory.frame: 'tool9' is not a frame of the model; frames: "),
-        ({}, "trajectory.frame: required for kind 'circle'; frames: "),
-        ({"frame": "tool0", "radius": 2.0}, "trajectory: unreachable pose at t = 0 s"),
-        ({"frame": "tool0", "normal": [0, 0]}, "trajectory.normal: expected 3 numbers"),
+        ({"frame": "tool9"}, "reference.frame: 'tool9' is not a frame of the model; frames: "),
+        ({}, "reference.frame: required for kind 'circle'; frames: "),
+        ({"frame": "tool0", "radius": 2.0}, "reference: unreachable pose at t = 0 s"),
+        ({"frame": "tool0", "normal": [0, 0]}, "reference.normal: expected 3 numbers"),
     ],
 )
 def test_cli_refuses_bad_task_paths_in_one_line_before_simulating(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], trajectory: dict[str, object], start: str
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], keys: dict[str, object], start: str
 ) -> None:
-    table = {"kind": "circle", "center": [0.59, 0.109, 0.40], "radius": 0.05, **trajectory}
+    table = {"kind": "circle", "center": [0.59, 0.109, 0.40], "radius": 0.05, **keys}
     lines = [f"{k} = {v!r}".replace("'", '"') for k, v in table.items()]
     path = tmp_path / "bad.toml"
     path.write_text(
-        '[robot]\nexample = "ur5"\n[trajectory]\n'
+        '[robot]\nexample = "ur5"\n[reference]\n'
         + "\n".join(lines)
         + "\n[simulation]\nduration = 0.5\ninitial_q = [0.0, -1.2, 1.2, -1.57, -1.57, 0.0]\n"
     )
@@ -351,7 +351,7 @@ def _completed_on_a_heavier_plant(
     experiment, result = run
     assert result.completed
     np.testing.assert_allclose(experiment.plant.mass_scale, 1.2)
-    return experiment, result, experiment.config["trajectory"]
+    return experiment, result, experiment.config["reference"]
 
 
 def _ee_rms_after_1s(robot: RobotModel, frame: str, result: Result, p_des: np.ndarray) -> float:
@@ -419,7 +419,7 @@ def test_task_run_writes_the_task_figure_and_the_replay_draws_the_frame_path(
     line = next(c for c in page_commands(page) if c["path"].endswith("/reference/path"))
     raw = line["object"]["geometries"][0]["data"]["attributes"]["position"]["array"]
     points = np.frombuffer(raw.data, dtype=np.float32).reshape(-1, 3).astype(float)
-    traj = experiment.config["trajectory"]
+    traj = experiment.config["reference"]
     center = np.array(traj["center"])
     # The drawn reference path is the circle (float32 vertices).
     np.testing.assert_allclose(np.linalg.norm(points - center, axis=1), traj["radius"], atol=1e-6)

@@ -37,9 +37,9 @@ def _expect(data: dict[str, Any], prefix: str, *words: str) -> str:
 @pytest.mark.parametrize(
     ("data", "prefix", "words"),
     [
-        ({"robots": {}}, "robots: unknown table", ("robot, plant, trajectory",)),
+        ({"robots": {}}, "robots: unknown table", ("robot, plant, reference",)),
         ({"simulation": {"rat": 1000}}, "simulation.rat: unknown key", ("duration, rate",)),
-        ({"trajectory": {"kind": "sine", "q1": 1.0}}, "trajectory.q1: unknown key", ("amplitude",)),
+        ({"reference": {"kind": "sine", "q1": 1.0}}, "reference.q1: unknown key", ("amplitude",)),
         ({"disturbance": {"kind": "none", "amplitude": 1.0}}, "disturbance.amplitude: unknown", ()),
         ({"controller": {"kind": "ct-pd", "beta": 1.0}}, "controller.beta: unknown key", ("kp",)),
         ({"controller": {"k1": {"rh": 1.0}}}, "controller.k1.rh: unknown key", ("rho, zeta",)),
@@ -62,8 +62,8 @@ def test_unknown_keys_are_refused_listing_the_valid_ones(
         ({"simulation": {"initial_q": "home"}}, "simulation.initial_q: expected a number or 2"),
         ({"robot": {"locked_joints": "joint1"}}, "robot.locked_joints: expected a list of strings"),
         ({"robot": "ur5"}, "robot: expected a table"),
-        ({"trajectory": {"kind": 3}}, "trajectory.kind: expected a string"),
-        ({"trajectory": {"kind": "spiral"}}, "trajectory.kind: 'spiral' unknown"),
+        ({"reference": {"kind": 3}}, "reference.kind: expected a string"),
+        ({"reference": {"kind": "spiral"}}, "reference.kind: 'spiral' unknown"),
         ({"controller": {"kind": "pid"}}, "controller.kind: 'pid' unknown"),
         ({"controller": {"discretization": "rk4"}}, "controller.discretization: 'rk4' unknown"),
         ({"controller": {"delay_compensation": 1}}, "controller.delay_compensation: expected true"),
@@ -89,10 +89,10 @@ def test_wrong_types_and_values_name_the_key(data: dict[str, Any], prefix: str) 
 
 def test_wrong_vector_length_names_the_key_and_the_lengths() -> None:
     message = _expect(
-        {**UR5, "trajectory": {"kind": "sine", "amplitude": [0.1, 0.2, 0.3]}},
-        "trajectory.amplitude",
+        {**UR5, "reference": {"kind": "sine", "amplitude": [0.1, 0.2, 0.3]}},
+        "reference.amplitude",
     )
-    assert message == "trajectory.amplitude: expected a number or 6 numbers, got 3"
+    assert message == "reference.amplitude: expected a number or 6 numbers, got 3"
     _expect({**UR5, "controller": {"beta": [1.0, 2.0]}}, "controller.beta: expected a number or 6")
     _expect({"simulation": {"initial_v": [0.0]}}, "simulation.initial_v: expected a number or 2")
 
@@ -135,48 +135,48 @@ def test_robot_errors_name_the_key(tmp_path: Path) -> None:
 def test_a_trajectory_leaving_the_joint_limits_is_refused() -> None:
     # The 2-link arm's joints are limited to [-pi, pi].
     message = _expect(
-        {"trajectory": {"kind": "sine", "amplitude": [0.5, 4.0]}}, "trajectory: joint 'joint2'"
+        {"reference": {"kind": "sine", "amplitude": [0.5, 4.0]}}, "reference: joint 'joint2'"
     )
     assert "outside its limits" in message and "at t = " in message
     _expect({"simulation": {"initial_q": [0.0, 3.5]}}, "simulation.initial_q: joint 'joint2'")
     # A spline between waypoints inside the limits may overshoot them: caught too.
     _expect(
         {
-            "trajectory": {
+            "reference": {
                 "kind": "waypoints",
                 "times": [0.0, 0.1, 0.2, 3.0],
                 "positions": [[0.0, 0.0], [3.1, 0.0], [-3.1, 0.0], [0.0, 0.0]],
             }
         },
-        "trajectory: joint 'joint1'",
+        "reference: joint 'joint1'",
     )
 
 
 def test_paper_trajectory_needs_two_joints() -> None:
-    _expect({**UR5, "trajectory": {"kind": "paper"}}, "trajectory.kind: 'paper'", "6")
+    _expect({**UR5, "reference": {"kind": "paper"}}, "reference.kind: 'paper'", "6")
 
 
 def test_waypoint_errors_name_the_key() -> None:
     base = {"kind": "waypoints", "times": [0.0, 1.0], "positions": [[0.0, 0.0], [0.1, 0.1]]}
     _expect(
-        {"trajectory": {"kind": "waypoints", "positions": base["positions"]}},
-        "trajectory.times: required",
+        {"reference": {"kind": "waypoints", "positions": base["positions"]}},
+        "reference.times: required",
     )
     _expect(
-        {"trajectory": {**base, "times": [0.0, 0.0]}},
-        "trajectory.times: must be strictly increasing",
+        {"reference": {**base, "times": [0.0, 0.0]}},
+        "reference.times: must be strictly increasing",
     )
     _expect(
-        {"trajectory": {**base, "times": [0.0]}}, "trajectory.times: expected a list of at least 2"
+        {"reference": {**base, "times": [0.0]}}, "reference.times: expected a list of at least 2"
     )
     _expect(
-        {"trajectory": {**base, "positions": [[0.0, 0.0]]}}, "trajectory.positions: expected 2 rows"
+        {"reference": {**base, "positions": [[0.0, 0.0]]}}, "reference.positions: expected 2 rows"
     )
     _expect(
-        {"trajectory": {**base, "positions": [[0.0, 0.0], [0.1, 0.1, 0.1]]}},
-        "trajectory.positions[1]: expected a number or 2 numbers, got 3",
+        {"reference": {**base, "positions": [[0.0, 0.0], [0.1, 0.1, 0.1]]}},
+        "reference.positions[1]: expected a number or 2 numbers, got 3",
     )
-    _expect({"trajectory": {**base, "bc_type": "periodic"}}, "trajectory.bc_type: 'periodic'")
+    _expect({"reference": {**base, "bc_type": "periodic"}}, "reference.bc_type: 'periodic'")
 
 
 def test_invalid_toml_and_missing_file(tmp_path: Path) -> None:
@@ -193,7 +193,7 @@ def test_invalid_toml_and_missing_file(tmp_path: Path) -> None:
 
 def test_empty_config_is_the_papers_case() -> None:
     cfg = Experiment.from_dict({}).config
-    assert cfg["trajectory"] == {"kind": "paper", "blend": 0.0}  # keeps its own start
+    assert cfg["reference"] == {"kind": "paper", "blend": 0.0}  # keeps its own start
     assert cfg["disturbance"]["kind"] == "paper"
     assert cfg["simulation"]["initial_q"] == [0.0, 0.0]
     assert cfg["simulation"]["duration"] == 5.0
@@ -214,8 +214,8 @@ def test_other_robots_default_to_a_sine_about_home_inside_the_limits(panda: Any)
     )
     cfg = exp.config
     home = panda.home()
-    assert cfg["trajectory"]["kind"] == "sine"
-    np.testing.assert_allclose(cfg["trajectory"]["offset"], home)
+    assert cfg["reference"]["kind"] == "sine"
+    np.testing.assert_allclose(cfg["reference"]["offset"], home)
     np.testing.assert_allclose(cfg["simulation"]["initial_q"], home)
     assert np.all(home > panda.lower_position_limit) and np.all(home < panda.upper_position_limit)
     assert cfg["disturbance"] == {"kind": "none"}
@@ -225,10 +225,10 @@ def test_other_robots_default_to_a_sine_about_home_inside_the_limits(panda: Any)
 
 def test_scalars_apply_to_every_joint_and_per_joint_lists_are_kept() -> None:
     exp = Experiment.from_dict(
-        {**UR5, "trajectory": {"amplitude": 0.2, "frequency": [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]}}
+        {**UR5, "reference": {"amplitude": 0.2, "frequency": [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]}}
     )
-    assert exp.config["trajectory"]["amplitude"] == [0.2] * 6
-    assert exp.config["trajectory"]["frequency"] == [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]
+    assert exp.config["reference"]["amplitude"] == [0.2] * 6
+    assert exp.config["reference"]["frequency"] == [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]
 
 
 def test_controller_overrides_reach_the_controller() -> None:
@@ -270,7 +270,7 @@ def test_resolved_config_loads_back_to_the_same_run(tmp_path: Path) -> None:
     data = {
         **UR5,
         "plant": {"mass_scale": 1.2},
-        "trajectory": {"kind": "quintic", "t1": 0.1},
+        "reference": {"kind": "quintic", "t1": 0.1},
         "controller": {"discretization": "implicit-dc", "k2": {"b": 80.0}},
         "disturbance": {"kind": "sine", "amplitude": 0.5},
         "simulation": {"duration": 0.2, "substeps": 1, "torque_limit": "urdf"},

@@ -41,7 +41,7 @@ def test_the_example_configurations_satisfy_the_json_schema(path: Path) -> None:
         {"simulation": {"rate": -5.0}},  # out of range
         {"controller": {"kind": "pid"}},  # unknown kind
         {"controller": {"kind": "ct-pd", "discretization": "implicit"}},  # not a ct-pd key
-        {"trajectory": {"kind": "circle", "frame": "tool0", "center": [0, 0]}},  # 2 of 3
+        {"reference": {"kind": "circle", "frame": "tool0", "center": [0, 0]}},  # 2 of 3
     ],
 )
 def test_the_json_schema_refuses_what_the_loader_refuses(data: dict[str, Any]) -> None:
@@ -83,7 +83,7 @@ def test_a_new_kind_joins_the_schema_and_its_table() -> None:
     REFERENCES.add("hold-test", HoldParams)
     try:
         assert '"hold-test"' in json.dumps(json_schema())
-        assert "`where`" in key_tables()["trajectory.hold-test"]
+        assert "`where`" in key_tables()["reference.hold-test"]
     finally:
         REFERENCES.remove("hold-test")
 
@@ -91,7 +91,7 @@ def test_a_new_kind_joins_the_schema_and_its_table() -> None:
 BAD = {
     "simulation": {"rate": "fast", "initial_v": [0.0]},
     "plant": {"damping": -1.0},
-    "trajectory": {"kind": "sine", "amplitude": [1.0, 2.0, 3.0]},
+    "reference": {"kind": "sine", "amplitude": [1.0, 2.0, 3.0]},
     "controller": {"beta": [17.0, float("nan")], "mode": "late"},
     "faults": {"delay": -1},
 }
@@ -105,7 +105,7 @@ def test_every_problem_is_reported_at_once_key_first() -> None:
         "simulation.rate: expected a number, got the string 'fast'",
         "simulation.initial_v: expected a number or 2 numbers, got 1",
         "plant.damping: expected a number >= 0.0, got -1.0",
-        "trajectory.amplitude: expected a number or 2 numbers, got 3",
+        "reference.amplitude: expected a number or 2 numbers, got 3",
         "controller.beta[1]: expected a finite number, got nan",
         "controller.mode: 'late' unknown; accepted: latch, time, event",
         "faults.delay: expected an integer >= 0, got -1",

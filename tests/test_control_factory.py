@@ -105,7 +105,10 @@ def test_records_round_trip_through_dicts(two_link: RobotModel) -> None:
             r"^discretization:",
         ),
         (lambda r: make_controller("bf-sta", r, 1e-3, kp=1.0), r"unknown parameter.*kp.*accepted"),
-        (lambda r: make_controller("bf-sta", r, 1e-3, beta=[1.0, 2.0, 3.0]), r"^beta: .*2 values"),
+        (
+            lambda r: make_controller("bf-sta", r, 1e-3, beta=[1.0, 2.0, 3.0]),
+            r"^beta: .*2 numbers, got 3",
+        ),
         (lambda r: make_controller("bf-sta", r, 1e-3, k1={"rho": -1.0}), r"^rho:"),
         (lambda r: make_controller("bf-sta", r, 1e-3, k1=5.0), r"^k1:"),
         (lambda r: make_controller("bf-sta", r, 1e-3, mode="late"), r"^mode: .*latch, time, event"),
@@ -115,7 +118,10 @@ def test_records_round_trip_through_dicts(two_link: RobotModel) -> None:
         ),
         (lambda r: make_controller("fixed-sta", r, 1e-3, k2=0.0), r"^k2:"),
         (lambda r: make_controller("fixed-sta", r, 1e-3, w0=[0.0, 1.0, 2.0]), r"^w0:"),
-        (lambda r: make_controller("ct-pd", r, 1e-3, kd=[1.0, -1.0]), r"^kd:"),
+        (
+            lambda r: make_controller("ct-pd", r, 1e-3, kd=[1.0, -1.0]),
+            r"^kd\[1\]: expected a number > 0",
+        ),
         (lambda r: make_controller("bf-sta", r, 1e-3, gamma=1.5), r"gamma, de_min"),
     ],
 )

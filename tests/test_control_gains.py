@@ -121,7 +121,7 @@ def test_per_joint_schedules_and_fixed_gains() -> None:
 )
 def test_bad_schedule_values_name_the_parameter(kwargs: dict[str, object], name: str) -> None:
     base: dict[str, object] = {"rho": 1.0, "zeta": 1.0, "b": 1.0, "eps": 0.1}
-    with pytest.raises(ParameterError, match=rf"^{name}:"):
+    with pytest.raises(ParameterError, match=rf"^{name}(\[\d+\])*:"):
         GainScheduleParams(**{**base, **kwargs})  # type: ignore[arg-type]
 
 
@@ -135,7 +135,7 @@ def test_bad_schedule_values_name_the_parameter(kwargs: dict[str, object], name:
     ],
 )
 def test_bad_law_values_name_the_parameter(kwargs: dict[str, object], name: str) -> None:
-    with pytest.raises(ParameterError, match=rf"^{name}:"):
+    with pytest.raises(ParameterError, match=rf"^{name}(\[\d+\])*:"):
         BarrierGainParams(K1, K2, **kwargs)  # type: ignore[arg-type]
 
 

@@ -207,7 +207,7 @@ def test_arm_that_cannot_hold_itself_ends_limit_exceeded_exit_1(
     assert abs(ur5.nle(ur5.home(), np.zeros(6))[1]) > 5.0
     cfg = tmp_path / "weak.toml"
     cfg.write_text(
-        '[robot]\nexample = "ur5"\n[trajectory]\nkind = "sine"\n'
+        '[robot]\nexample = "ur5"\n[reference]\nkind = "sine"\n'
         "[simulation]\nduration = 2.0\ntorque_limit = 5.0\n"
     )
     out = tmp_path / "out"
@@ -235,7 +235,7 @@ def test_limit_metrics_and_the_summary_names_the_key(
         "robot": {"example": "ur5"},
         "plant": {"mass_scale": 1.2},
         # no blend: the reference moves at t = 0 while the arm is at rest
-        "trajectory": {"kind": "sine", "blend": 0},
+        "reference": {"kind": "sine", "blend": 0},
         "simulation": {"duration": 0.3},
     }
     run = Experiment.from_dict(base).run(progress=False)
@@ -258,7 +258,7 @@ def test_limit_metrics_and_the_summary_names_the_key(
     assert max(ml["peak_torque_ratio"]) <= 1.0
     cfg = tmp_path / "c.toml"
     cfg.write_text(
-        '[robot]\nexample = "ur5"\n[plant]\nmass_scale = 1.2\n[trajectory]\nkind = "sine"\n'
+        '[robot]\nexample = "ur5"\n[plant]\nmass_scale = 1.2\n[reference]\nkind = "sine"\n'
         "blend = 0\n[simulation]\nduration = 0.3\n"
     )
     assert main(["run", str(cfg), "--out", str(tmp_path / "o"), "--no-figures", "--no-replay"]) == 0

@@ -72,7 +72,7 @@ def test_nonsingular_surface_value_and_input_gain() -> None:
     ],
 )
 def test_bad_surface_parameters_name_the_parameter(make, name: str) -> None:
-    with pytest.raises(ParameterError, match=rf"^{name}:"):
+    with pytest.raises(ParameterError, match=rf"^{name}(\[\d+\])*:"):
         make()
 
 

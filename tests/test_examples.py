@@ -51,7 +51,7 @@ def test_the_panda_example_locks_the_fingers_and_has_model_error() -> None:
     assert experiment.robot.nv == 7
     assert not any("finger" in j for j in experiment.robot.joint_names)
     np.testing.assert_allclose(experiment.plant.mass_scale, 1.2)
-    assert experiment.config["trajectory"]["kind"] == "waypoints"
+    assert experiment.config["reference"]["kind"] == "waypoints"
 
 
 def _run_script(script: Path, args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
@@ -188,8 +188,8 @@ def test_cli_robots_lists_arms_and_says_what_to_lock(capsys: pytest.CaptureFixtu
     [
         ("[simulation]\nrate = 0\n", "simulation.rate"),
         ("[simulation]\nduration = -1.0\n", "simulation.duration"),
-        ("[trajectory]\nkind = 'sine'\nwobble = 1\n", "trajectory.wobble"),
-        ("[robot]\nexample = 'ur5'\n[trajectory]\namplitude = [1, 2]\n", "trajectory.amplitude"),
+        ("[reference]\nkind = 'sine'\nwobble = 1\n", "reference.wobble"),
+        ("[robot]\nexample = 'ur5'\n[reference]\namplitude = [1, 2]\n", "reference.amplitude"),
         ("[simulation]\nrate = nan\n", "simulation.rate"),
         ("[simulation\n", "invalid TOML"),
     ],
@@ -231,7 +231,7 @@ START_CASES: dict[str, tuple[dict, Path | None]] = {
     **{
         p.name: (read_toml(p), EXAMPLES)
         for p in CONFIGS
-        if read_toml(p).get("trajectory", {}).get("kind") != "paper"
+        if read_toml(p).get("reference", {}).get("kind") != "paper"
     },
     "ur5, defaults": ({"robot": {"example": "ur5"}}, None),
     "panda, defaults": (
@@ -255,7 +255,7 @@ def test_no_example_or_default_config_starts_above_the_effort_limits(name: str) 
     assert np.all(peak <= limit), f"peak |tau| {peak.round(1)} above the effort limits {limit}"
     # A blended (joint-space) reference starts where the arm is, at rest; the
     # task-space kinds are solved from initial_q and not blended by default.
-    if experiment.config["trajectory"]["blend"] > 0.0:
+    if experiment.config["reference"]["blend"] > 0.0:
         np.testing.assert_allclose(result.q_ref[0], result.q[0], atol=1e-12)
         np.testing.assert_allclose(result.v_ref[0], result.v[0], atol=1e-12)
 
@@ -263,7 +263,7 @@ def test_no_example_or_default_config_starts_above_the_effort_limits(name: str) 
 def test_the_paper_case_keeps_its_own_start() -> None:
     assert {p.name for p in CONFIGS} - set(START_CASES) == {"paper_2link.toml"}
     experiment = Experiment.from_dict({})
-    assert experiment.config["trajectory"]["blend"] == 0.0
+    assert experiment.config["reference"]["blend"] == 0.0
     q_ref, v_ref, _ = experiment.reference.sample(0.0)
     np.testing.assert_allclose(q_ref, [0.0, 1.0], atol=1e-15)
     np.testing.assert_allclose(v_ref, [np.pi, 0.0], atol=1e-12)
@@ -272,13 +272,13 @@ def test_the_paper_case_keeps_its_own_start() -> None:
 def test_the_default_sine_is_blended_in_and_blend_zero_turns_it_off() -> None:
     base = {"robot": {"example": "ur5"}, "simulation": {"duration": 1.0}}
     blended = Experiment.from_dict(base)
-    assert blended.config["trajectory"]["blend"] == DEFAULT_BLEND
+    assert blended.config["reference"]["blend"] == DEFAULT_BLEND
     q_ref, v_ref, _ = blended.reference.sample(0.0)
     np.testing.assert_allclose(v_ref, 0.0, atol=1e-12)
-    off = Experiment.from_dict({**base, "trajectory": {"blend": 0.0}})
+    off = Experiment.from_dict({**base, "reference": {"blend": 0.0}})
     v_jump = off.reference.sample(0.0)[1]
     np.testing.assert_allclose(v_jump, 2 * np.pi * 0.5 * 0.3)  # the sine's own start
     # The resolved configuration keeps the blend and reloads to itself.
     assert Experiment.from_dict(off.config).config == off.config
-    with pytest.raises(ConfigError, match=r"trajectory\.blend: expected a number >= 0"):
-        Experiment.from_dict({**base, "trajectory": {"blend": -0.5}})
+    with pytest.raises(ConfigError, match=r"reference\.blend: expected a number >= 0"):
+        Experiment.from_dict({**base, "reference": {"blend": -0.5}})

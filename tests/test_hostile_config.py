@@ -28,7 +28,7 @@ def _run(config: Path, capsys: pytest.CaptureFixture[str]) -> str:
         # A newline and an ANSI escape in a key name (TOML quoted keys may hold both).
         (f'[simulation]\n"x\\n{_FAKE}\\u001b[2J" = 1\n', "simulation.x\\n" + _FAKE + "\\x1b[2J"),
         # ... in a value.
-        (f'[trajectory]\nkind = "sine\\n{_FAKE}"\n', "'sine\\n" + _FAKE),
+        (f'[reference]\nkind = "sine\\n{_FAKE}"\n', "'sine\\n" + _FAKE),
         # ... in a table name.
         (f'["a\\n{_FAKE}"]\n', "a\\n" + _FAKE),
     ],

@@ -175,7 +175,7 @@ def test_smooth_controller_on_the_ur5_does_not_chatter() -> None:
     experiment = Experiment.from_dict(
         {
             "robot": {"example": "ur5"},
-            "trajectory": {"kind": "sine", "frequency": 0.5},
+            "reference": {"kind": "sine", "frequency": 0.5},
             "controller": {"kind": "ct-pd"},
             "simulation": {"duration": 3.0},
         }

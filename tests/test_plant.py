@@ -209,7 +209,7 @@ def test_the_urdf_dynamics_go_to_the_plant_not_the_controller(tmp_path: Path) ->
     assert not robot.dissipative  # a loaded model is rigid
     np.testing.assert_array_equal(robot.file_joint_effects["damping"], [0.7, 0.7])
     np.testing.assert_array_equal(robot.file_joint_effects["friction"], [1.5, 1.5])
-    base = {"robot": {"urdf": str(urdf), "gravity": 9.8}, "trajectory": {"kind": "paper"}}
+    base = {"robot": {"urdf": str(urdf), "gravity": 9.8}, "reference": {"kind": "paper"}}
     exp = Experiment.from_dict(base)
     assert exp.plant.damping.tolist() == [0.7, 0.7] and exp.plant.friction.tolist() == [1.5, 1.5]
     assert not exp.robot.dissipative and not exp.controller.robot.dissipative
@@ -239,7 +239,7 @@ def test_a_controller_that_models_the_friction_tracks_better(tmp_path: Path) -> 
     urdf = _urdf_with_dynamics(tmp_path, "2.0", "4.0")
     base = {
         "robot": {"urdf": str(urdf), "gravity": 9.8},
-        "trajectory": {"kind": "paper"},
+        "reference": {"kind": "paper"},
         "disturbance": {"kind": "none"},
         "simulation": {"duration": 2.0, "initial_q": [0.0, 1.0], "initial_v": [3.14159, 0.0]},
     }
@@ -256,9 +256,9 @@ def test_a_controller_that_models_the_friction_tracks_better(tmp_path: Path) -> 
 
 def test_bad_effect_values(two_link: RobotModel) -> None:
     for kwargs, fragment in [
-        ({"damping": [-1.0, 0.0]}, "damping: expected values >= 0"),
-        ({"friction": [1.0, 2.0, 3.0]}, "friction: expected a scalar or 2 values"),
-        ({"armature": math.nan}, "armature: values must be finite"),
+        ({"damping": [-1.0, 0.0]}, r"damping\[0\]: expected a number >= 0"),
+        ({"friction": [1.0, 2.0, 3.0]}, "friction: expected a number or 2 numbers, got 3"),
+        ({"armature": math.nan}, "armature: expected a finite number, got nan"),
         ({"friction_velocity": 0.0}, "friction_velocity: expected a finite number > 0"),
         ({"friction_velocity": math.inf}, "friction_velocity: expected a finite number > 0"),
     ]:

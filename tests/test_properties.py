@@ -213,7 +213,7 @@ _config = st.fixed_dictionaries(
     },
     optional={
         "plant": _table({"mass_scale": _per_joint(st.floats(0.5, 2.0))}),
-        "trajectory": _trajectory,
+        "reference": _trajectory,
         "controller": _controller,
         "disturbance": _table(
             {

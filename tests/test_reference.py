@@ -195,7 +195,7 @@ def test_no_blend_without_a_jump_or_when_off() -> None:
     [
         ({"duration": -1.0}, "blend: expected a finite time >= 0"),
         ({"duration": math.nan}, "blend: expected a finite time >= 0"),
-        ({"q0": [0.0, 0.0, 0.0]}, "q0: expected a scalar or 2 values"),
+        ({"q0": [0.0, 0.0, 0.0]}, "q0: expected a number or 2 numbers, got 3"),
     ],
 )
 def test_blend_rejects_bad_input(kwargs: dict, match: str) -> None:

@@ -47,7 +47,7 @@ class Ramp:
 
 
 class RampParams(ReferenceParams):
-    """Keys of ``[trajectory] kind = "ramp-test"``."""
+    """Keys of ``[reference] kind = "ramp-test"``."""
 
     default_blend: ClassVar[float] = 0.0
 
@@ -113,7 +113,7 @@ def kinds() -> Iterator[None]:
 
 
 CONFIG = """\
-[trajectory]
+[reference]
 kind = "ramp-test"
 slope = [0.2, -0.1]
 
@@ -145,7 +145,7 @@ def test_new_kinds_run_from_a_toml_configuration(kinds: None, tmp_path: Path) ->
     path = tmp_path / "ramp.toml"
     path.write_text(CONFIG)
     experiment = Experiment.from_toml(path)
-    assert experiment.config["trajectory"] == {
+    assert experiment.config["reference"] == {
         "kind": "ramp-test",
         "slope": [0.2, -0.1],
         "blend": 0.0,
@@ -165,8 +165,8 @@ def test_new_kinds_run_from_a_toml_configuration(kinds: None, tmp_path: Path) ->
 def test_new_kinds_are_checked_like_the_package_ones(kinds: None) -> None:
     from stsmc_pin.errors import ConfigError
 
-    with pytest.raises(ConfigError, match=r"^trajectory\.slope: expected a number or 2 numbers"):
-        Experiment.from_dict({"trajectory": {"kind": "ramp-test", "slope": [1.0, 2.0, 3.0]}})
+    with pytest.raises(ConfigError, match=r"^reference\.slope: expected a number or 2 numbers"):
+        Experiment.from_dict({"reference": {"kind": "ramp-test", "slope": [1.0, 2.0, 3.0]}})
     with pytest.raises(ConfigError, match=r"^controller\.kp: expected a number > 0"):
         Experiment.from_dict({"controller": {"kind": "gpd-test", "kp": -1.0}})
     with pytest.raises(ConfigError, match=r"^controller\.beta: unknown key; valid keys here: kp"):
@@ -201,7 +201,7 @@ def test_without_the_plugin_the_cli_names_the_kinds_it_knows(tmp_path: Path) -> 
     # Both unknown kinds, reported at once: the count, then one line each.
     assert proc.stderr.strip().splitlines() == [
         "stsmc-pin run: error: 2 problems:",
-        "stsmc-pin run: error:   trajectory.kind: 'ramp-test' unknown; accepted: "
+        "stsmc-pin run: error:   reference.kind: 'ramp-test' unknown; accepted: "
         + ", ".join(REFERENCES),
         "stsmc-pin run: error:   controller.kind: 'gpd-test' unknown; accepted: "
         + ", ".join(CONTROLLERS),

@@ -33,7 +33,7 @@ class Ramp:
 
 @REFERENCES.register("ramp")
 class RampParams(ReferenceParams):
-    """The keys of ``[trajectory] kind = "ramp"``."""
+    """The keys of ``[reference] kind = "ramp"``."""
 
     slope: PerJoint = Field(0.1, description="[rad/s]")
     start: PerJoint | None = Field(None, description="[rad] (initial_q)")

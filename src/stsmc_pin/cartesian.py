@@ -51,9 +51,19 @@ import pinocchio as pin
 from pydantic import Field, ValidationInfo, field_validator
 
 from stsmc_pin.errors import MissingDependencyError, ParameterError
-from stsmc_pin.fields import NonNegative, Point, Positive, Text, check_number, describe, fail, rows
+from stsmc_pin.fields import (
+    NonNegative,
+    Point,
+    Positive,
+    Text,
+    check_number,
+    describe,
+    fail,
+    joint_array,
+    rows,
+)
 from stsmc_pin.reference import REFERENCES, Reference, ReferenceContext, ReferenceParams
-from stsmc_pin.robot import RobotModel, _as_joint_vector
+from stsmc_pin.robot import RobotModel
 from stsmc_pin.task_space import frame_id, frame_names
 
 #: QP solver pink uses (a qpsolvers name), installed by the ``task`` extra.
@@ -606,7 +616,7 @@ def _common(
     if not isinstance(frame, str):
         raise ParameterError(f"frame: expected the name of a frame of the model, got {frame!r}")
     frame_id(robot.model, frame)
-    q_init = robot.home() if q0 is None else _as_joint_vector(q0, robot.nv, "q0")  # type: ignore[arg-type]
+    q_init = robot.home() if q0 is None else joint_array(q0, robot.nv, "q0")
     for name, value in (("rate", rate), ("tolerance", tolerance)):
         if isinstance(value, bool) or not (
             isinstance(value, int | float) and math.isfinite(value) and value > 0.0

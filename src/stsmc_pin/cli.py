@@ -46,6 +46,7 @@ from stsmc_pin.control import CONTROLLERS, DISCRETIZATIONS
 from stsmc_pin.errors import (
     ModelProblemsError,
     ModelWarning,
+    RenamedKeyWarning,
     RobotModelError,
     StsmcError,
     one_line,
@@ -309,7 +310,7 @@ def _add_compare(subparsers: Any, common: argparse.ArgumentParser) -> None:
         help="run several controllers on one configuration and tabulate their metrics",
         description=(
             "Run the experiment of a TOML configuration once per controller (same robot, "
-            "plant, trajectory, disturbance and simulation), print a Markdown table of "
+            "plant, reference, disturbance and simulation), print a Markdown table of "
             "their metrics and write comparison.md, comparison.json (every metric) and "
             "config-<controller>.toml (each resolved run)."
         ),
@@ -363,8 +364,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
         )
         header = (
             f"# {args.config.name}: {len(rows)} controllers\n\n"
-            f"Robot {robot.source.name or 'the 2-link arm'} ({robot.nv} joints), trajectory "
-            f"{experiment.config['trajectory']['kind']}, plant mass scale "
+            f"Robot {robot.source.name or 'the 2-link arm'} ({robot.nv} joints), reference "
+            f"{experiment.config['reference']['kind']}, plant mass scale "
             f"{experiment.config['plant']['mass_scale']}, {sim['duration']:g} s at "
             f"{sim['rate']:g} Hz. {cells} A settle time is the time after which |e| stays "
             "below the bound; chattering is the RMS of the torque above a twentieth of the "
@@ -969,11 +970,11 @@ def _error_lines(exc: StsmcError) -> list[str]:
 
 
 def _show_warning(command: str) -> Any:
-    """``warnings.showwarning`` that prints a model's warnings as one line of the command's."""
+    """``warnings.showwarning`` that prints a model's or a configuration's warnings as one line."""
     default = warnings.showwarning
 
     def show(message: Any, category: Any, filename: str, lineno: int, *rest: Any) -> None:
-        if isinstance(category, type) and issubclass(category, ModelWarning):
+        if isinstance(category, type) and issubclass(category, ModelWarning | RenamedKeyWarning):
             print(f"{PROG} {command}: warning: {one_line(str(message))}", file=sys.stderr)
         else:
             default(message, category, filename, lineno, *rest)

@@ -27,9 +27,8 @@ from pydantic import Field
 
 from stsmc_pin._jit import fmax, jit
 from stsmc_pin.errors import ParameterError
-from stsmc_pin.fields import Params, PerJoint, PerJointNonNegative
+from stsmc_pin.fields import Params, PerJoint, PerJointNonNegative, joint_array
 from stsmc_pin.registry import Registry
-from stsmc_pin.robot import _as_joint_vector as _joint_vector
 
 #: Below this time the paper disturbance's argument is held [s].
 PAPER_HOLD_TIME = 1e-3
@@ -111,7 +110,7 @@ class PaperDisturbance:
 
     def __init__(self, nv: int = 2, amplitude: float | Sequence[float] | np.ndarray = 1.0) -> None:
         self.nv = _check_nv(nv)
-        self.amplitude = _joint_vector(amplitude, self.nv, "amplitude")
+        self.amplitude = joint_array(amplitude, self.nv, "amplitude")
         self._t = np.zeros(1)
         self._out2 = np.empty((1, self.nv))
         self._out = self._out2[0]
@@ -169,9 +168,9 @@ class SineDisturbance:
         phase: float | Sequence[float] | np.ndarray = 0.0,
     ) -> None:
         self.nv = _check_nv(nv)
-        self.amplitude = _joint_vector(amplitude, self.nv, "amplitude")
-        self.frequency = _joint_vector(frequency, self.nv, "frequency")
-        self.phase = _joint_vector(phase, self.nv, "phase")
+        self.amplitude = joint_array(amplitude, self.nv, "amplitude")
+        self.frequency = joint_array(frequency, self.nv, "frequency")
+        self.phase = joint_array(phase, self.nv, "phase")
         if np.any(self.frequency < 0.0):
             raise ParameterError(f"frequency: must be >= 0 [Hz], got {self.frequency.tolist()}")
         self._omega = 2.0 * math.pi * self.frequency

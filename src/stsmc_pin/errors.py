@@ -140,3 +140,7 @@ class MissingDependencyError(StsmcError, ImportError):
 
 class ModelWarning(UserWarning):
     """Something about a model file that does not stop it (a missing limit, a missing mesh)."""
+
+
+class RenamedKeyWarning(FutureWarning):
+    """A configuration used a key's former name (still read, under its new name)."""

@@ -29,29 +29,12 @@ from typing_extensions import Self
 
 from stsmc_pin.control.base import Controller, ControllerSignals
 from stsmc_pin.errors import ParameterError
-from stsmc_pin.fields import Count, Params, PerJointNonNegative, expand
+from stsmc_pin.fields import Count, Params, PerJointNonNegative, expand, joint_array
 from stsmc_pin.registry import Registry
 from stsmc_pin.robot import RobotModel
 
 #: Default seed of the measurement noise of ``[faults]``.
 DEFAULT_NOISE_SEED = 1
-
-
-def _sigma(value: float | Sequence[float] | np.ndarray, nv: int, name: str) -> np.ndarray:
-    """A standard deviation per joint (>= 0, finite) from a scalar or ``nv`` values."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(
-            f"{name}: expected a number >= 0 or {nv} numbers >= 0, got {value!r}"
-        ) from None
-    if arr.ndim == 0:
-        arr = np.full(nv, float(arr))
-    if arr.shape != (nv,) or not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
-        raise ParameterError(
-            f"{name}: expected a finite number >= 0 or {nv} such numbers, got {np.asarray(value).tolist()}"
-        )
-    return arr
 
 
 class _ControllerWrapper:
@@ -140,8 +123,8 @@ class MeasurementNoise(_ControllerWrapper):
     ) -> None:
         super().__init__(controller)
         nv = controller.robot.nv
-        self.sigma_q = _sigma(sigma_q, nv, "sigma_q")
-        self.sigma_v = _sigma(sigma_v, nv, "sigma_v")
+        self.sigma_q = joint_array(sigma_q, nv, "sigma_q", low=0.0)
+        self.sigma_v = joint_array(sigma_v, nv, "sigma_v", low=0.0)
         if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
             raise ParameterError(f"seed: expected an integer >= 0, got {seed!r}")
         self.seed = int(seed)

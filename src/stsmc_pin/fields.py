@@ -3,16 +3,19 @@
 Every key of a configuration is a field of a :class:`Params` model; the
 field types here carry the checks, so that a bad value reads as it always
 has: key first, then what is accepted, e.g.
-``trajectory.amplitude: expected a number or 6 numbers, got 3``.
+``reference.amplitude: expected a number or 6 numbers, got 3``.
 
 "A number, or one number per joint" has one validator, :func:`joint_values`
-(the joint count comes from the validation context, ``{"nv": nv}``).
+(the joint count comes from the validation context, ``{"nv": nv}``); the
+API's arguments and the controllers' records use it too, through
+:func:`joint_array` and :func:`parameter` (a ``ParameterError`` naming the
+argument instead of a configuration key).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from functools import partial
 from typing import Annotated, Any, ClassVar, NoReturn, TypeVar
 
@@ -23,6 +26,7 @@ from pydantic_core import PydanticCustomError
 from stsmc_pin.errors import ParameterError, join_problems
 
 P = TypeVar("P", bound="Params")
+T = TypeVar("T")
 
 #: Most problems one validation reports.
 MAX_PROBLEMS = 10
@@ -53,9 +57,25 @@ def _is_number(value: object) -> bool:
 
 
 def check_number(
-    value: object, *, low: float | None = None, low_open: bool = False, at: str = ""
+    value: object,
+    *,
+    low: float | None = None,
+    low_open: bool = False,
+    valid: Callable[[float], object] | None = None,
+    accepts: str = "",
+    at: str = "",
 ) -> float:
-    """A finite number, bounded below by ``low`` (strictly when ``low_open``)."""
+    """A finite number, bounded below by ``low`` (strictly when ``low_open``).
+
+    Args:
+        value: The value to check.
+        low: Lower bound, if any.
+        low_open: ``low`` itself refused.
+        valid: A further test of the number (e.g. ``lambda x: x <= 1``);
+            ``accepts`` says in words what it accepts (``"in (0, 1]"``).
+        accepts: See ``valid``.
+        at: Appended to the key in the message (``"[2]"``).
+    """
     if not _is_number(value):
         fail(f"expected a number, got {describe(value)}", at=at)
     x = float(value)  # type: ignore[arg-type]
@@ -63,6 +83,8 @@ def check_number(
         fail(f"expected a finite number, got {x}", at=at)
     if low is not None and (x <= low if low_open else x < low):
         fail(f"expected a number {'>' if low_open else '>='} {low}, got {x}", at=at)
+    if valid is not None and not valid(x):
+        fail(f"expected a number {accepts}, got {x:g}", at=at)
     return x
 
 
@@ -72,16 +94,22 @@ def _nv(info: ValidationInfo | None) -> int | None:
 
 
 def joint_values(
-    value: object,
-    nv: int | None,
-    *,
-    low: float | None = None,
-    low_open: bool = False,
-    at: str = "",
+    value: object, nv: int | None, *, at: str = "", **bounds: Any
 ) -> float | list[float]:
     """A number (every joint) or ``nv`` numbers (any length when ``nv`` is None), checked.
 
-    Returns the value as given: a float, or a list of floats.
+    The one validator of "a number or one per joint" (configuration keys,
+    API arguments, controllers' records).
+
+    Args:
+        value: A number, or a list, tuple or 1-D array of numbers.
+        nv: Joints; None accepts any non-empty list.
+        at: Appended to the key in the message.
+        **bounds: The checks of each number (:func:`check_number`: ``low``,
+            ``low_open``, ``valid``, ``accepts``).
+
+    Returns:
+        The value as given: a float, or a list of floats.
     """
     if isinstance(value, np.ndarray):
         value = value.tolist()
@@ -90,14 +118,43 @@ def joint_values(
             fail(f"expected a number or {nv} numbers, got {len(value)}", at=at)
         if not value:
             fail("expected a number or a non-empty list of numbers", at=at)
-        return [
-            check_number(x, low=low, low_open=low_open, at=f"{at}[{i}]")
-            for i, x in enumerate(value)
-        ]
+        return [check_number(x, at=f"{at}[{i}]", **bounds) for i, x in enumerate(value)]
     if not _is_number(value):
         count = f"{nv} numbers" if nv is not None else "a list of numbers"
         fail(f"expected a number or {count}, got {describe(value)}", at=at)
-    return check_number(value, low=low, low_open=low_open, at=at)
+    return check_number(value, at=at, **bounds)
+
+
+def parameter(name: str, check: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """``check(*args, **kwargs)``, its problem raised as a one-line ParameterError naming ``name``.
+
+    For a check of this module used on an API argument rather than a
+    configuration key (``parameter("q0", joint_values, q0, nv)``).
+
+    Raises:
+        ParameterError: ``"name: expected ..."`` (``"name[2]: ..."`` for an entry).
+    """
+    try:
+        return check(*args, **kwargs)
+    except PydanticCustomError as exc:
+        ctx = exc.context or {}
+        raise ParameterError(f"{name}{ctx.get('at', '')}: {ctx['message']}") from None
+
+
+def joint_array(value: object, nv: int, name: str, **bounds: Any) -> np.ndarray:
+    """An API argument that is a number (every joint) or ``nv`` numbers, as an (nv,) array.
+
+    Args:
+        value: A number, or ``nv`` numbers (list, tuple or array).
+        nv: Joints.
+        name: The argument, for the message.
+        **bounds: As :func:`joint_values`.
+
+    Raises:
+        ParameterError: One line naming ``name`` (:func:`joint_values`' checks).
+    """
+    values = parameter(name, joint_values, value, nv, **bounds)
+    return np.array(expand(values, nv), dtype=float)
 
 
 def expand(value: float | Sequence[float], nv: int) -> list[float]:
@@ -280,7 +337,7 @@ def problems(
     Args:
         exc: The validation error.
         model: The model validated, to list the valid keys beside an unknown one.
-        where: Prefix of every key (a table name, ``"trajectory"``).
+        where: Prefix of every key (a table name, ``"reference"``).
     """
     lines: list[str] = []
     for error in exc.errors(include_url=False):

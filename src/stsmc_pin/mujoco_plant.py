@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from stsmc_pin.control._validate import joint_array, per_joint
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.fields import joint_array
 from stsmc_pin.robot import RobotModel
 
 INSTALL_HINT = 'MuJoCo is an optional extra: pip install "stsmc_pin[mujoco]"'
@@ -63,8 +63,8 @@ def mujoco_model(
     """
     mujoco = _import_mujoco()
     nv = robot.nv
-    damp = joint_array(per_joint(damping, "damping", lambda x: x >= 0, ">= 0"), nv, "damping")
-    arm = joint_array(per_joint(armature, "armature", lambda x: x >= 0, ">= 0"), nv, "armature")
+    damp = joint_array(damping, nv, "damping", low=0.0)
+    arm = joint_array(armature, nv, "armature", low=0.0)
     names = ("RK4", "EULER", "IMPLICIT", "IMPLICITFAST")
     if integrator not in names:
         raise ParameterError(f"integrator: expected one of {', '.join(names)}; got {integrator!r}")

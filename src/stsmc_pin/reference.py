@@ -44,11 +44,11 @@ from stsmc_pin.fields import (
     describe,
     expand,
     fail,
+    joint_array,
     joint_values,
 )
 from stsmc_pin.registry import Registry
 from stsmc_pin.robot import RobotModel
-from stsmc_pin.robot import _as_joint_vector as _joint_vector
 
 #: Default amplitude of the sine [rad] (and the quintic's default step).
 DEFAULT_AMPLITUDE = 0.3
@@ -122,10 +122,10 @@ class SineReference:
         nv: int | None = None,
     ) -> None:
         self.nv = _infer_nv(nv, amplitude, frequency, phase, offset)
-        self.amplitude = _joint_vector(amplitude, self.nv, "amplitude")
-        self.frequency = _joint_vector(frequency, self.nv, "frequency")
-        self.phase = _joint_vector(phase, self.nv, "phase")
-        self.offset = _joint_vector(offset, self.nv, "offset")
+        self.amplitude = joint_array(amplitude, self.nv, "amplitude")
+        self.frequency = joint_array(frequency, self.nv, "frequency")
+        self.phase = joint_array(phase, self.nv, "phase")
+        self.offset = joint_array(offset, self.nv, "offset")
         if np.any(self.frequency < 0.0):
             raise ParameterError(f"frequency: must be >= 0 [Hz], got {self.frequency.tolist()}")
         self._omega = 2.0 * math.pi * self.frequency
@@ -221,8 +221,8 @@ class QuinticReference:
         nv: int | None = None,
     ) -> None:
         self.nv = _infer_nv(nv, q0, q1)
-        self.q0 = _joint_vector(q0, self.nv, "q0")
-        self.q1 = _joint_vector(q1, self.nv, "q1")
+        self.q0 = joint_array(q0, self.nv, "q0")
+        self.q1 = joint_array(q1, self.nv, "q1")
         if not (math.isfinite(t0) and math.isfinite(t1)) or t1 <= t0:
             raise ParameterError(f"t0, t1: need finite t0 < t1 [s], got t0 = {t0}, t1 = {t1}")
         self.t0 = float(t0)
@@ -388,7 +388,7 @@ class ReferenceContext:
 
 
 class ReferenceParams(Params):
-    """Base of the reference kinds' records: the keys of ``[trajectory]``.
+    """Base of the reference kinds' records: the keys of ``[reference]``.
 
     A kind subclasses it, declares its keys as fields, is registered in
     :data:`REFERENCES` and implements :meth:`build` (and :meth:`resolved`
@@ -426,7 +426,7 @@ class ReferenceParams(Params):
 
 
 REFERENCES: Registry[type[ReferenceParams]] = Registry("reference")
-"""Reference kinds (``[trajectory] kind``): name to parameter record."""
+"""Reference kinds (``[reference] kind``): name to parameter record."""
 
 
 @REFERENCES.register("paper")
@@ -493,7 +493,7 @@ class QuinticParams(ReferenceParams):
                 raise ParameterError("t1: required (the end time [s])")
             t1 = self.t0 + 0.5 * ctx.duration
         if t1 <= self.t0:
-            raise ParameterError(f"t1: must be > trajectory.t0 = {self.t0:g}, got {t1:g}")
+            raise ParameterError(f"t1: must be > reference.t0 = {self.t0:g}, got {t1:g}")
         update = {"q0": q0, "q1": expand(q1, ctx.nv), "t1": float(t1)}
         return super().resolved(ctx).model_copy(update=update)
 
@@ -652,8 +652,8 @@ class BlendedReference:
             raise ParameterError(f"blend: expected a finite time > 0 [s], got {duration!r}")
         self.reference = reference
         self.nv = reference.nv
-        self.q0 = _joint_vector(q0, self.nv, "q0")
-        self.v0 = _joint_vector(v0, self.nv, "v0")
+        self.q0 = joint_array(q0, self.nv, "q0")
+        self.v0 = joint_array(v0, self.nv, "v0")
         self.duration = T = float(duration)
         q_r, v_r, a_r = (x.copy() for x in reference.sample(0.0))
         A = self.q0 - q_r
@@ -732,8 +732,8 @@ def starts_with_jump(
 ) -> bool:
     """Whether ``reference`` starts away from ``(q0, v0)`` (by more than :data:`JUMP_TOLERANCE`)."""
     q_r, v_r, _ = reference.sample(0.0)
-    q = _joint_vector(q0, reference.nv, "q0")
-    v = _joint_vector(v0, reference.nv, "v0")
+    q = joint_array(q0, reference.nv, "q0")
+    v = joint_array(v0, reference.nv, "v0")
     return bool(
         np.max(np.abs(q_r - q)) > JUMP_TOLERANCE or np.max(np.abs(v_r - v)) > JUMP_TOLERANCE
     )

@@ -49,6 +49,7 @@ import numpy as np
 import pinocchio as pin
 
 from stsmc_pin.errors import ModelChangedError, ParameterError, RobotModelError
+from stsmc_pin.fields import joint_array
 from stsmc_pin.models.continuous import angle_model, is_unbounded
 from stsmc_pin.models.problems import Problems, warn_once
 from stsmc_pin.models.urdf import UrdfInfo, default_package_dirs, read_urdf
@@ -164,20 +165,6 @@ def _joint_names(locked_joints: Sequence[str]) -> tuple[str, ...]:
             f"locked_joints: expected a list of joint names, got the string {locked_joints!r}"
         )
     return tuple(str(j) for j in locked_joints)
-
-
-def _as_joint_vector(value: float | Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name}: expected a scalar or {n} numbers, got {value!r}") from None
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ParameterError(f"{name}: expected a scalar or {n} values, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ParameterError(f"{name}: values must be finite, got {arr}")
-    return arr
 
 
 class RobotModel:
@@ -714,10 +701,7 @@ class RobotModel:
         for name, value in (("damping", damping), ("friction", friction), ("armature", armature)):
             if value is None:
                 continue
-            arr = _as_joint_vector(value, self.nv, name)
-            if np.any(arr < 0.0):
-                raise ParameterError(f"{name}: expected values >= 0, got {arr.tolist()}")
-            values[name] = arr
+            values[name] = joint_array(value, self.nv, name, low=0.0)
         if friction_velocity is not None:
             v_s = float(friction_velocity)
             if not (math.isfinite(v_s) and v_s > 0.0):
@@ -768,9 +752,7 @@ class RobotModel:
             values = [mass_scale.get(j, 1.0) for j in self.joint_names]
         else:
             values = mass_scale
-        factors = _as_joint_vector(values, self.nv, "mass_scale")
-        if not np.all(factors > 0.0):
-            raise ParameterError(f"mass_scale: factors must be > 0, got {factors}")
+        factors = joint_array(values, self.nv, "mass_scale", low=0.0, low_open=True)
         other = self.copy()
         # Joint i (1-based in Pinocchio) carries body i; nq == nv == njoints - 1 here.
         for i, f in enumerate(factors, start=1):

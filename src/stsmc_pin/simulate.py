@@ -45,12 +45,13 @@ from stsmc_pin.control.base import Controller
 from stsmc_pin.control.limits import TorqueLimit, torque_limits
 from stsmc_pin.disturbance import Disturbance
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.fields import joint_array
 from stsmc_pin.integrators import AdaptiveRK, FixedStepRK, RungeKutta
 from stsmc_pin.models.continuous import nearest_winding
 from stsmc_pin.plant import forward_dynamics
 from stsmc_pin.reference import Reference
 from stsmc_pin.result import Result
-from stsmc_pin.robot import RobotModel, _as_joint_vector
+from stsmc_pin.robot import RobotModel
 
 #: Divergence bound on any joint velocity for a model without URDF velocity limits [rad/s or m/s].
 DEFAULT_V_MAX = 1e3
@@ -444,8 +445,8 @@ def _check_arguments(
         duration=float(duration),
         stepper=stepper,
         v_max=float(v_max),
-        q_init=plant.home() if q0 is None else _as_joint_vector(q0, nv, "q0"),
-        v_init=np.zeros(nv) if v0 is None else _as_joint_vector(v0, nv, "v0"),
+        q_init=plant.home() if q0 is None else joint_array(q0, nv, "q0"),
+        v_init=np.zeros(nv) if v0 is None else joint_array(v0, nv, "v0"),
         limit=_torque_limit(torque_limit, robot),
         joint_limits=_joint_limits(plant),
         disturbance=None if disturbance is None or disturbance.is_zero else disturbance,

@@ -5,7 +5,7 @@ A configuration has seven tables, every key optional::
     [robot]        urdf = "arm.urdf" (or .xacro) | mjcf = "arm.xml" | example = "ur5";
                    xacro_args; locked_joints; package_dirs; gravity
     [plant]        mass_scale, damping, friction, armature, friction_velocity (the simulated plant)
-    [trajectory]   kind (a kind of stsmc_pin.reference.REFERENCES) and its keys
+    [reference]    kind (a kind of stsmc_pin.reference.REFERENCES) and its keys
     [controller]   kind (of stsmc_pin.control.CONTROLLERS), preset, model_friction and its keys
     [disturbance]  kind (of stsmc_pin.disturbance.DISTURBANCES) and its keys
     [simulation]   duration, rate, plant_tolerance | substeps, initial_q, initial_v,
@@ -62,7 +62,7 @@ from stsmc_pin.faults import DEFAULT_NOISE_SEED
 from stsmc_pin.fields import describe as _describe
 from stsmc_pin.reference import DEFAULT_AMPLITUDE as DEFAULT_SINE_AMPLITUDE
 
-#: Default sine frequency [Hz] of ``[trajectory] kind = "sine"``.
+#: Default sine frequency [Hz] of ``[reference] kind = "sine"``.
 DEFAULT_SINE_FREQUENCY = 0.5
 
 __all__ = [

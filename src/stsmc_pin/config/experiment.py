@@ -26,6 +26,7 @@ from stsmc_pin.config.schema import (
     RobotTable,
     SimulationTable,
     check_sections,
+    current_tables,
     kind_of,
     read_toml,
     to_toml,
@@ -53,7 +54,7 @@ from stsmc_pin.robot import STANDARD_GRAVITY, RobotModel, RobotSource
 from stsmc_pin.simulate import default_v_max, simulate
 from stsmc_pin.two_link import PAPER_GRAVITY
 
-#: Slack allowed on joint limits when checking a trajectory [rad or m].
+#: Slack allowed on joint limits when checking a reference [rad or m].
 LIMIT_TOLERANCE = 1e-9
 
 
@@ -228,7 +229,7 @@ class _Tables:
 
     simulation: SimulationTable
     plant: PlantTable
-    trajectory: Params
+    reference: Params
     controller: Params
     common: ControllerCommon
     disturbance: Params
@@ -274,9 +275,7 @@ def _validate_tables(data: Mapping[str, Any], robot: RobotModel) -> _Tables:
         lambda: validated(SimulationTable, "simulation", data.get("simulation", {}), nv),
     )
     attempt("plant", lambda: validated(PlantTable, "plant", data.get("plant", {}), nv))
-    attempt(
-        "trajectory", lambda: kind_table("trajectory", REFERENCES, "paper" if paper else "sine")
-    )
+    attempt("reference", lambda: kind_table("reference", REFERENCES, "paper" if paper else "sine"))
     common_keys = tuple(ControllerCommon.model_fields)
     attempt(
         "common", lambda: validated(ControllerCommon, "controller", data.get("controller", {}), nv)
@@ -316,16 +315,16 @@ def _build_reference(
             resolved.build(ctx), sim.initial_q, sim.initial_v, float(resolved.blend or 0.0)
         )
     except ParameterError as exc:
-        raise _wrap("trajectory", exc) from None
+        raise _wrap("reference", exc) from None
     except MissingDependencyError as exc:
-        raise ConfigError(f"trajectory.kind: '{kind}': {exc}") from None
+        raise ConfigError(f"reference.kind: '{kind}': {exc}") from None
     t = np.arange(int(round(sim.duration * sim.rate)) + 1) / sim.rate
     many = getattr(reference, "sample_many", None)  # the same numbers, in one call
     if many is not None:
         q_ref = np.asarray(many(t)[0])
     else:
         q_ref = np.array([reference.sample(float(tk))[0].copy() for tk in t])
-    _check_limits("trajectory", q_ref, robot, t)
+    _check_limits("reference", q_ref, robot, t)
     return {"kind": kind, **resolved.to_dict()}, reference
 
 
@@ -390,8 +389,8 @@ def _resolve_all(
     tables = _validate_tables(data, robot)
     sim = _resolve_simulation(tables.simulation, robot)
     plant_cfg, plant = _resolve_plant(tables.plant, robot)
-    traj_kind = type(tables.trajectory).kind
-    traj_cfg, reference = _build_reference(traj_kind, tables.trajectory, robot, sim)
+    ref_kind = type(tables.reference).kind
+    ref_cfg, reference = _build_reference(ref_kind, tables.reference, robot, sim)
     dist_cfg, disturbance = _build_disturbance(tables.disturbance, robot)
     ctrl_cfg, controller = _build_controller(
         type(tables.controller).kind,
@@ -406,7 +405,7 @@ def _resolve_all(
     config = {
         "robot": robot_cfg,
         "plant": plant_cfg,
-        "trajectory": traj_cfg,
+        "reference": ref_cfg,
         "controller": ctrl_cfg,
         "disturbance": dist_cfg,
         "simulation": sim.to_dict(),
@@ -441,7 +440,7 @@ class Experiment:
             effects only with ``[controller] model_friction = true``).
         plant: The simulated robot (the model file's robot with the
             ``[plant]`` mass scale and joint effects applied).
-        reference: The trajectory.
+        reference: The reference (``[reference]``).
         controller: The controller, built for ``robot`` at the control rate.
         disturbance: The external torque.
         path: The configuration file, when loaded from one.
@@ -474,7 +473,7 @@ class Experiment:
         """Validate a configuration given as tables of plain values (as TOML parses).
 
         Args:
-            data: E.g. ``{"robot": {"example": "ur5"}, "trajectory": {"kind": "sine"}}``.
+            data: E.g. ``{"robot": {"example": "ur5"}, "reference": {"kind": "sine"}}``.
             base_dir: Folder that relative paths resolve from; default the
                 current folder.
 
@@ -501,7 +500,8 @@ class Experiment:
             changes: Table name to its new content (the whole table), e.g.
                 ``{"controller": {"kind": "ct-pd"}}``.
         """
-        data = {**self.config, **{k: dict(v) for k, v in changes.items()}}
+        changed = current_tables({k: dict(v) for k, v in changes.items()})
+        data = {**self.config, **changed}
         config, built = _resolve_all(data, self.path.parent if self.path else None)
         return Experiment(config, built, self.path)
 

@@ -41,7 +41,7 @@ def paper_case_config(
         controller["discretization"] = discretization
     return {
         "plant": {"mass_scale": mass_scale},
-        "trajectory": {"kind": "paper"},
+        "reference": {"kind": "paper"},
         "controller": controller,
         "disturbance": {"kind": "paper"},
         "simulation": {
@@ -60,7 +60,7 @@ def is_paper_case(experiment: Experiment) -> bool:
     Only there do the paper's claims (q1 within 0.12 s, q2 within 0.21 s) mean
     something; tables of other arms leave them out.
     """
-    return is_paper_arm(experiment.robot) and experiment.config["trajectory"]["kind"] == "paper"
+    return is_paper_arm(experiment.robot) and experiment.config["reference"]["kind"] == "paper"
 
 
 def run_paper_case(

@@ -2,7 +2,7 @@
 
 Validation, defaults, the key tables of docs/configuration.md and the JSON
 Schema (``stsmc-pin schema``) all come from these models and from the kinds
-of the registries (:mod:`stsmc_pin.registry`): ``[trajectory]``,
+of the registries (:mod:`stsmc_pin.registry`): ``[reference]``,
 ``[controller]`` and ``[disturbance]`` take the keys of their kind's record,
 ``[faults]`` the keys of every fault kind.
 
@@ -10,7 +10,8 @@ Where a key is declared:
 
 - ``[robot]``: :class:`RobotTable`; ``[plant]``: :class:`PlantTable`;
   ``[simulation]``: :class:`SimulationTable` (here);
-- ``[trajectory]``: the record of its kind in
+- ``[reference]`` (formerly ``[trajectory]``, still read with a warning):
+  the record of its kind in
   :data:`~stsmc_pin.reference.REFERENCES` (plus ``kind``);
 - ``[controller]``: :class:`ControllerCommon` (``kind``, ``preset``,
   ``model_friction``) plus the record of its kind in
@@ -21,7 +22,7 @@ Where a key is declared:
 
 A key's type carries its checks (:mod:`stsmc_pin.fields`), so a bad value is
 refused with a line naming it, e.g.
-``trajectory.amplitude: expected a number or 6 numbers, got 3``; checks that
+``reference.amplitude: expected a number or 6 numbers, got 3``; checks that
 need the robot (joint limits, frames, files) are made when the run is built
 (:mod:`stsmc_pin.config.experiment`).
 """
@@ -31,6 +32,7 @@ from __future__ import annotations
 import math
 import re
 import sys
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
@@ -51,7 +53,7 @@ from typing_extensions import Self, TypeVar
 
 from stsmc_pin.control import CONTROLLERS, PRESETS
 from stsmc_pin.disturbance import DISTURBANCES
-from stsmc_pin.errors import ConfigError
+from stsmc_pin.errors import ConfigError, RenamedKeyWarning
 from stsmc_pin.faults import FAULTS
 from stsmc_pin.fields import (
     Flag,
@@ -81,7 +83,9 @@ else:  # pragma: no cover - Python 3.10
 ParamsT = TypeVar("ParamsT", bound=BaseModel)
 
 #: Tables of a configuration, in file order.
-SECTIONS = ("robot", "plant", "trajectory", "controller", "disturbance", "simulation", "faults")
+SECTIONS = ("robot", "plant", "reference", "controller", "disturbance", "simulation", "faults")
+#: Former table names, to the current ones (read with a :class:`RenamedKeyWarning`).
+RENAMED_TABLES = {"trajectory": "reference"}
 #: Default duration [s] and control rate [Hz].
 DEFAULT_DURATION = 5.0
 DEFAULT_RATE = 1000.0
@@ -358,14 +362,81 @@ def without(table: Mapping[str, Any], *keys: str) -> dict[str, Any]:
     return {k: v for k, v in table.items() if k not in keys}
 
 
-def check_sections(data: object) -> Mapping[str, Any]:
-    """The configuration's tables, known names only."""
+def current_tables(data: Mapping[str, Any], where: str = "") -> dict[str, Any]:
+    """``data`` with its tables under their current names (:data:`RENAMED_TABLES`).
+
+    A former name is read as the new one, with one :class:`RenamedKeyWarning`
+    naming the new table.
+
+    Args:
+        data: Tables by name (other keys, such as ``sweep``, are kept as they are).
+        where: Prefix of the table names in messages (``"tune.robust."``).
+
+    Raises:
+        ConfigError: A table given under both its former and its current name.
+    """
+    out = dict(data)
+    for old, new in RENAMED_TABLES.items():
+        if old not in out:
+            continue
+        if new in out:
+            raise ConfigError(
+                f"{where}{old}: the former name of [{new}]; give one of them, not both"
+            )
+        warnings.warn(
+            f"{where}{old}: renamed; write [{new}] (the former name is read for now)",
+            RenamedKeyWarning,
+            stacklevel=2,
+        )
+        out = {new if k == old else k: v for k, v in out.items()}
+    return out
+
+
+def renamed_key(key: str) -> str:
+    """A dotted configuration key with its table's current name (no warning)."""
+    table, dot, rest = key.partition(".")
+    new = RENAMED_TABLES.get(table)
+    return f"{new}.{rest}" if new is not None and dot else key
+
+
+def current_keys(table: Mapping[Any, Any], where: str) -> dict[Any, Any]:
+    """``table`` (dotted configuration keys to values) with its keys' tables under their current names.
+
+    A key under a former table name (``"trajectory.amplitude"``) is read as
+    the new one (``"reference.amplitude"``), with one :class:`RenamedKeyWarning`.
+
+    Args:
+        table: E.g. a ``[sweep.vary]`` table; keys that are not strings are kept.
+        where: The table's name in messages, e.g. ``"sweep.vary"``.
+
+    Raises:
+        ConfigError: A key given under both its former and its current name.
+    """
+    out: dict[Any, Any] = {}
+    for key, value in table.items():
+        new = renamed_key(key) if isinstance(key, str) else key
+        if new != key:
+            if new in table:
+                raise ConfigError(
+                    f'{where}."{key}": the former name of "{new}"; give one of them, not both'
+                )
+            warnings.warn(
+                f'{where}."{key}": renamed; write "{new}" (the former name is read for now)',
+                RenamedKeyWarning,
+                stacklevel=2,
+            )
+        out[new] = value
+    return out
+
+
+def check_sections(data: object) -> dict[str, Any]:
+    """The configuration's tables, known names only (former names read as the new ones)."""
     if not isinstance(data, Mapping):
         raise ConfigError(f"configuration: expected tables, got {describe(data)}")
-    unknown = [k for k in data if k not in SECTIONS]
+    unknown = [k for k in data if k not in SECTIONS and k not in RENAMED_TABLES]
     if unknown:
         raise ConfigError(f"{unknown[0]}: unknown table; valid tables: {', '.join(SECTIONS)}")
-    return data
+    return current_tables(data)
 
 
 # ------------------------------------------------------------ JSON Schema
@@ -391,13 +462,18 @@ def schema_model() -> type[BaseModel]:
     tables: dict[str, Any] = {
         "robot": RobotTable,
         "plant": PlantTable,
-        "trajectory": _kinds("trajectory", REFERENCES),
+        "reference": _kinds("reference", REFERENCES),
         "controller": _kinds("controller", CONTROLLERS, ControllerCommon),
         "disturbance": _kinds("disturbance", DISTURBANCES),
         "simulation": SimulationTable,
         "faults": faults_table(),
     }
     fields: dict[str, Any] = {name: (kind | None, None) for name, kind in tables.items()}
+    for old, current in RENAMED_TABLES.items():  # still read: an editor flags them as deprecated
+        fields[old] = (
+            tables[current] | None,
+            Field(None, description=f"former name of [{current}]", deprecated=True),
+        )
     return create_model("StsmcPinConfiguration", __config__=ConfigDict(extra="forbid"), **fields)
 
 
@@ -506,7 +582,7 @@ _HEAD = ["| Key | Accepts | Default | Meaning |", "|---|---|---|---|"]
 
 def key_tables() -> dict[str, str]:
     """The docs' key tables (Markdown), by name: ``robot``, ``plant``, ``simulation``,
-    ``faults``, ``controller``, and one per kind: ``trajectory.sine``,
+    ``faults``, ``controller``, and one per kind: ``reference.sine``,
     ``controller.bf-sta``, ``disturbance.paper``, ...
 
     docs/configuration.md holds them between ``<!-- keys NAME -->`` and
@@ -519,9 +595,9 @@ def key_tables() -> dict[str, str]:
         "faults": key_table(faults_table()),
         "controller": key_table(ControllerCommon),
     }
-    out["trajectory"] = key_table(ReferenceParams)
+    out["reference"] = key_table(ReferenceParams)
     for axis, registry, common in (
-        ("trajectory", REFERENCES, tuple(ReferenceParams.model_fields)),
+        ("reference", REFERENCES, tuple(ReferenceParams.model_fields)),
         ("controller", CONTROLLERS, ()),
         ("disturbance", DISTURBANCES, ()),
     ):

@@ -12,7 +12,9 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
+from stsmc_pin import fields
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.fields import joint_values, parameter
 
 PerJoint = float | tuple[float, ...]
 """A per-joint parameter as stored: one value for all joints, or one per joint."""
@@ -24,7 +26,7 @@ PerJointLike = float | int | Sequence[float] | np.ndarray
 def per_joint(
     value: object, name: str, valid: Callable[[np.ndarray], np.ndarray], accepts: str
 ) -> PerJoint:
-    """Normalize a per-joint parameter and check its values.
+    """Normalize a per-joint parameter and check its values (:func:`stsmc_pin.fields.joint_values`).
 
     Args:
         value: A real scalar or a 1-D sequence of reals.
@@ -39,25 +41,8 @@ def per_joint(
         ParameterError: Not real, not 0-D/1-D, empty, non-finite or rejected
             by ``valid``.
     """
-    if isinstance(value, bool):
-        raise ParameterError(
-            f"{name}: expected a number or a list of numbers {accepts}, got a bool"
-        )
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(
-            f"{name}: expected a number or a list of numbers {accepts}, got {value!r}"
-        ) from None
-    if arr.ndim > 1 or arr.size == 0:
-        raise ParameterError(
-            f"{name}: expected a number or a non-empty list of numbers {accepts}, got {value!r}"
-        )
-    if not np.all(np.isfinite(arr)) or not np.all(valid(arr)):
-        raise ParameterError(f"{name}: expected finite values {accepts}, got {value!r}")
-    if arr.ndim == 0:
-        return float(arr)
-    return tuple(float(x) for x in arr)
+    values = parameter(name, joint_values, value, None, valid=valid, accepts=accepts)
+    return tuple(values) if isinstance(values, list) else values
 
 
 def scalar(value: object, name: str, valid: Callable[[float], bool], accepts: str) -> float:
@@ -91,13 +76,7 @@ def joint_array(value: PerJoint, nv: int, name: str) -> np.ndarray:
     Raises:
         ParameterError: A tuple whose length is not ``nv``.
     """
-    if isinstance(value, tuple):
-        if len(value) != nv:
-            raise ParameterError(
-                f"{name}: expected a scalar or {nv} values (one per joint), got {len(value)}"
-            )
-        return np.array(value, dtype=float)
-    return np.full(nv, float(value))
+    return fields.joint_array(value, nv, name)
 
 
 def joint_vector(value: object, nv: int, name: str, writable: bool = False) -> np.ndarray:

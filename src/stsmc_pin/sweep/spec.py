@@ -23,7 +23,7 @@ come from ``numpy.random.SeedSequence(seed, spawn_key=(i,))`` (the ``i``-th
 child of ``SeedSequence(seed).spawn``), drawn key by key in file order. The
 drawn values are set into the experiment tables as written in the file, as if
 the user had typed them there, so defaults that follow other keys (e.g.
-a quintic trajectory's ``q0`` from ``initial_q``) follow the drawn values too.
+a quintic reference's ``q0`` from ``initial_q``) follow the drawn values too.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ import numpy as np
 from pydantic import Field
 
 from stsmc_pin.config import SECTIONS, Experiment, _describe, read_toml, to_toml
-from stsmc_pin.config.schema import validated
+from stsmc_pin.config.schema import current_keys, current_tables, validated
 from stsmc_pin.errors import ConfigError
 from stsmc_pin.fields import Count, Params, Positive, PositiveCount
 
@@ -269,7 +269,7 @@ def _split_sweep_table(data: object) -> tuple[dict[str, Any], dict[str, Any]]:
             if table is None
             else f"sweep: expected a table, got {_describe(table)}"
         )
-    return {k: v for k, v in data.items() if k != "sweep"}, table
+    return current_tables({k: v for k, v in data.items() if k != "sweep"}), table
 
 
 def _check_points(vary: Sequence[Vary], tables: Mapping[str, Any], base: Path) -> None:
@@ -364,6 +364,7 @@ class Sweep:
             raise ConfigError(
                 f"sweep.vary: expected a table of dotted keys, got {_describe(vary_table)}"
             )
+        vary_table = current_keys(vary_table, "sweep.vary")
         experiment = Experiment.from_dict(tables, base)
         nv = experiment.robot.nv
         vary = tuple(
@@ -398,9 +399,9 @@ class Sweep:
             ConfigError: A case the configuration refuses (the run named).
         """
         base = Path.cwd() if base_dir is None else Path(base_dir)
-        tables = dict(tables)
+        tables = current_tables(tables)
         nv = Experiment.from_dict(tables, base).robot.nv
-        listed = tuple(dict(c) for c in cases)
+        listed = tuple(current_keys(c, f"cases[{i}]") for i, c in enumerate(cases))
         for i, case in enumerate(listed):
             run_tables: dict[str, Any] = tables
             for key, value in case.items():

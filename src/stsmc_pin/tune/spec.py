@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from stsmc_pin.config import SECTIONS, Experiment, _describe, _Table, read_toml, to_toml
+from stsmc_pin.config.schema import current_keys, current_tables
 from stsmc_pin.errors import ConfigError
 from stsmc_pin.sweep.runs import METRIC_COLUMNS
 from stsmc_pin.sweep.spec import Sweep, _is_number, _lookup, set_key
@@ -210,7 +211,7 @@ class TuneSpec:
                 if table is None
                 else f"tune: expected a table, got {_describe(table)}"
             )
-        tables = {k: v for k, v in data.items() if k != "tune"}
+        tables = current_tables({k: v for k, v in data.items() if k != "tune"})
         reader = _Table("tune", table)
         trials = reader.integer("trials", DEFAULT_TRIALS, low=1)
         seed = reader.integer("seed", 0, low=0)
@@ -245,6 +246,7 @@ class TuneSpec:
                 if vary is None or vary == {}
                 else f"tune.vary: expected a table of dotted keys, got {_describe(vary)}"
             )
+        vary = current_keys(vary, "tune.vary")
         experiment = Experiment.from_dict(tables, base)
         nv = experiment.robot.nv
         params = tuple(_parse_param(k, v, nv) for k, v in vary.items())
@@ -379,6 +381,7 @@ def _robust_sets(
         raise ConfigError(
             f"tune.robust.vary: expected a table of dotted keys, got {_describe(vary)}"
         )
+    vary = current_keys(vary, "tune.robust.vary")
     both = sorted(tuned & set(vary))
     if both:
         raise ConfigError(
