@@ -58,6 +58,51 @@ def test_the_json_schema_names_every_kind_and_key() -> None:
         assert f'"{key}"' in text
 
 
+TUNE_FILE = {
+    "reference": {"kind": "sine"},
+    "tune": {
+        "trials": 4,
+        "quantile": 0.8,
+        "vary": {"controller.beta": {"loguniform": [1.0, 50.0]}},
+        "robust": {"samples": 2, "vary": {"plant.mass_scale": {"uniform": [0.9, 1.2]}}},
+    },
+}
+
+
+def test_sweep_and_tune_files_satisfy_the_json_schema_and_bad_tune_keys_do_not() -> None:
+    validator = _validator()
+    sweep = {"sweep": {"samples": 3, "vary": {"plant.mass_scale": {"uniform": [0.9, 1.1]}}}}
+    assert not list(validator.iter_errors(sweep))
+    assert not list(validator.iter_errors(TUNE_FILE))
+    for bad in (
+        {"tune": {"quantile": 1.5}},  # above its range
+        {"tune": {"trails": 3}},  # unknown key
+        {"tune": {"robust": {"samples": 0}}},
+        {"tune": {"objective": "speed"}},
+        {"trajectory": {"kind": "sine"}, "reference": {"kind": "sine", "wobble": 1}},
+    ):
+        assert list(validator.iter_errors(bad)), bad
+    # The old table name is in the schema, marked deprecated, with the new one's kinds.
+    old = json_schema()["properties"]["trajectory"]
+    assert old["deprecated"] is True
+    assert old["anyOf"] == json_schema()["properties"]["reference"]["anyOf"]
+
+
+def test_a_tune_file_reports_its_problems_at_once_key_first() -> None:
+    pytest.importorskip("optuna")
+    from stsmc_pin.tune import TuneSpec
+
+    bad = {"tune": {**TUNE_FILE["tune"], "quantile": 0.0, "trails": 3, "robust": {"samples": 0}}}
+    with pytest.raises(ConfigError) as info:
+        TuneSpec.from_dict(bad)
+    assert sorted(info.value.problems) == [
+        "tune.quantile: expected a number > 0.0, got 0.0",
+        "tune.robust.samples: expected an integer >= 1, got 0",
+        "tune.trails: unknown key; valid keys here: trials, seed, objective, quantile, "
+        "chattering_weight, allow_limit_exceeded, max_saturation_fraction, vary, robust",
+    ]
+
+
 def test_schema_command_prints_the_json_schema(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["schema"]) == 0
     assert json.loads(capsys.readouterr().out) == json_schema()

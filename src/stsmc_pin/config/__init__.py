@@ -26,7 +26,6 @@ The package is split by job:
 - :mod:`stsmc_pin.config.paper`: the paper's 2-link case.
 """
 
-from stsmc_pin.config._table import _Table
 from stsmc_pin.config.experiment import (
     LIMIT_TOLERANCE,
     Experiment,
@@ -83,7 +82,6 @@ __all__ = [
     "ConfigError",
     "Experiment",
     "RunOutputs",
-    "_Table",
     "_describe",
     "is_paper_case",
     "json_schema",

@@ -457,8 +457,20 @@ def _kinds(table: str, registry: Registry[Any], base: type[Params] | None = None
     return models[0] if len(models) == 1 else Union[models]  # noqa: UP007
 
 
+def _file_tables() -> dict[str, type[BaseModel]]:
+    """The tables of a sweep file (``[sweep]``) and of a tune file (``[tune]``)."""
+    from stsmc_pin.sweep.spec import SweepTable  # they build on this module
+    from stsmc_pin.tune.spec import TuneTable
+
+    return {"sweep": SweepTable, "tune": TuneTable}
+
+
 def schema_model() -> type[BaseModel]:
-    """The whole configuration as one model (every table optional), for :func:`json_schema`."""
+    """The whole configuration as one model (every table optional), for :func:`json_schema`.
+
+    It also has the ``[sweep]`` and ``[tune]`` tables, so that one schema
+    checks configurations, sweep files and tune files.
+    """
     tables: dict[str, Any] = {
         "robot": RobotTable,
         "plant": PlantTable,
@@ -473,6 +485,11 @@ def schema_model() -> type[BaseModel]:
         fields[old] = (
             tables[current] | None,
             Field(None, description=f"former name of [{current}]", deprecated=True),
+        )
+    for name, table in _file_tables().items():
+        fields[name] = (
+            table | None,
+            Field(None, description=f"only in a {name} file (stsmc-pin {name}): {table.__doc__}"),
         )
     return create_model("StsmcPinConfiguration", __config__=ConfigDict(extra="forbid"), **fields)
 
@@ -528,6 +545,9 @@ def _type_text(prop: dict[str, Any]) -> str:
         return f'"{prop["const"]}"'
     kind = prop.get("type")
     if kind == "number":
+        if "maximum" in prop and ("minimum" in prop or "exclusiveMinimum" in prop):
+            low = prop.get("minimum", prop.get("exclusiveMinimum"))
+            return f"number in {'[' if 'minimum' in prop else '('}{low:g}, {prop['maximum']:g}]"
         if "exclusiveMinimum" in prop:
             return f"number > {prop['exclusiveMinimum']:g}"
         if "minimum" in prop:
@@ -582,7 +602,7 @@ _HEAD = ["| Key | Accepts | Default | Meaning |", "|---|---|---|---|"]
 
 def key_tables() -> dict[str, str]:
     """The docs' key tables (Markdown), by name: ``robot``, ``plant``, ``simulation``,
-    ``faults``, ``controller``, and one per kind: ``reference.sine``,
+    ``faults``, ``controller``, ``sweep``, ``tune``, ``tune.robust``, and one per kind: ``reference.sine``,
     ``controller.bf-sta``, ``disturbance.paper``, ...
 
     docs/configuration.md holds them between ``<!-- keys NAME -->`` and
@@ -596,6 +616,10 @@ def key_tables() -> dict[str, str]:
         "controller": key_table(ControllerCommon),
     }
     out["reference"] = key_table(ReferenceParams)
+    files = _file_tables()
+    out["sweep"] = key_table(files["sweep"])
+    out["tune"] = key_table(files["tune"], skip=("robust",))
+    out["tune.robust"] = key_table(files["tune"].model_fields["robust"].annotation)  # type: ignore[arg-type]
     for axis, registry, common in (
         ("reference", REFERENCES, tuple(ReferenceParams.model_fields)),
         ("controller", CONTROLLERS, ()),

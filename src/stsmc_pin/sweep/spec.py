@@ -32,15 +32,15 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
-from pydantic import Field
+from pydantic import BeforeValidator, Field
 
 from stsmc_pin.config import SECTIONS, Experiment, _describe, read_toml, to_toml
 from stsmc_pin.config.schema import current_keys, current_tables, validated
 from stsmc_pin.errors import ConfigError
-from stsmc_pin.fields import Count, Params, Positive, PositiveCount
+from stsmc_pin.fields import Count, Params, Positive, PositiveCount, fail
 
 #: Distributions of ``[sweep.vary]``: random ones, then the grid.
 RANDOM_KINDS = ("uniform", "loguniform", "normal", "choice")
@@ -54,6 +54,16 @@ def _is_number(x: object) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(float(x))
 
 
+def _dotted_keys(value: object) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        fail(f"expected a table of dotted keys, got {_describe(value)}")
+    return value
+
+
+#: A table of dotted configuration keys to their distributions (checked against the experiment).
+DottedKeys = Annotated[dict[str, Any], BeforeValidator(_dotted_keys)]
+
+
 class SweepTable(Params):
     """The ``[sweep]`` table (its ``vary`` entries are checked against the experiment)."""
 
@@ -62,7 +72,7 @@ class SweepTable(Params):
     success_bound: Positive | None = Field(
         None, description="[rad] a completed run succeeds if its max |e| after 1 s is at most this"
     )
-    vary: Any = Field(default_factory=dict, description="dotted key to its distribution")
+    vary: DottedKeys = Field(default_factory=dict, description="dotted key to its distribution")
 
 
 @dataclass(frozen=True)
@@ -173,7 +183,7 @@ def _parse_vary(key: object, spec: object, resolved: Mapping[str, Any], nv: int)
         and all(_is_number(x) for x in current)
     )
     if kind in ("uniform", "loguniform", "normal"):
-        args = _range(where, kind, raw)
+        args = value_range(where, kind, raw)
         width = nv if (joint_key and per_joint) else 0
         return Vary(key, kind, args, per_joint and joint_key, width)
     return _listed(key, where, kind, raw, per_joint and joint_key, nv)
@@ -181,48 +191,104 @@ def _parse_vary(key: object, spec: object, resolved: Mapping[str, Any], nv: int)
 
 def _vary_kind(name: str, key: object, spec: object) -> tuple[str, dict[str, Any], str, bool]:
     """One ``[sweep.vary]`` entry checked: its key, table, distribution and ``per_joint``."""
+    key, spec, kind, per_joint = vary_entry(
+        name, key, spec, DISTRIBUTIONS, per_joint=True, example=("plant.mass_scale", "uniform")
+    )
+    if kind == "grid" and "per_joint" in spec:
+        raise ConfigError(f"{name}.per_joint: only for random draws, not with grid")
+    return key, spec, kind, per_joint
+
+
+def vary_entry(
+    name: str,
+    key: object,
+    spec: object,
+    kinds: Sequence[str],
+    *,
+    per_joint: bool,
+    example: tuple[str, str],
+) -> tuple[str, dict[str, Any], str, bool]:
+    """One entry of a table of varied keys (``[sweep.vary]``, ``[tune.vary]``), checked.
+
+    Args:
+        name: The entry in messages (``'sweep.vary."plant.mass_scale"'``).
+        key: The dotted configuration key.
+        spec: Its table: one of ``kinds`` and, optionally, ``per_joint``.
+        kinds: The distributions accepted.
+        per_joint: ``per_joint``'s default.
+        example: A key and a distribution, for the messages.
+
+    Returns:
+        The key, its table, its distribution and ``per_joint``.
+
+    Raises:
+        ConfigError: One line naming the entry.
+    """
     if not isinstance(key, str) or "." not in key or key.split(".")[0] not in SECTIONS:
         raise ConfigError(
             f"{name}: expected a dotted configuration key whose first part is a table "
-            f'({", ".join(SECTIONS)}), e.g. "plant.mass_scale"'
+            f'({", ".join(SECTIONS)}), e.g. "{example[0]}"'
         )
     if not isinstance(spec, dict):
         raise ConfigError(
-            f"{name}: expected a table with one of {', '.join(DISTRIBUTIONS)}, "
-            f"e.g. {{ uniform = [0.8, 1.2] }}, got {_describe(spec)}"
+            f"{name}: expected a table with one of {', '.join(kinds)}, "
+            f"e.g. {{ {example[1]} = [0.8, 1.2] }}, got {_describe(spec)}"
         )
-    kinds = [k for k in spec if k in DISTRIBUTIONS]
-    other = [k for k in spec if k not in DISTRIBUTIONS and k != "per_joint"]
+    given = [k for k in spec if k in kinds]
+    other = [k for k in spec if k not in kinds and k != "per_joint"]
     if other:
+        raise ConfigError(f"{name}.{other[0]}: unknown; accepted: {', '.join(kinds)}, per_joint")
+    if len(given) != 1:
         raise ConfigError(
-            f"{name}.{other[0]}: unknown; accepted: {', '.join(DISTRIBUTIONS)}, per_joint"
+            f"{name}: expected exactly one of {', '.join(kinds)}, got "
+            f"{', '.join(given) if given else 'none'}"
         )
-    if len(kinds) != 1:
-        raise ConfigError(
-            f"{name}: expected exactly one of {', '.join(DISTRIBUTIONS)}, got "
-            f"{', '.join(kinds) if kinds else 'none'}"
-        )
-    per_joint = spec.get("per_joint", True)
-    if not isinstance(per_joint, bool):
-        raise ConfigError(f"{name}.per_joint: expected true or false, got {_describe(per_joint)}")
-    if kinds[0] == "grid" and "per_joint" in spec:
-        raise ConfigError(f"{name}.per_joint: only for random draws, not with grid")
-    return key, spec, kinds[0], per_joint
+    flag = spec.get("per_joint", per_joint)
+    if not isinstance(flag, bool):
+        raise ConfigError(f"{name}.per_joint: expected true or false, got {_describe(flag)}")
+    return key, spec, given[0], flag
 
 
-def _range(where: str, kind: str, raw: list[Any]) -> tuple[float, float]:
-    """The two numbers of a uniform, log-uniform (``[lo, hi]``) or normal (``[mean, sd]``)."""
-    if len(raw) != 2 or not all(_is_number(x) for x in raw):
+def value_range(where: str, kind: str, raw: object, *, strict: bool = False) -> tuple[float, float]:
+    """The two numbers of a uniform, log-uniform (``[lo, hi]``) or normal (``[mean, sd]``).
+
+    Args:
+        where: The entry in messages.
+        kind: ``"uniform"``, ``"loguniform"`` or ``"normal"``.
+        raw: The entry's list.
+        strict: ``lo < hi`` rather than ``lo <= hi``.
+
+    Raises:
+        ConfigError: One line naming ``where``.
+    """
+    if not isinstance(raw, list) or len(raw) != 2 or not all(_is_number(x) for x in raw):
         what = "[mean, sd]" if kind == "normal" else "[lo, hi]"
         raise ConfigError(f"{where}: expected {what}, two finite numbers, got {raw!r}")
     a, b = float(raw[0]), float(raw[1])
-    if kind == "normal" and b < 0.0:
-        raise ConfigError(f"{where}: the standard deviation must be >= 0, got {b:g}")
-    if kind != "normal" and b < a:
-        raise ConfigError(f"{where}: expected lo <= hi, got [{a:g}, {b:g}]")
+    if kind == "normal":
+        if b < 0.0:
+            raise ConfigError(f"{where}: the standard deviation must be >= 0, got {b:g}")
+        return a, b
+    order = "<" if strict else "<="
+    if b < a or (strict and b == a):
+        raise ConfigError(f"{where}: expected lo {order} hi, got [{a:g}, {b:g}]")
     if kind == "loguniform" and a <= 0.0:
-        raise ConfigError(f"{where}: expected 0 < lo <= hi, got [{a:g}, {b:g}]")
+        raise ConfigError(f"{where}: expected 0 < lo {order} hi, got [{a:g}, {b:g}]")
     return a, b
+
+
+def check_value(
+    tables: Mapping[str, Any], base: Path, key: str, value: Any, where: str, shown: str
+) -> None:
+    """Build the configuration with ``key`` set to ``value``; a refusal names ``where``.
+
+    Raises:
+        ConfigError: ``'where."key": the value shown is refused: ...'``.
+    """
+    try:
+        Experiment.from_dict(set_key(tables, key, value), base)
+    except ConfigError as exc:
+        raise ConfigError(f'{where}."{key}": the value {shown} is refused: {exc}') from None
 
 
 def _listed(key: str, where: str, kind: str, raw: list[Any], per_joint: bool, nv: int) -> Vary:
@@ -276,12 +342,7 @@ def _check_points(vary: Sequence[Vary], tables: Mapping[str, Any], base: Path) -
     """Build the configuration at each check point of each varied key (the key named if refused)."""
     for v in vary:
         for point in v.check_points():
-            try:
-                Experiment.from_dict(set_key(tables, v.key, point), base)
-            except ConfigError as exc:
-                raise ConfigError(
-                    f'sweep.vary."{v.key}": the value {point!r} is refused: {exc}'
-                ) from None
+            check_value(tables, base, v.key, point, "sweep.vary", repr(point))
 
 
 def _draws_noise_seed(
@@ -359,12 +420,7 @@ class Sweep:
         tables, table = _split_sweep_table(data)
         reader = validated(SweepTable, "sweep", table, None)
         samples, seed, bound = reader.samples, reader.seed, reader.success_bound
-        vary_table = reader.vary
-        if not isinstance(vary_table, dict):
-            raise ConfigError(
-                f"sweep.vary: expected a table of dotted keys, got {_describe(vary_table)}"
-            )
-        vary_table = current_keys(vary_table, "sweep.vary")
+        vary_table = current_keys(reader.vary, "sweep.vary")
         experiment = Experiment.from_dict(tables, base)
         nv = experiment.robot.nv
         vary = tuple(

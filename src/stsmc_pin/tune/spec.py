@@ -40,13 +40,34 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from stsmc_pin.config import SECTIONS, Experiment, _describe, _Table, read_toml, to_toml
-from stsmc_pin.config.schema import current_keys, current_tables
+from pydantic import BeforeValidator, Field
+
+from stsmc_pin.config import Experiment, _describe, read_toml, to_toml
+from stsmc_pin.config.schema import current_keys, current_tables, validated
 from stsmc_pin.errors import ConfigError
+from stsmc_pin.fields import (
+    Count,
+    Flag,
+    NonNegative,
+    Params,
+    Positive,
+    PositiveCount,
+    check_number,
+    choice_field,
+)
 from stsmc_pin.sweep.runs import METRIC_COLUMNS
-from stsmc_pin.sweep.spec import Sweep, _is_number, _lookup, set_key
+from stsmc_pin.sweep.spec import (
+    DottedKeys,
+    Sweep,
+    _is_number,
+    _lookup,
+    check_value,
+    set_key,
+    value_range,
+    vary_entry,
+)
 
 #: Distributions of ``[tune.vary]``.
 TUNE_KINDS = ("uniform", "loguniform")
@@ -57,6 +78,95 @@ DEFAULT_TRIALS = 30
 DEFAULT_OBJECTIVE = "rms_error_max"
 DEFAULT_QUANTILE = 0.9
 DEFAULT_ROBUST_SAMPLES = 8
+
+
+#: A number in (0, 1].
+Quantile = Annotated[
+    float,
+    Field(gt=0.0, le=1.0),
+    BeforeValidator(
+        lambda v: check_number(
+            v, low=0.0, low_open=True, valid=lambda x: x <= 1.0, accepts="in (0, 1]"
+        )
+    ),
+]
+#: A number in [0, 1].
+Fraction = Annotated[
+    float,
+    Field(ge=0.0, le=1.0),
+    BeforeValidator(
+        lambda v: check_number(v, low=0.0, valid=lambda x: x <= 1.0, accepts="in [0, 1]")
+    ),
+]
+
+
+class TuneRobustTable(Params):
+    """``[tune.robust]``: the robust set every trial runs, and the report's held-out set."""
+
+    samples: PositiveCount = Field(
+        DEFAULT_ROBUST_SAMPLES, description="draws of the robust set each trial runs"
+    )
+    seed: Count | None = Field(
+        None, description="seed of those draws, the same set for every trial (tune.seed)"
+    )
+    holdout_seed: Count | None = Field(
+        None, description="seed of the report's held-out set, which must differ (seed + 1)"
+    )
+    holdout_samples: PositiveCount | None = Field(
+        None, description="draws of the held-out set (samples)"
+    )
+    success_bound: Positive | None = Field(
+        None, description="[rad] as sweep.success_bound, for the report's success rate"
+    )
+    vary: DottedKeys = Field(
+        default_factory=dict,
+        description='the uncertainty, exactly as [sweep.vary]: "KEY" = { uniform = [lo, hi] }, '
+        "... (a key is tuned or uncertain, not both)",
+    )
+
+
+class TuneTable(Params):
+    """``[tune]``: the search (Optuna's TPE), its objective and its constraints."""
+
+    trials: PositiveCount = Field(
+        DEFAULT_TRIALS,
+        description="completed trials the study should hold (a larger number continues a study)",
+    )
+    seed: Count = Field(0, description="seed of the TPE sampler")
+    objective: choice_field(OBJECTIVES) = Field(  # type: ignore[valid-type]
+        DEFAULT_OBJECTIVE,
+        description="a metric column of a sweep's runs.csv: rms_error_max, max_error_max [rad], "
+        "peak_torque_max, chattering_max [N m] (worst joint of each run)",
+    )
+    quantile: Quantile = Field(
+        DEFAULT_QUANTILE,
+        description="the quantile of the objective over a trial's robust set (inverted CDF: 1 "
+        "is the worst run)",
+    )
+    chattering_weight: NonNegative = Field(
+        0.0,
+        description="[objective unit / (N m)]: adds this times the same quantile of chattering_max",
+    )
+    allow_limit_exceeded: Flag = Field(
+        False,
+        description="false: a run that leaves the URDF position or velocity limits makes its "
+        "trial infeasible",
+    )
+    max_saturation_fraction: Fraction | None = Field(
+        None,
+        description="largest share of samples at a torque limit (worst joint, worst run) of a "
+        "feasible trial",
+    )
+    vary: DottedKeys = Field(
+        default_factory=dict,
+        description='required: "KEY" = { uniform = [lo, hi] } or { loguniform = [lo, hi] } (0 < '
+        "lo); per_joint = true searches one value per joint (KEY[j]), else one value for every "
+        "joint",
+    )
+    robust: TuneRobustTable = Field(
+        default_factory=lambda: TuneRobustTable.model_validate({}),
+        description="the robust set ([tune.robust])",
+    )
 
 
 @dataclass(frozen=True)
@@ -97,41 +207,47 @@ class TuneParam:
 
 def _parse_param(key: object, entry: object, nv: int) -> TuneParam:
     name = f'tune.vary."{key}"'
-    if not isinstance(key, str) or "." not in key or key.split(".")[0] not in SECTIONS:
-        raise ConfigError(
-            f"{name}: expected a dotted configuration key whose first part is a table "
-            f'({", ".join(SECTIONS)}), e.g. "controller.beta"'
-        )
-    if not isinstance(entry, dict):
-        raise ConfigError(
-            f"{name}: expected a table with one of {', '.join(TUNE_KINDS)}, "
-            f"e.g. {{ loguniform = [5.0, 100.0] }}, got {_describe(entry)}"
-        )
-    unknown = [k for k in entry if k not in (*TUNE_KINDS, "per_joint")]
-    if unknown:
-        raise ConfigError(
-            f"{name}.{unknown[0]}: unknown; accepted: {', '.join(TUNE_KINDS)}, per_joint"
-        )
-    kinds = [k for k in entry if k in TUNE_KINDS]
-    if len(kinds) != 1:
-        raise ConfigError(
-            f"{name}: expected exactly one of {', '.join(TUNE_KINDS)}, got "
-            f"{', '.join(kinds) if kinds else 'none'}"
-        )
-    kind = kinds[0]
-    bounds = entry[kind]
-    where = f"{name}.{kind}"
-    if not isinstance(bounds, list) or len(bounds) != 2 or not all(_is_number(b) for b in bounds):
-        raise ConfigError(f"{where}: expected [lo, hi], two finite numbers, got {bounds!r}")
-    low, high = float(bounds[0]), float(bounds[1])
-    if not low < high:
-        raise ConfigError(f"{where}: expected lo < hi, got [{low:g}, {high:g}]")
-    if kind == "loguniform" and low <= 0.0:
-        raise ConfigError(f"{where}: expected 0 < lo < hi, got [{low:g}, {high:g}]")
-    per_joint = entry.get("per_joint", False)
-    if not isinstance(per_joint, bool):
-        raise ConfigError(f"{name}.per_joint: expected true or false, got {_describe(per_joint)}")
+    key, entry, kind, per_joint = vary_entry(
+        name, key, entry, TUNE_KINDS, per_joint=False, example=("controller.beta", "loguniform")
+    )
+    low, high = value_range(f"{name}.{kind}", kind, entry[kind], strict=True)
     return TuneParam(key, kind, low, high, nv if per_joint else 0)
+
+
+def _split_tune_table(data: object) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A tune file's experiment tables (current names) and its ``[tune]`` table."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"tune file: expected tables, got {_describe(data)}")
+    if "sweep" in data:
+        raise ConfigError(
+            "sweep: a tune file has no [sweep] table; put the robust set in [tune.robust]"
+        )
+    table = data.get("tune")
+    if not isinstance(table, dict):
+        raise ConfigError(
+            "tune: a tune file needs a [tune] table (trials, [tune.vary], [tune.robust])"
+            if table is None
+            else f"tune: expected a table, got {_describe(table)}"
+        )
+    return current_tables({k: v for k, v in data.items() if k != "tune"}), table
+
+
+def _tuned(
+    vary: Mapping[str, Any], tables: Mapping[str, Any], base: Path, nv: int
+) -> tuple[TuneParam, ...]:
+    """The ``[tune.vary]`` keys, each checked at both ends of its range."""
+    if not vary:
+        raise ConfigError(
+            "tune.vary: expected a table of the dotted keys to tune, "
+            'e.g. "controller.beta" = { loguniform = [5.0, 100.0] }'
+        )
+    params = tuple(_parse_param(k, v, nv) for k, v in current_keys(vary, "tune.vary").items())
+    for p in params:
+        for end in (p.low, p.high):
+            check_value(
+                tables, base, p.key, [end] * p.width if p.width else end, "tune.vary", f"{end:g}"
+            )
+    return params
 
 
 @dataclass(frozen=True)
@@ -198,78 +314,21 @@ class TuneSpec:
             ConfigError: The first bad key or value, named.
         """
         base = Path.cwd() if base_dir is None else Path(base_dir)
-        if not isinstance(data, Mapping):
-            raise ConfigError(f"tune file: expected tables, got {_describe(data)}")
-        if "sweep" in data:
-            raise ConfigError(
-                "sweep: a tune file has no [sweep] table; put the robust set in [tune.robust]"
-            )
-        table = data.get("tune")
-        if not isinstance(table, dict):
-            raise ConfigError(
-                "tune: a tune file needs a [tune] table (trials, [tune.vary], [tune.robust])"
-                if table is None
-                else f"tune: expected a table, got {_describe(table)}"
-            )
-        tables = current_tables({k: v for k, v in data.items() if k != "tune"})
-        reader = _Table("tune", table)
-        trials = reader.integer("trials", DEFAULT_TRIALS, low=1)
-        seed = reader.integer("seed", 0, low=0)
-        objective = reader.string("objective", DEFAULT_OBJECTIVE, OBJECTIVES)
-        quantile = reader.number("quantile", DEFAULT_QUANTILE, low=0.0, low_open=True)
-        if quantile > 1.0:
-            raise ConfigError(f"tune.quantile: expected a number in (0, 1], got {quantile:g}")
-        weight = reader.number("chattering_weight", 0.0, low=0.0)
-        allow = reader.raw("allow_limit_exceeded")
-        if allow is None:
-            allow = False
-        if not isinstance(allow, bool):
-            raise ConfigError(
-                f"tune.allow_limit_exceeded: expected true or false, got {_describe(allow)}"
-            )
-        saturation = (
-            reader.number("max_saturation_fraction", 0.0, low=0.0)
-            if reader.has("max_saturation_fraction")
-            else None
-        )
-        if saturation is not None and saturation > 1.0:
-            raise ConfigError(
-                f"tune.max_saturation_fraction: expected a number in [0, 1], got {saturation:g}"
-            )
-        vary = reader.raw("vary")
-        robust_table = reader.raw("robust")
-        reader.finish()
-        if not isinstance(vary, dict) or not vary:
-            raise ConfigError(
-                "tune.vary: expected a table of the dotted keys to tune, "
-                'e.g. "controller.beta" = { loguniform = [5.0, 100.0] }'
-                if vary is None or vary == {}
-                else f"tune.vary: expected a table of dotted keys, got {_describe(vary)}"
-            )
-        vary = current_keys(vary, "tune.vary")
-        experiment = Experiment.from_dict(tables, base)
-        nv = experiment.robot.nv
-        params = tuple(_parse_param(k, v, nv) for k, v in vary.items())
-        for p in params:
-            for end in (p.low, p.high):
-                value: float | list[float] = [end] * p.width if p.width else end
-                try:
-                    Experiment.from_dict(set_key(tables, p.key, value), base)
-                except ConfigError as exc:
-                    raise ConfigError(
-                        f'tune.vary."{p.key}": the value {end:g} is refused: {exc}'
-                    ) from None
-        robust, holdout = _robust_sets(robust_table, tables, base, seed, {p.key for p in params})
+        tables, table = _split_tune_table(data)
+        tune = validated(TuneTable, "tune", table, None)
+        nv = Experiment.from_dict(tables, base).robot.nv
+        params = _tuned(tune.vary, tables, base, nv)
+        robust, holdout = _robust_sets(tune, tables, base, {p.key for p in params})
         return cls(
             tables=tables,
             base_dir=base,
-            trials=trials,
-            seed=seed,
-            objective=objective,
-            quantile=float(quantile),
-            chattering_weight=float(weight),
-            allow_limit_exceeded=allow,
-            max_saturation_fraction=None if saturation is None else float(saturation),
+            trials=tune.trials,
+            seed=tune.seed,
+            objective=tune.objective,
+            quantile=tune.quantile,
+            chattering_weight=tune.chattering_weight,
+            allow_limit_exceeded=tune.allow_limit_exceeded,
+            max_saturation_fraction=tune.max_saturation_fraction,
             params=params,
             robust=robust,
             holdout=holdout,
@@ -357,40 +416,27 @@ def _loads(text: str) -> dict[str, Any]:
 
 
 def _robust_sets(
-    table: object, tables: dict[str, Any], base: Path, seed: int, tuned: set[str]
+    tune: TuneTable, tables: dict[str, Any], base: Path, tuned: set[str]
 ) -> tuple[Sweep, Sweep]:
     """The robust set of every trial and the held-out one, from ``[tune.robust]``."""
-    if table is None:
-        table = {}
-    reader = _Table("tune.robust", table)
-    samples = reader.integer("samples", DEFAULT_ROBUST_SAMPLES, low=1)
-    robust_seed = reader.integer("seed", seed, low=0)
-    holdout_seed = reader.integer("holdout_seed", robust_seed + 1, low=0)
-    holdout_samples = reader.integer("holdout_samples", samples, low=1)
-    bound = reader.raw("success_bound")
-    vary = reader.raw("vary")
-    reader.finish()
+    table = tune.robust
+    robust_seed = tune.seed if table.seed is None else table.seed
+    holdout_seed = robust_seed + 1 if table.holdout_seed is None else table.holdout_seed
     if holdout_seed == robust_seed:
         raise ConfigError(
             f"tune.robust.holdout_seed: must differ from the robust set's seed ({robust_seed}), "
             "so that the report's set is one the tuning never saw"
         )
-    if vary is None:
-        vary = {}
-    if not isinstance(vary, dict):
-        raise ConfigError(
-            f"tune.robust.vary: expected a table of dotted keys, got {_describe(vary)}"
-        )
-    vary = current_keys(vary, "tune.robust.vary")
+    vary = current_keys(table.vary, "tune.robust.vary")
     both = sorted(tuned & set(vary))
     if both:
         raise ConfigError(
             f'tune.robust.vary."{both[0]}": is also tuned in [tune.vary]; a key is either tuned '
             "or uncertain"
         )
-    sweep_table: dict[str, Any] = {"samples": samples, "seed": robust_seed, "vary": vary}
-    if bound is not None:
-        sweep_table["success_bound"] = bound
+    sweep_table: dict[str, Any] = {"samples": table.samples, "seed": robust_seed, "vary": vary}
+    if table.success_bound is not None:
+        sweep_table["success_bound"] = table.success_bound
     try:
         robust = Sweep.from_dict({**tables, "sweep": sweep_table}, base)
     except ConfigError as exc:
@@ -398,5 +444,6 @@ def _robust_sets(
         if text.startswith("sweep."):
             text = "tune.robust." + text.removeprefix("sweep.")
         raise ConfigError(text) from None
-    holdout = dataclasses.replace(robust, seed=holdout_seed, samples=holdout_samples)
+    samples = table.samples if table.holdout_samples is None else table.holdout_samples
+    holdout = dataclasses.replace(robust, seed=holdout_seed, samples=samples)
     return robust, holdout
