@@ -26,7 +26,8 @@ import sys
 import time
 import traceback
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -42,7 +43,8 @@ from stsmc_pin.config import (
     run_paper_case,
     write_experiment,
 )
-from stsmc_pin.control import CONTROLLERS, DISCRETIZATIONS
+from stsmc_pin.control import CONTROLLERS
+from stsmc_pin.control.sta import SCHEMES
 from stsmc_pin.errors import (
     ModelProblemsError,
     ModelWarning,
@@ -60,8 +62,6 @@ from stsmc_pin.robot import RobotModel, example_urdf_path, list_example_robots
 PROG = "stsmc-pin"
 #: Default demo output folder.
 DEMO_OUT = "stsmc-demo"
-#: STA discretizations ``--discretization`` accepts (the registry's).
-DISCRETIZATION_CHOICES = DISCRETIZATIONS
 #: Exit status after Ctrl-C (128 + SIGINT, as a shell reports it); 143 after SIGTERM.
 EXIT_INTERRUPTED = interrupts.EXIT_SIGINT
 EXIT_TERMINATED = interrupts.EXIT_SIGTERM
@@ -112,7 +112,7 @@ def _add_demo(subparsers: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=_positive_float, default=1000.0, help="control rate [Hz] (1000)")
     p.add_argument(
         "--discretization",
-        choices=DISCRETIZATION_CHOICES,
+        choices=SCHEMES.names(),  # read when the parser is built: after the plugins load
         default=None,
         help="STA discretization (the controller package's default)",
     )
@@ -585,8 +585,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     def progress(case: Any) -> None:
         print(f"{case.fault} {case.level} {case.discretization}: {case.verdict}", file=sys.stderr)
 
-    client = dask_client(args.scheduler) if args.scheduler is not None else None
-    try:
+    with _dask_executor(args) as client:
         report = robustness_study(
             quick=args.quick,
             on_case=progress if sys.stderr.isatty() else None,
@@ -597,9 +596,6 @@ def cmd_robustness(args: argparse.Namespace) -> int:
             mc_dir=args.out,
             progress=None,
         )
-    finally:
-        if client is not None:
-            client.close()
     files = write_report(report, args.out)
     print(report.to_markdown(), end="")
     print(
@@ -689,26 +685,44 @@ def dask_client(address: str, timeout: float = SCHEDULER_TIMEOUT) -> Any:
         raise ConfigError(f"--scheduler: no Dask scheduler answers at {address} ({text})") from None
 
 
+def _one_executor(args: argparse.Namespace, runs: str) -> None:
+    """Refuse ``--workers`` with ``--scheduler`` (the cluster's workers run the ``runs``)."""
+    from stsmc_pin.errors import ConfigError
+
+    if args.scheduler is not None and args.workers is not None:
+        raise ConfigError(f"--workers: the Dask cluster's workers run the {runs}; omit --workers")
+
+
+@contextmanager
+def _dask_executor(args: argparse.Namespace) -> Iterator[Any]:
+    """The Dask client of ``--scheduler`` (None without one), closed on the way out."""
+    client = dask_client(args.scheduler) if args.scheduler is not None else None
+    try:
+        yield client
+    finally:
+        if client is not None:
+            client.close()
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``stsmc-pin sweep SWEEP.toml``: every run of a sweep, resumable."""
-    from stsmc_pin.errors import ConfigError, SweepError
+    from stsmc_pin.errors import SweepError
     from stsmc_pin.sweep import Sweep, run_sweep
     from stsmc_pin.sweep.report import summary_text
 
-    if args.scheduler is not None and args.workers is not None:
-        raise ConfigError("--workers: the Dask cluster's workers run the sweep; omit --workers")
+    _one_executor(args, "sweep")
     sweep = Sweep.from_toml(args.sweep)
     out = args.out if args.out is not None else Path(SWEEPS_OUT) / args.sweep.stem
-    client = dask_client(args.scheduler) if args.scheduler is not None else None
     try:
-        result = run_sweep(
-            sweep,
-            out,
-            executor=client,
-            workers=args.workers,
-            keep_runs=args.keep_runs,
-            figures=not args.no_figures,
-        )
+        with _dask_executor(args) as client:
+            result = run_sweep(
+                sweep,
+                out,
+                executor=client,
+                workers=args.workers,
+                keep_runs=args.keep_runs,
+                figures=not args.no_figures,
+            )
     except SweepError as exc:
         print(f"{PROG} sweep: {one_line(str(exc))}", file=sys.stderr)
         return 1
@@ -720,9 +734,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return interrupts.exit_status(exc)
-    finally:
-        if client is not None:
-            client.close()
     print(summary_text(result.summary))
     print(
         f"{PROG} sweep: {result.ran} runs in {result.wall_time:.1f} s "
@@ -771,18 +782,17 @@ def _add_tune(subparsers: Any, common: argparse.ArgumentParser) -> None:
 
 def cmd_tune(args: argparse.Namespace) -> int:
     """``stsmc-pin tune TUNE.toml``: a resumable Optuna study over robust sets."""
-    from stsmc_pin.errors import ConfigError, SweepError
+    from stsmc_pin.errors import SweepError
     from stsmc_pin.tune import TuneSpec, run_tune
     from stsmc_pin.tune.study import completed, import_optuna
 
-    if args.scheduler is not None and args.workers is not None:
-        raise ConfigError("--workers: the Dask cluster's workers run the trials; omit --workers")
+    _one_executor(args, "trials")
     import_optuna()
     spec = TuneSpec.from_toml(args.tune)
     out = args.out if args.out is not None else Path(TUNES_OUT) / args.tune.stem
-    client = dask_client(args.scheduler) if args.scheduler is not None else None
     try:
-        result = run_tune(spec, out, executor=client, workers=args.workers)
+        with _dask_executor(args) as client:
+            result = run_tune(spec, out, executor=client, workers=args.workers)
     except SweepError as exc:
         print(f"{PROG} tune: {one_line(str(exc))}", file=sys.stderr)
         return 1
@@ -793,9 +803,6 @@ def cmd_tune(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return interrupts.exit_status(exc)
-    finally:
-        if client is not None:
-            client.close()
     done = len(completed(result.study))
     if result.best is None:
         print(
@@ -869,6 +876,13 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------- main
+
+
+def __getattr__(name: str) -> object:
+    """``DISCRETIZATION_CHOICES``: what ``--discretization`` accepts, the registry's when asked."""
+    if name == "DISCRETIZATION_CHOICES":
+        return SCHEMES.names()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def build_parser() -> argparse.ArgumentParser:

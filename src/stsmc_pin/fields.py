@@ -15,7 +15,7 @@ argument instead of a configuration key).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from functools import partial
 from typing import Annotated, Any, ClassVar, NoReturn, TypeVar
 
@@ -223,20 +223,26 @@ def rows(value: object, width: int | None, what: str, n: int | None = None) -> l
     return out
 
 
-def _choice(value: object, choices: Sequence[str]) -> str:
+def _choice(value: object, choices: Iterable[str]) -> str:
     if not isinstance(value, str):
         fail(f"expected a string, got {describe(value)}")
-    if value not in choices:
-        fail(f"'{value}' unknown; accepted: {', '.join(choices)}")
+    names = list(choices)
+    if value not in names:
+        fail(f"'{value}' unknown; accepted: {', '.join(names)}")
     return value
 
 
-def choice_field(choices: Sequence[str]) -> Any:
-    """The type of a key that is one of ``choices`` (strings)."""
+def choice_field(choices: Iterable[str]) -> Any:
+    """The type of a key that is one of ``choices`` (strings).
+
+    ``choices`` is read each time a value is checked and a JSON Schema made,
+    so a registry (:class:`~stsmc_pin.registry.Registry`) given here accepts
+    the kinds declared after the field (plugins').
+    """
     return Annotated[
         str,
-        Field(json_schema_extra={"enum": list(choices)}),
-        BeforeValidator(partial(_choice, choices=tuple(choices))),
+        Field(json_schema_extra=lambda schema: schema.update(enum=list(choices))),
+        BeforeValidator(partial(_choice, choices=choices)),
     ]
 
 

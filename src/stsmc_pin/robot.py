@@ -43,7 +43,6 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -165,6 +164,91 @@ def _joint_names(locked_joints: Sequence[str]) -> tuple[str, ...]:
             f"locked_joints: expected a list of joint names, got the string {locked_joints!r}"
         )
     return tuple(str(j) for j in locked_joints)
+
+
+def _check_joint_types(loaded: _Loaded) -> None:
+    """Refuse joints a fixed-base arm does not have (every one named at once)."""
+    problems = Problems(loaded.where)
+    full = loaded.full
+    for i in range(1, full.njoints):
+        joint = full.joints[i]
+        if joint.nv != 1 or (joint.nq != 1 and not is_unbounded(joint)):
+            problems.add(
+                f"joint '{full.names[i]}' is a {joint.shortname()} (nq = {joint.nq}, "
+                f"nv = {joint.nv}); a fixed-base arm has revolute, continuous or prismatic joints"
+            )
+    problems.raise_if_any()
+
+
+def _checked_locks(loaded: _Loaded, full: pin.Model, source: RobotSource) -> RobotSource:
+    """``source`` with its locked joints checked against the model and its mimic pairs.
+
+    Raises:
+        RobotModelError: A locked joint not in the model (named by its key).
+        ModelProblemsError: A mimic joint not locked with the joint it follows
+            (with the ``locked_joints`` that would lock them).
+    """
+    names = list(full.names)
+    # Pinocchio refuses a joint listed twice; the set of locked joints is what matters.
+    source = replace(
+        source,
+        locked_joints=tuple(dict.fromkeys(source.locked_joints)),
+        files=tuple(sorted(loaded.files.items())),
+    )
+    unknown = [j for j in source.locked_joints if j not in names[1:]]
+    if unknown:  # the config's problem, not the file's: named by its key
+        raise RobotModelError(
+            f"locked_joints: {unknown} not in the model; joints: {', '.join(names[1:])}"
+        )
+    # A mimic pair is modelled only when both joints are locked: locking one
+    # alone would let the other move without its follower (a wrong model).
+    locked = set(source.locked_joints)
+    unlocked_mimic = {
+        j: leader
+        for j, leader in loaded.mimic.items()
+        if j in names and not (j in locked and leader in locked)
+    }
+    if unlocked_mimic:
+        problems = Problems(loaded.where)
+        line, suggested = _locked_joints_line(source.locked_joints, loaded.mimic, unlocked_mimic)
+        pairs = ", ".join(f"'{j}' follows '{leader}'" for j, leader in unlocked_mimic.items())
+        problems.add(
+            f"mimic joints ({pairs}) move with the joint they follow, which the controller "
+            f"does not model; lock them with it (a gripper), in [robot]: {line}"
+        )
+        problems.raise_if_any(suggested)
+    return source
+
+
+def _reduced_rigid(
+    loaded: _Loaded, full: pin.Model, source: RobotSource
+) -> tuple[pin.Model, dict[str, np.ndarray]]:
+    """The model with its joints locked, its gravity set and no joint effects, and the file's effects."""
+    if not np.isfinite(source.gravity):
+        raise ParameterError(f"gravity: expected a finite number [m/s^2], got {source.gravity}")
+    model = full
+    if source.locked_joints:
+        model = pin.buildReducedModel(
+            full, *_lock_arguments(full, source.locked_joints, loaded.mimic, loaded.mimic_affine)
+        )
+    if model.nv == 0:
+        raise RobotModelError(f"{loaded.where}: the model has no moving joint")
+    model.gravity.linear = np.array([0.0, 0.0, -source.gravity])
+    file_effects = _read_only_effects(model)
+    for name in JOINT_EFFECTS:  # loaded rigid: the effects are the plant's to choose
+        setattr(model, name, np.zeros(model.nv))
+    return model, file_effects
+
+
+def _check_mass_matrix(robot: RobotModel, where: str) -> None:
+    """Refuse a model whose mass matrix is singular at home (ABA would return NaN)."""
+    try:
+        np.linalg.cholesky(robot.mass_matrix(robot.home()))
+    except np.linalg.LinAlgError:
+        raise RobotModelError(
+            f"{where}: the mass matrix is not positive definite at the home "
+            "configuration; every moving body needs mass or inertia about its joint"
+        ) from None
 
 
 class RobotModel:
@@ -467,63 +551,11 @@ class RobotModel:
 
     @classmethod
     def _build(cls, loaded: _Loaded, source: RobotSource) -> RobotModel:
-        where = loaded.where
-        problems = Problems(where)
-        full = loaded.full
-        for i in range(1, full.njoints):
-            joint = full.joints[i]
-            if joint.nv != 1 or (joint.nq != 1 and not is_unbounded(joint)):
-                problems.add(
-                    f"joint '{full.names[i]}' is a {joint.shortname()} (nq = {joint.nq}, "
-                    f"nv = {joint.nv}); a fixed-base arm has revolute, continuous or prismatic joints"
-                )
-        problems.raise_if_any()
-        full, continuous = angle_model(full)
-        names = list(full.names)
-        # Pinocchio refuses a joint listed twice; the set of locked joints is what matters.
-        source = replace(
-            source,
-            locked_joints=tuple(dict.fromkeys(source.locked_joints)),
-            files=tuple(sorted(loaded.files.items())),
-        )
-        unknown = [j for j in source.locked_joints if j not in names[1:]]
-        if unknown:  # the config's problem, not the file's: named by its key
-            raise RobotModelError(
-                f"locked_joints: {unknown} not in the model; joints: {', '.join(names[1:])}"
-            )
-        # A mimic pair is modelled only when both joints are locked: locking one
-        # alone would let the other move without its follower (a wrong model).
-        locked = set(source.locked_joints)
-        unlocked_mimic = {
-            j: leader
-            for j, leader in loaded.mimic.items()
-            if j in names and not (j in locked and leader in locked)
-        }
-        suggested = None
-        if unlocked_mimic:
-            line, suggested = _locked_joints_line(
-                source.locked_joints, loaded.mimic, unlocked_mimic
-            )
-            pairs = ", ".join(f"'{j}' follows '{leader}'" for j, leader in unlocked_mimic.items())
-            problems.add(
-                f"mimic joints ({pairs}) move with the joint they follow, which the controller "
-                f"does not model; lock them with it (a gripper), in [robot]: {line}"
-            )
-        problems.raise_if_any(suggested)
-        if not np.isfinite(source.gravity):
-            raise ParameterError(f"gravity: expected a finite number [m/s^2], got {source.gravity}")
-        model = full
-        if source.locked_joints:
-            model = pin.buildReducedModel(
-                full,
-                *_lock_arguments(full, source.locked_joints, loaded.mimic, loaded.mimic_affine),
-            )
-        if model.nv == 0:
-            raise RobotModelError(f"{where}: the model has no moving joint")
-        model.gravity.linear = np.array([0.0, 0.0, -source.gravity])
-        file_effects = _read_only_effects(model)
-        for name in JOINT_EFFECTS:  # loaded rigid: the effects are the plant's to choose
-            setattr(model, name, np.zeros(model.nv))
+        """The checks and locks common to every format, then the model and its details."""
+        _check_joint_types(loaded)
+        full, continuous = angle_model(loaded.full)
+        source = _checked_locks(loaded, full, source)
+        model, file_effects = _reduced_rigid(loaded, full, source)
         info = loaded.urdf
         robot = cls(model, source, info.path if info is not None else Path(source.name), [])
         if info is not None:
@@ -534,14 +566,7 @@ class RobotModel:
         robot.mimic, robot.mimic_affine = dict(loaded.mimic), dict(loaded.mimic_affine)
         robot.continuous = np.array([j in continuous for j in robot.joint_names], dtype=bool)
         robot.model_warnings = tuple(loaded.warnings)
-        # A moving body with no mass or inertia makes M singular and ABA return NaN.
-        try:
-            np.linalg.cholesky(robot.mass_matrix(robot.home()))
-        except np.linalg.LinAlgError:
-            raise RobotModelError(
-                f"{where}: the mass matrix is not positive definite at the home "
-                "configuration; every moving body needs mass or inertia about its joint"
-            ) from None
+        _check_mass_matrix(robot, loaded.where)
         for text in loaded.warnings:
             warn_once(text)
         return robot
@@ -781,7 +806,6 @@ class RobotModel:
 
         return visual_geometry(
             self,
-            _display_mesh_loader(),
             lambda full: _lock_arguments(
                 full, self.source.locked_joints, self.mimic, self.mimic_affine
             ),
@@ -804,21 +828,6 @@ def _read_only_effects(model: pin.Model) -> dict[str, np.ndarray]:
     for arr in effects.values():
         arr.flags.writeable = False
     return effects
-
-
-def _display_mesh_loader() -> dict[str, Any]:
-    """``mesh_loader`` for a geometry that is only displayed, as keyword arguments.
-
-    Pinocchio loads every mesh into a collision structure; the cheapest
-    bounding-volume tree (axis-aligned boxes) costs 0.23 s instead of 0.58 s
-    for the Panda's eleven COLLADA meshes, and the replay reads only the
-    meshes' files, scales and placements. Empty if coal is not importable.
-    """
-    try:
-        import coal
-    except ImportError:  # pragma: no cover - pin ships coal
-        return {}
-    return {"mesh_loader": coal.MeshLoader(coal.BV_AABB)}
 
 
 def _lock_arguments(

@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from stsmc_pin.config import Experiment, paper_case_config
-from stsmc_pin.control import DISCRETIZATIONS
+from stsmc_pin.control.sta import SCHEMES
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.metrics import STEADY_AFTER, compute_metrics
 from stsmc_pin.result import Result, write_text_atomic
@@ -577,10 +577,8 @@ def robustness_study(
         ParameterError: An unknown discretization or a duration below 1.5 s.
     """
     for d in discretizations:
-        if d not in DISCRETIZATIONS:
-            raise ParameterError(
-                f"discretizations: '{d}' unknown; accepted: {', '.join(DISCRETIZATIONS)}"
-            )
+        if d not in SCHEMES:
+            raise ParameterError(f"discretizations: '{d}' unknown; accepted: {', '.join(SCHEMES)}")
     if not discretizations:
         raise ParameterError("discretizations: expected at least one")
     dur = (QUICK_DURATION if quick else FULL_DURATION) if duration is None else float(duration)

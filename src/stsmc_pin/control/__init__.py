@@ -33,7 +33,6 @@ from stsmc_pin.control.gains import BarrierGains as BarrierGains  # former names
 from stsmc_pin.control.gains import FixedGains as FixedGains
 from stsmc_pin.control.gains import GainSchedule as GainSchedule
 from stsmc_pin.control.sta import (
-    DISCRETIZATIONS,
     explicit_sta,
     explicit_sta_step,
     implicit_sta,
@@ -93,9 +92,13 @@ __all__ = [
 
 
 def __getattr__(name: str) -> object:
-    """``CONTROLLER_KINDS`` and ``OVERRIDES``: read from :data:`CONTROLLERS` when asked."""
+    """``CONTROLLER_KINDS``, ``OVERRIDES`` and ``DISCRETIZATIONS``: read from the registries when asked."""
     if name in ("CONTROLLER_KINDS", "OVERRIDES"):
         from stsmc_pin.control import factory
 
         return getattr(factory, name)
+    if name == "DISCRETIZATIONS":
+        from stsmc_pin.control.sta import SCHEMES
+
+        return SCHEMES.names()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

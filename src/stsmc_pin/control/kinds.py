@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 from pydantic import Field
 
 from stsmc_pin.control.gains import GainScheduleParams
-from stsmc_pin.control.sta import DISCRETIZATIONS
+from stsmc_pin.control.sta import SCHEMES
 from stsmc_pin.control.surface import (
     SURFACES,
     NonsingularSurfaceParams,
@@ -206,7 +206,7 @@ class StaKeys(ControllerParams):
     de_min: PerJointPositive | None = Field(
         None, description="nonsingular floor of |de| [rad/s] (1e-3)"
     )
-    discretization: choice_field(DISCRETIZATIONS) | None = Field(  # type: ignore[valid-type]
+    discretization: choice_field(SCHEMES) | None = Field(  # type: ignore[valid-type]
         None, description="STA scheme (the package's default)"
     )
     delay_compensation: Flag | None = Field(None, description="start each step from s + h u")

@@ -222,8 +222,12 @@ for _scheme in (
 ):
     SCHEMES.add(_scheme.name, _scheme)
 
-DISCRETIZATIONS = SCHEMES.names()
-"""Names of the STA discretizations (those declared with the package)."""
+
+def __getattr__(name: str) -> object:
+    """``DISCRETIZATIONS``: the names in :data:`SCHEMES` when asked (plugins' included)."""
+    if name == "DISCRETIZATIONS":
+        return SCHEMES.names()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def sta_step(discretization: str, h: float) -> StaStep:

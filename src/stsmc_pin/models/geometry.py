@@ -131,12 +131,14 @@ def missing_meshes_warning(robot: RobotModel, failures: Sequence[str]) -> str:
     )
 
 
-def visual_geometry(robot: RobotModel, mesh_loader: dict[str, Any], lock: Any) -> pin.GeometryModel:
+def visual_geometry(robot: RobotModel, lock: Any) -> pin.GeometryModel:
     """The visual geometry placed on ``robot``'s (reduced) model; warns once for stand-ins.
+
+    The meshes are not loaded (:mod:`stsmc_pin.visual` reads their files,
+    scales and placements).
 
     Args:
         robot: The arm.
-        mesh_loader: Unused (the meshes are not loaded: :mod:`stsmc_pin.visual`).
         lock: ``lock(full) -> (joint ids, q)`` for ``pin.buildReducedModel``.
     """
     if not robot.urdf_xml:

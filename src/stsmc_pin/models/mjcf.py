@@ -20,13 +20,14 @@ import hashlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from stsmc_pin.errors import MissingDependencyError, RobotModelError, one_line
 from stsmc_pin.meshes import parse_xml
-from stsmc_pin.models.problems import Problems
+from stsmc_pin.models.problems import Problems, unlimited_warning
 from stsmc_pin.models.urdf import read_model_bytes
 
 #: MuJoCo's joint types: 0 free, 1 ball, 2 slide, 3 hinge.
@@ -95,11 +96,28 @@ def read_mjcf(path: Path) -> MjcfInfo:
         ) from None
     problems = Problems(f"MJCF {path}")
     info = MjcfInfo(model=model, path=path, files={str(path): hashlib.sha256(raw).hexdigest()})
-    effort = np.full(model.nv, math.inf)
+    effects = _joint_effects(mj, model, problems)
+    info.coupled = _coupled_joints(mj)
+    problems.raise_if_any()
+    model.effortLimit = _actuator_efforts(mj, model)
+    for name, values in effects.items():
+        setattr(model, name, values)
+    names = list(model.names)[1:]
+    for label, values in (("effort", model.effortLimit), ("velocity", model.velocityLimit)):
+        missing = [
+            n for n, x in zip(names, np.asarray(values), strict=True) if not math.isfinite(x)
+        ]
+        if missing:
+            info.warnings.append(unlimited_warning(path, label, missing))
+    return info
+
+
+def _joint_effects(mj: Any, model: pin.Model, problems: Problems) -> dict[str, np.ndarray]:
+    """MuJoCo's damping, friction loss and armature per joint; other joint types are problems."""
     effects = {name: np.zeros(model.nv) for name in ("damping", "friction", "armature")}
-    for j in range(mj.njnt):  # type: ignore[attr-defined]
-        name = mj.joint(j).name  # type: ignore[attr-defined]
-        jtype = int(mj.jnt_type[j])  # type: ignore[attr-defined]
+    for j in range(mj.njnt):
+        name = mj.joint(j).name
+        jtype = int(mj.jnt_type[j])
         if jtype not in (_HINGE, _SLIDE):
             kind = {0: "free", 1: "ball"}.get(jtype, str(jtype))
             problems.add(f"joint '{name or j}' is a {kind} joint; only hinge and slide joints")
@@ -110,37 +128,36 @@ def read_mjcf(path: Path) -> MjcfInfo:
             )
             continue
         iv = model.joints[model.getJointId(name)].idx_v
-        dof = int(mj.jnt_dofadr[j])  # type: ignore[attr-defined]
-        effects["damping"][iv] = mj.dof_damping[dof]  # type: ignore[attr-defined]
-        effects["friction"][iv] = mj.dof_frictionloss[dof]  # type: ignore[attr-defined]
-        effects["armature"][iv] = mj.dof_armature[dof]  # type: ignore[attr-defined]
-    for a in range(mj.nu):  # type: ignore[attr-defined]
-        if int(mj.actuator_trntype[a]) != _TRN_JOINT:  # type: ignore[attr-defined]
+        dof = int(mj.jnt_dofadr[j])
+        effects["damping"][iv] = mj.dof_damping[dof]
+        effects["friction"][iv] = mj.dof_frictionloss[dof]
+        effects["armature"][iv] = mj.dof_armature[dof]
+    return effects
+
+
+def _actuator_efforts(mj: Any, model: pin.Model) -> np.ndarray:
+    """Each joint's torque bound [N m] from the actuators driving it (inf without one)."""
+    effort = np.full(model.nv, math.inf)
+    for a in range(mj.nu):
+        if int(mj.actuator_trntype[a]) != _TRN_JOINT:
             continue
-        joint = mj.joint(int(mj.actuator_trnid[a, 0])).name  # type: ignore[attr-defined]
+        joint = mj.joint(int(mj.actuator_trnid[a, 0])).name
         if not model.existJointName(joint):
             continue
         limit = _actuator_limit(mj, a)
         if limit is not None:
             iv = model.joints[model.getJointId(joint)].idx_v
             effort[iv] = min(effort[iv], limit)
-    for e in range(mj.neq):  # type: ignore[attr-defined]
-        if int(mj.eq_type[e]) == _EQ_JOINT and int(mj.eq_obj2id[e]) >= 0:  # type: ignore[attr-defined]
-            follower = mj.joint(int(mj.eq_obj1id[e])).name  # type: ignore[attr-defined]
-            info.coupled[follower] = mj.joint(int(mj.eq_obj2id[e])).name  # type: ignore[attr-defined]
-    problems.raise_if_any()
-    model.effortLimit = effort
-    for name, values in effects.items():
-        setattr(model, name, values)
-    names = list(model.names)[1:]
-    for label, values in (("effort", effort), ("velocity", np.array(model.velocityLimit))):
-        missing = [n for n, x in zip(names, values, strict=True) if not math.isfinite(x)]
-        if missing:
-            info.warnings.append(
-                f"{path}: no {label} limit on joint{'s' if len(missing) > 1 else ''} "
-                f"{', '.join(missing)} (taken as unlimited)"
-            )
-    return info
+    return effort
+
+
+def _coupled_joints(mj: Any) -> dict[str, str]:
+    """Joint equality constraints: follower to the joint it follows."""
+    coupled: dict[str, str] = {}
+    for e in range(mj.neq):
+        if int(mj.eq_type[e]) == _EQ_JOINT and int(mj.eq_obj2id[e]) >= 0:
+            coupled[mj.joint(int(mj.eq_obj1id[e])).name] = mj.joint(int(mj.eq_obj2id[e])).name
+    return coupled
 
 
 def _actuator_limit(mj: object, a: int) -> float | None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 
 from stsmc_pin.errors import MAX_PROBLEMS, ModelProblemsError, ModelWarning
 
@@ -16,6 +17,12 @@ def warn_once(text: str) -> None:
         return
     _STATED.add(text)
     warnings.warn(text, ModelWarning, stacklevel=3)
+
+
+def unlimited_warning(path: object, label: str, joints: Sequence[str]) -> str:
+    """The warning of a model file without a ``label`` (effort, velocity) limit on ``joints``."""
+    plural = "s" if len(joints) > 1 else ""
+    return f"{path}: no {label} limit on joint{plural} {', '.join(joints)} (taken as unlimited)"
 
 
 class Problems:

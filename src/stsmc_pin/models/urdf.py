@@ -27,7 +27,7 @@ from typing import Any
 from xml.etree.ElementTree import Element, tostring
 
 from stsmc_pin.meshes import parse_xml
-from stsmc_pin.models.problems import Problems
+from stsmc_pin.models.problems import Problems, unlimited_warning
 
 #: Joint types a fixed-base arm may have.
 SUPPORTED_JOINTS = ("revolute", "continuous", "prismatic", "fixed")
@@ -141,11 +141,6 @@ def resolve_mesh(
     if not candidate.is_absolute():
         candidate = model_dir / candidate
     return (candidate if candidate.is_file() else None), None
-
-
-def sha256_file(path: Path) -> str:
-    """The SHA-256 of a file's bytes, as hex."""
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def read_model_bytes(path: Path, what: str) -> bytes:
@@ -319,70 +314,72 @@ def _check_inertial_elements(root: Element, problems: Problems) -> None:
 
 
 def _check_joints(robot: Any, info: UrdfInfo, problems: Problems) -> None:
+    """Every joint's type, links, dynamics, limits and mimic; the tree; the meshes listed."""
     links = {link.name for link in robot.links}
-    children: set[str] = set()
-    no_effort: list[str] = []
-    no_velocity: list[str] = []
     for joint in robot.joints:
-        name, jtype = joint.name, joint.type
-        children.add(joint.child)
-        if jtype not in SUPPORTED_JOINTS:
-            problems.add(
-                f"joint '{name}' has type '{jtype}'; supported: {', '.join(SUPPORTED_JOINTS)} "
-                "(a fixed-base arm)"
-            )
-            continue
-        for role, link in (("parent", joint.parent), ("child", joint.child)):
-            if link not in links:
-                problems.add(f"joint '{name}' names {role} link '{link}', which does not exist")
-        for key in ("damping", "friction"):
-            value = getattr(joint.dynamics, key, None) if joint.dynamics is not None else None
-            if value is not None and float(value) < 0.0:
-                problems.add(
-                    f"joint '{name}' <dynamics {key}> is '{float(value):g}', expected a finite "
-                    "number >= 0"
-                )
-        if jtype == "fixed":
-            continue
-        info.joint_types[name] = jtype
-        limit = joint.limit
-        if limit is None and jtype != "continuous":
-            problems.add(
-                f"{jtype} joint '{name}' has no <limit> element: add "
-                '<limit lower="..." upper="..." effort="..." velocity="..."/>'
-                + (' or declare it type="continuous"' if jtype == "revolute" else "")
-            )
-            continue
-        if jtype != "continuous" and (limit.lower is None or limit.upper is None):
-            problems.add(
-                f"{jtype} joint '{name}' has a <limit> without lower/upper (it would be read "
-                'as locked at 0): add lower="..." upper="..." [rad or m]'
-                + (' or declare it type="continuous"' if jtype == "revolute" else "")
-            )
-        if limit is None or limit.effort is None:
-            no_effort.append(name)
-            info.no_limit.setdefault(name, set()).add("effort")
-        if limit is None or limit.velocity is None:
-            no_velocity.append(name)
-            info.no_limit.setdefault(name, set()).add("velocity")
-        if joint.mimic is not None:
-            info.mimic[name] = joint.mimic.joint
-            info.mimic_affine[name] = (
-                float(joint.mimic.multiplier if joint.mimic.multiplier is not None else 1.0),
-                float(joint.mimic.offset if joint.mimic.offset is not None else 0.0),
-            )
-    roots = links - children
+        _check_joint(joint, links, info, problems)
+    roots = links - {joint.child for joint in robot.joints}
     if links and len(roots) != 1:
         problems.add(f"expected one root link, found {len(roots)}: {sorted(roots)}")
-    for label, names in (("effort", no_effort), ("velocity", no_velocity)):
+    for label in ("effort", "velocity"):
+        names = [name for name, keys in info.no_limit.items() if label in keys]
         if names:
-            info.warnings.append(
-                f"{info.path}: no {label} limit on joint{'s' if len(names) > 1 else ''} "
-                f"{', '.join(names)} (taken as unlimited)"
-            )
+            info.warnings.append(unlimited_warning(info.path, label, names))
     for link in robot.links:
         for role, items in (("visual", link.visuals), ("collision", link.collisions)):
             for item in items:
                 mesh = item.geometry.mesh if item.geometry is not None else None
                 if mesh is not None:
                     info.meshes.append(MeshRef(link.name, role, str(mesh.filename)))
+
+
+def _check_joint(joint: Any, links: set[str], info: UrdfInfo, problems: Problems) -> None:
+    """One joint: its type, its links, its dynamics, then (if it moves) limits and mimic."""
+    name, jtype = joint.name, joint.type
+    if jtype not in SUPPORTED_JOINTS:
+        problems.add(
+            f"joint '{name}' has type '{jtype}'; supported: {', '.join(SUPPORTED_JOINTS)} "
+            "(a fixed-base arm)"
+        )
+        return
+    for role, link in (("parent", joint.parent), ("child", joint.child)):
+        if link not in links:
+            problems.add(f"joint '{name}' names {role} link '{link}', which does not exist")
+    for key in ("damping", "friction"):
+        value = getattr(joint.dynamics, key, None) if joint.dynamics is not None else None
+        if value is not None and float(value) < 0.0:
+            problems.add(
+                f"joint '{name}' <dynamics {key}> is '{float(value):g}', expected a finite "
+                "number >= 0"
+            )
+    if jtype == "fixed":
+        return
+    info.joint_types[name] = jtype
+    if not _check_limit(name, jtype, joint.limit, info, problems):
+        return
+    if joint.mimic is not None:
+        info.mimic[name] = joint.mimic.joint
+        info.mimic_affine[name] = (
+            float(joint.mimic.multiplier if joint.mimic.multiplier is not None else 1.0),
+            float(joint.mimic.offset if joint.mimic.offset is not None else 0.0),
+        )
+
+
+def _check_limit(name: str, jtype: str, limit: Any, info: UrdfInfo, problems: Problems) -> bool:
+    """A moving joint's ``<limit>``; the missing effort and velocity noted. False: none where needed."""
+    either = ' or declare it type="continuous"' if jtype == "revolute" else ""
+    if limit is None and jtype != "continuous":
+        problems.add(
+            f"{jtype} joint '{name}' has no <limit> element: add "
+            '<limit lower="..." upper="..." effort="..." velocity="..."/>' + either
+        )
+        return False
+    if jtype != "continuous" and (limit.lower is None or limit.upper is None):
+        problems.add(
+            f"{jtype} joint '{name}' has a <limit> without lower/upper (it would be read "
+            'as locked at 0): add lower="..." upper="..." [rad or m]' + either
+        )
+    for key in ("effort", "velocity"):
+        if limit is None or getattr(limit, key) is None:
+            info.no_limit.setdefault(name, set()).add(key)
+    return True
