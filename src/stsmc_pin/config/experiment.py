@@ -81,41 +81,34 @@ def is_paper_arm(robot: RobotModel) -> bool:
     return robot.source.kind == "default"
 
 
-def _resolve_robot(table: RobotTable, base_dir: Path) -> tuple[dict[str, Any], RobotModel]:
-    locked = list(table.locked_joints)
+def _robot_source(table: RobotTable, base_dir: Path) -> tuple[RobotSource, str]:
+    """Where the ``[robot]`` table loads its arm from, and the key that names it."""
+    locked = tuple(table.locked_joints)
     dirs = [str(_resolve_path(base_dir, d)) for d in table.package_dirs]
     for i, d in enumerate(dirs):
         if not Path(d).is_dir():
             raise ConfigError(f"robot.package_dirs[{i}]: no such folder {d}")
-    resolved: dict[str, Any] = {}
-    xacro_args = dict(table.xacro_args)
+    if dirs and table.urdf is None and (table.mjcf is not None or table.example is not None):
+        raise ConfigError("robot.package_dirs: only used with robot.urdf")
+    gravity = STANDARD_GRAVITY if table.gravity is None else table.gravity
     if table.urdf is not None or table.mjcf is not None:
         key = "urdf" if table.urdf is not None else "mjcf"
         path = _resolve_path(base_dir, str(getattr(table, key)))
-        gravity = STANDARD_GRAVITY if table.gravity is None else table.gravity
-        if key == "mjcf" and dirs:
-            raise ConfigError("robot.package_dirs: only used with robot.urdf")
-        source = RobotSource(
-            key, str(path), tuple(locked), tuple(dirs), gravity, tuple(sorted(xacro_args.items()))
-        )
-        resolved[key] = str(path)
-        where = f"robot.{key}"
-    elif table.example is not None:
-        if dirs:
-            raise ConfigError("robot.package_dirs: only used with robot.urdf")
-        gravity = STANDARD_GRAVITY if table.gravity is None else table.gravity
-        source = RobotSource("example", table.example, tuple(locked), (), gravity)
-        resolved["example"] = table.example
-        where = "robot.example"
-    else:
-        if locked or dirs:
-            key = "locked_joints" if locked else "package_dirs"
-            raise ConfigError(f"robot.{key}: the default 2-link arm takes none (give robot.urdf)")
-        gravity = PAPER_GRAVITY if table.gravity is None else table.gravity
-        source = RobotSource("default", gravity=gravity)
-        where = "robot"
+        args = tuple(sorted(table.xacro_args.items()))
+        return RobotSource(key, str(path), locked, tuple(dirs), gravity, args), f"robot.{key}"
+    if table.example is not None:
+        return RobotSource("example", table.example, locked, (), gravity), "robot.example"
+    if locked or dirs:
+        key = "locked_joints" if locked else "package_dirs"
+        raise ConfigError(f"robot.{key}: the default 2-link arm takes none (give robot.urdf)")
+    gravity = PAPER_GRAVITY if table.gravity is None else table.gravity
+    return RobotSource("default", gravity=gravity), "robot"
+
+
+def _load_robot(source: RobotSource, where: str) -> RobotModel:
+    """The arm of ``source``; a refusal names the ``[robot]`` key."""
     try:
-        robot = RobotModel.from_source(source)
+        return RobotModel.from_source(source)
     except ModelProblemsError as exc:
         raise ConfigProblemsError(f"{where}: {exc.where}", exc.problems, exc.more) from None
     except RobotModelError as exc:
@@ -124,12 +117,20 @@ def _resolve_robot(table: RobotTable, base_dir: Path) -> tuple[dict[str, Any], R
         raise ConfigError(
             f"robot.{text}" if text.startswith("locked_joints") else f"{where}: {text}"
         ) from None
-    resolved["locked_joints"] = locked
-    if dirs:
-        resolved["package_dirs"] = dirs
-    if xacro_args:
-        resolved["xacro_args"] = xacro_args
-    resolved["gravity"] = gravity
+
+
+def _resolve_robot(table: RobotTable, base_dir: Path) -> tuple[dict[str, Any], RobotModel]:
+    source, where = _robot_source(table, base_dir)
+    robot = _load_robot(source, where)
+    resolved: dict[str, Any] = {}
+    if source.kind in ("urdf", "mjcf", "example"):
+        resolved[source.kind] = source.name
+    resolved["locked_joints"] = list(table.locked_joints)
+    if source.package_dirs:
+        resolved["package_dirs"] = list(source.package_dirs)
+    if table.xacro_args:
+        resolved["xacro_args"] = dict(table.xacro_args)
+    resolved["gravity"] = source.gravity
     return resolved, robot
 
 
