@@ -274,55 +274,20 @@ def holdout_table(spec: TuneSpec, preset: Evaluation, tuned: Evaluation) -> str:
 
 
 def _report(result: TuneResult, preset: Evaluation | None, tuned: Evaluation | None) -> str:
-    from stsmc_pin.tune.study import completed, trial_evaluation
+    from stsmc_pin.tune.study import PRESET_ATTR, completed
 
     spec, best = result.spec, result.best
     trials = completed(result.study)
-    feasible = sum(bool((e := trial_evaluation(t)) and e.feasible) for t in trials)
-    origin = f" `{spec.path.name}`" if spec.path else ""
     out = io.StringIO()
-    out.write(f"# Tuning{origin}\n\n")
-    out.write(
-        f"{len(trials)} completed trials ({feasible} feasible) of Optuna's TPE sampler, seed "
-        f"{spec.seed}; each trial ran its gains on {spec.robust.n_runs} robust runs (seed "
-        f"{spec.robust.seed}). Objective: the {spec.quantile:g}-quantile over the robust set "
-        f"of `{spec.objective}`"
-        + (
-            f" plus {spec.chattering_weight:g} x that of `chattering_max`"
-            if spec.chattering_weight
-            else ""
-        )
-        + ", to minimize. Feasible: every run completes"
-        + ("" if spec.allow_limit_exceeded else " within the URDF limits")
-        + (
-            f", and no joint saturates more than {spec.max_saturation_fraction:.1%} of the samples"
-            if spec.max_saturation_fraction is not None
-            else ""
-        )
-        + ".\n\n"
-    )
+    out.write(_report_intro(spec, trials))
     if best is None:
         out.write("**No trial met the constraints**: best.toml was not written.\n")
         return out.getvalue()
-    preset_params = spec.preset_params()
     out.write(
         f"Best feasible trial: {best.number}, objective {best.value:.4g} on the robust set.\n\n"
     )
-    out.write("| parameter | range | preset | tuned |\n|---|---|---|---|\n")
-    config = Experiment.from_dict(spec.tables, spec.base_dir).config
-    for p in spec.params:
-        for j, name in enumerate(p.names):
-            _, value = _lookup(config, p.key)
-            if isinstance(value, list):
-                shown = f"{value[j]:.4g}" if p.width else ", ".join(f"{v:.4g}" for v in value)
-            else:
-                shown = "n/a" if value is None else f"{value:.4g}"
-            out.write(
-                f"| `{name}` | {p.kind} [{p.low:g}, {p.high:g}] | {shown} | {best.params[name]:.4g} |\n"
-            )
-    if preset_params is not None:
-        from stsmc_pin.tune.study import PRESET_ATTR
-
+    out.write(_params_table(spec, best.params))
+    if spec.preset_params() is not None:
         ran = [t for t in trials if t.user_attrs.get(PRESET_ATTR)]
         if ran:
             out.write(
@@ -337,6 +302,50 @@ def _report(result: TuneResult, preset: Evaluation | None, tuned: Evaluation | N
     )
     out.write(holdout_table(spec, preset, tuned))
     return out.getvalue()
+
+
+def _report_intro(spec: TuneSpec, trials: list[Any]) -> str:
+    """The report's title and its paragraph on the search, objective and constraints."""
+    from stsmc_pin.tune.study import trial_evaluation
+
+    feasible = sum(bool((e := trial_evaluation(t)) and e.feasible) for t in trials)
+    origin = f" `{spec.path.name}`" if spec.path else ""
+    weight = (
+        f" plus {spec.chattering_weight:g} x that of `chattering_max`"
+        if spec.chattering_weight
+        else ""
+    )
+    saturation = (
+        f", and no joint saturates more than {spec.max_saturation_fraction:.1%} of the samples"
+        if spec.max_saturation_fraction is not None
+        else ""
+    )
+    return (
+        f"# Tuning{origin}\n\n"
+        f"{len(trials)} completed trials ({feasible} feasible) of Optuna's TPE sampler, seed "
+        f"{spec.seed}; each trial ran its gains on {spec.robust.n_runs} robust runs (seed "
+        f"{spec.robust.seed}). Objective: the {spec.quantile:g}-quantile over the robust set "
+        f"of `{spec.objective}`{weight}, to minimize. Feasible: every run completes"
+        + ("" if spec.allow_limit_exceeded else " within the URDF limits")
+        + f"{saturation}.\n\n"
+    )
+
+
+def _params_table(spec: TuneSpec, tuned: Mapping[str, float]) -> str:
+    """Each tuned parameter: its range, the configuration's (preset's) value and the tuned one."""
+    lines = ["| parameter | range | preset | tuned |", "|---|---|---|---|"]
+    config = Experiment.from_dict(spec.tables, spec.base_dir).config
+    for p in spec.params:
+        _, value = _lookup(config, p.key)
+        for j, name in enumerate(p.names):
+            if isinstance(value, list):
+                shown = f"{value[j]:.4g}" if p.width else ", ".join(f"{v:.4g}" for v in value)
+            else:
+                shown = "n/a" if value is None else f"{value:.4g}"
+            lines.append(
+                f"| `{name}` | {p.kind} [{p.low:g}, {p.high:g}] | {shown} | {tuned[name]:.4g} |"
+            )
+    return "\n".join(lines) + "\n"
 
 
 def write_outputs(result: TuneResult, out: Path, *, executor: Any = None) -> dict[str, Path]:
