@@ -60,6 +60,8 @@ from stsmc_pin.fields import (
     describe,
     fail,
     joint_array,
+    parameter,
+    point,
     rows,
 )
 from stsmc_pin.reference import REFERENCES, Reference, ReferenceContext, ReferenceParams
@@ -122,28 +124,24 @@ class TaskPath(Protocol):
         ...
 
 
-def _rows(value: object, width: int, name: str, n: int | None = None) -> np.ndarray:
-    """``value`` as finite rows of ``width`` numbers (``n`` of them when given)."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name}: expected rows of {width} numbers, got {value!r}") from None
-    if arr.ndim != 2 or arr.shape[1] != width or (n is not None and arr.shape[0] != n):
-        rows = f"{n} rows" if n is not None else "rows"
-        raise ParameterError(f"{name}: expected {rows} of {width} numbers, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ParameterError(f"{name}: values must be finite, got {arr.tolist()}")
-    return arr
+_XYZ = "x, y, z [m] in the world frame"
+#: The rows of a task-space path: key to (width, what a row holds).
+_ROWS = {
+    "positions": (3, _XYZ),
+    "orientations": (4, "quaternion x, y, z, w"),
+    "rpy": (3, "roll, pitch, yaw [rad]"),
+}
+
+
+def _rows(value: object, name: str, n: int | None = None) -> np.ndarray:
+    """``value`` as ``n`` finite rows (any number when None) of the ``name`` key's width."""
+    width, what = _ROWS[name]
+    return np.array(parameter(name, rows, value, width, what, n), dtype=float)
 
 
 def _point(value: object, name: str) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name}: expected 3 numbers (x, y, z), got {value!r}") from None
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ParameterError(f"{name}: expected 3 finite numbers (x, y, z), got {value!r}")
-    return arr
+    """``value`` as three finite numbers (x, y, z)."""
+    return np.array(parameter(name, point, value), dtype=float)
 
 
 def _times(times: object) -> np.ndarray:
@@ -211,7 +209,7 @@ class WaypointPath:
         from scipy.interpolate import CubicSpline  # SciPy loads slowly; only paths need it
 
         t = _times(times)
-        p = _rows(positions, 3, "positions", t.shape[0])
+        p = _rows(positions, "positions", t.shape[0])
         if rotations is None:
             base = np.eye(3) if initial_rotation is None else np.asarray(initial_rotation)
             rotations = np.broadcast_to(base, (t.shape[0], 3, 3)).copy()
@@ -330,7 +328,7 @@ def _orientations(
     if orientations is not None and rpy is not None:
         raise ParameterError("orientations, rpy: give one of them, not both")
     if orientations is not None:
-        quat = _rows(orientations, 4, "orientations", n)
+        quat = _rows(orientations, "orientations", n)
         norms = np.linalg.norm(quat, axis=1)
         if np.any(norms < 1e-9):
             i = int(np.argmin(norms))
@@ -339,7 +337,7 @@ def _orientations(
         rot = np.array([pin.Quaternion(q[3], q[0], q[1], q[2]).toRotationMatrix() for q in quat])
         return rot, {"orientations": quat.tolist()}
     if rpy is not None:
-        angles = _rows(rpy, 3, "rpy", n)
+        angles = _rows(rpy, "rpy", n)
         rot = np.array([pin.rpy.rpyToMatrix(*row) for row in angles])
         return rot, {"rpy": angles.tolist()}
     return None, {}
@@ -711,7 +709,6 @@ def circle_reference(
 # ------------------------------------------------------------- the kinds
 
 #: A ``[x, y, z]`` position [m] per waypoint time.
-_XYZ = "x, y, z [m] in the world frame"
 
 
 class _TaskParams(ReferenceParams):
@@ -770,11 +767,7 @@ class CartesianParams(_TaskParams):
     @classmethod
     def _check_rows(cls, value: object, info: ValidationInfo) -> list[list[float]]:
         n = len(info.data["times"]) if "times" in info.data else None
-        width, what = {
-            "positions": (3, _XYZ),
-            "orientations": (4, "quaternion x, y, z, w"),
-            "rpy": (3, "roll, pitch, yaw [rad]"),
-        }[str(info.field_name)]
+        width, what = _ROWS[str(info.field_name)]
         return rows(value, width, what, n)
 
     def build(self, ctx: ReferenceContext) -> Reference:

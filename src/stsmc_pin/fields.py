@@ -198,7 +198,8 @@ def _texts(value: object) -> list[str]:
     return list(value)
 
 
-def _point(value: object) -> list[float]:
+def point(value: object) -> list[float]:
+    """Three finite numbers ``[x, y, z]``."""
     if isinstance(value, np.ndarray):
         value = value.tolist()
     if not isinstance(value, list | tuple) or len(value) != 3:
@@ -264,7 +265,7 @@ Text = Annotated[str, BeforeValidator(_text)]
 """A string."""
 Texts = Annotated[list[str], BeforeValidator(_texts)]
 """A list of strings."""
-Point = Annotated[list[float], Field(min_length=3, max_length=3), BeforeValidator(_point)]
+Point = Annotated[list[float], Field(min_length=3, max_length=3), BeforeValidator(point)]
 """Three numbers ``[x, y, z]``."""
 PerJoint = Annotated[float | list[float], BeforeValidator(_joint_field)]
 """A number (every joint) or one number per joint."""
