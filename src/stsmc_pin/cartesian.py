@@ -56,14 +56,13 @@ from stsmc_pin.fields import (
     Point,
     Positive,
     Text,
-    check_number,
-    describe,
-    fail,
+    Times,
     joint_array,
     parameter,
     point,
     rows,
 )
+from stsmc_pin.fields import times as check_times
 from stsmc_pin.reference import REFERENCES, Reference, ReferenceContext, ReferenceParams
 from stsmc_pin.robot import RobotModel
 from stsmc_pin.task_space import frame_id, frame_names
@@ -144,19 +143,9 @@ def _point(value: object, name: str) -> np.ndarray:
     return np.array(parameter(name, point, value), dtype=float)
 
 
-def _times(times: object) -> np.ndarray:
+def _times(value: object) -> np.ndarray:
     """Waypoint times [s]: at least 2, finite, >= 0, strictly increasing."""
-    try:
-        t = np.array(times, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"times: expected a list of times [s], got {times!r}") from None
-    if t.ndim != 1 or t.shape[0] < 2:
-        raise ParameterError(f"times: expected a list of at least 2 times [s], got {times!r}")
-    if not np.all(np.isfinite(t)) or t[0] < 0.0 or not np.all(np.diff(t) > 0.0):
-        raise ParameterError(
-            f"times: expected finite, strictly increasing times >= 0 [s], got {t.tolist()}"
-        )
-    return t
+    return np.array(parameter("times", check_times, value), dtype=float)
 
 
 def _unwrapped_rotvecs(rotations: np.ndarray) -> np.ndarray:
@@ -745,7 +734,7 @@ class _TaskParams(ReferenceParams):
 class CartesianParams(_TaskParams):
     """:func:`cartesian_reference`: the frame through Cartesian waypoints, at rest at the ends."""
 
-    times: list[float] = Field(description="[s], at least 2, increasing")
+    times: Times = Field(description="[s], at least 2, increasing")
     positions: list[list[float]] = Field(description=f"[m], one [{_XYZ}] per time")
     orientations: list[list[float]] | None = Field(
         None, description="one quaternion [x, y, z, w] per time (default: the initial one)"
@@ -753,15 +742,6 @@ class CartesianParams(_TaskParams):
     rpy: list[list[float]] | None = Field(
         None, description="[rad] one [roll, pitch, yaw] per time, instead of orientations"
     )
-
-    @field_validator("times", mode="before")
-    @classmethod
-    def _check_times(cls, value: object) -> list[float]:
-        if isinstance(value, np.ndarray):
-            value = value.tolist()
-        if not isinstance(value, list | tuple) or len(value) < 2:
-            fail(f"expected a list of at least 2 times [s], got {describe(value)}")
-        return [check_number(x, low=0.0, at=f"[{i}]") for i, x in enumerate(value)]
 
     @field_validator("positions", "orientations", "rpy", mode="before")
     @classmethod

@@ -198,6 +198,22 @@ def _texts(value: object) -> list[str]:
     return list(value)
 
 
+def times(value: object, *, low: float | None = 0.0) -> list[float]:
+    """At least two finite, strictly increasing times [s], each >= ``low`` (none when None)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, list | tuple) or len(value) < 2:
+        fail(f"expected a list of at least 2 numbers [s], got {describe(value)}")
+    t = [check_number(x, low=low, at=f"[{i}]") for i, x in enumerate(value)]
+    if any(b <= a for a, b in zip(t, t[1:], strict=False)):
+        fail(f"must be strictly increasing, got {t}")
+    return t
+
+
+Times = Annotated[list[float], BeforeValidator(times)]
+"""At least two strictly increasing times >= 0 [s]."""
+
+
 def point(value: object) -> list[float]:
     """Three finite numbers ``[x, y, z]``."""
     if isinstance(value, np.ndarray):

@@ -40,13 +40,15 @@ from stsmc_pin.fields import (
     Params,
     PerJoint,
     PerJointNonNegative,
-    check_number,
+    Times,
     describe,
     expand,
     fail,
     joint_array,
     joint_values,
+    parameter,
 )
+from stsmc_pin.fields import times as check_times
 from stsmc_pin.registry import Registry
 from stsmc_pin.robot import RobotModel
 
@@ -298,19 +300,11 @@ class WaypointsReference:
         positions: Sequence[Sequence[float]] | np.ndarray,
         bc_type: str = "clamped",
     ) -> None:
+        t = np.array(parameter("times", check_times, times, low=None))
         try:
-            t = np.array(times, dtype=float)
             p = np.array(positions, dtype=float)
         except (TypeError, ValueError):
-            raise ParameterError(
-                "times, positions: expected a list of numbers and a list of rows of numbers"
-            ) from None
-        if t.ndim != 1 or t.shape[0] < 2:
-            raise ParameterError(f"times: expected a list of at least 2 times [s], got {times!r}")
-        if not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0.0):
-            raise ParameterError(
-                f"times: expected finite, strictly increasing times [s], got {t.tolist()}"
-            )
+            raise ParameterError("positions: expected a list of rows of numbers") from None
         if p.ndim != 2 or p.shape[0] != t.shape[0] or p.shape[1] < 1:
             raise ParameterError(
                 f"positions: expected {t.shape[0]} rows (one per time) of one value per joint, "
@@ -501,21 +495,6 @@ class QuinticParams(ReferenceParams):
         if self.q0 is None or self.q1 is None or self.t1 is None:
             return self.resolved(ctx).build(ctx)
         return QuinticReference(self.q0, self.q1, self.t1, self.t0, nv=ctx.nv)
-
-
-def _times(value: object) -> list[float]:
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    if not isinstance(value, list | tuple) or len(value) < 2:
-        fail(f"expected a list of at least 2 numbers [s], got {describe(value)}")
-    t = [check_number(x, low=0.0, at=f"[{i}]") for i, x in enumerate(value)]
-    if any(b <= a for a, b in zip(t, t[1:], strict=False)):
-        fail(f"must be strictly increasing, got {t}")
-    return t
-
-
-#: At least two increasing times >= 0 [s].
-Times = Annotated[list[float], BeforeValidator(_times)]
 
 
 def _bc_type(value: object) -> str:
