@@ -374,7 +374,7 @@ class CompiledController:
         subclasses then set their own initial values.
         """
         for array in self._state:
-            array.fill(0)
+            array[...] = 0
         set_history(self._record, False, False)
         self._start(t0)
 

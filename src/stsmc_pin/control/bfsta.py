@@ -35,7 +35,7 @@ docs/robustness.md gives the measured runs with and without a delay.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, ClassVar, Generic, NamedTuple, TypeVar
 
 import numpy as np
@@ -254,62 +254,125 @@ class StaLaw(NamedTuple):
     tau_max: np.ndarray
 
 
+STA_JOINT = np.dtype(
+    [
+        *((name, np.float64) for name in ("s", "k1", "k2", "w", "u", "u_prev", "u_prev2")),
+        *((name, np.float64) for name in ("s_prev", "d", "a", "b_in", "a_req", "w_prev")),
+        *((name, np.int64) for name in ("clamp_count", "saturation_count", "held")),
+        *((name, np.bool_) for name in ("switched", "clamp_hit", "saturated")),
+    ],
+    align=True,
+)
+"""One joint's state in :class:`SlidingStaController`'s compiled step (a numpy record).
+
+Fields:
+    s: Sliding variable [unit of s].
+    k1: First STA gain.
+    k2: Second STA gain.
+    w: STA integral state [unit of s / s].
+    u: Sliding rate applied over the sample [unit of s / s].
+    u_prev: ``u`` of the previous sample.
+    u_prev2: ``u`` of the sample before (delay compensation).
+    s_prev: ``s`` of the previous sample (``"implicit-dc"``).
+    d: Disturbance rate measured over the last sample [unit of s / s].
+    a: Commanded acceleration [rad/s^2].
+    b_in: Input gain of the surface from ``u`` to ``a``.
+    a_req: Acceleration requested before the torque limit [rad/s^2].
+    w_prev: ``w`` before this sample's STA step.
+    clamp_count: Samples with the clamp active since reset.
+    saturation_count: Samples with a limited torque since reset.
+    held: Samples the gain schedule was held (its clock is ``t - h held``).
+    switched: Whether the gain schedule is on the barrier.
+    clamp_hit: Whether the barrier clamp was active this sample.
+    saturated: Whether the torque was at its limit this sample.
+"""
+
+
 class StaState(NamedTuple):
-    """The state of :class:`SlidingStaController`'s compiled step, per joint.
+    """The state of :class:`SlidingStaController`'s compiled step.
+
+    The per-joint scalars are one numpy record per joint: the compiled step
+    reads and writes them through the record, with none of the reference
+    counting an array per signal costs.
 
     Attributes:
-        s: Sliding variable [unit of s].
-        k1: First STA gain.
-        k2: Second STA gain.
-        w: STA integral state [unit of s / s].
-        u: Sliding rate applied over the sample [unit of s / s].
-        u_prev: ``u`` of the previous sample.
-        u_prev2: ``u`` of the sample before (delay compensation).
-        s_prev: ``s`` of the previous sample (``"implicit-dc"``).
-        d: Disturbance rate measured over the last sample [unit of s / s].
-        a: Commanded acceleration [rad/s^2].
-        tau: Torque [N m].
-        b_in: Input gain of the surface from ``u`` to ``a``.
-        a_req: Acceleration requested before the torque limit [rad/s^2].
-        w_prev: ``w`` before this sample's STA step.
+        joints: One :data:`STA_JOINT` record per joint, shape (nv,).
+        tau: Torque [N m], shape (nv,).
         work: (nv, nv) work array of the limited samples.
-        switched: Whether the gain schedule is on the barrier.
-        clamp_hit: Whether the barrier clamp was active this sample.
-        saturated: Whether the torque was at its limit this sample.
-        clamp_count: Samples with the clamp active since reset.
-        saturation_count: Samples with a limited torque since reset.
-        held: Samples the gain schedule was held (its clock is ``t - h held``).
     """
 
-    s: np.ndarray
-    k1: np.ndarray
-    k2: np.ndarray
-    w: np.ndarray
-    u: np.ndarray
-    u_prev: np.ndarray
-    u_prev2: np.ndarray
-    s_prev: np.ndarray
-    d: np.ndarray
-    a: np.ndarray
+    joints: np.ndarray
     tau: np.ndarray
-    b_in: np.ndarray
-    a_req: np.ndarray
-    w_prev: np.ndarray
     work: np.ndarray
-    switched: np.ndarray
-    clamp_hit: np.ndarray
-    saturated: np.ndarray
-    clamp_count: np.ndarray
-    saturation_count: np.ndarray
-    held: np.ndarray
 
     @classmethod
     def zeros(cls, nv: int) -> StaState:
         """The state of ``nv`` joints, all zero."""
-        floats = [np.zeros(nv) for _ in range(14)]
-        flags = [np.zeros(nv, dtype=bool) for _ in range(3)]
-        counts = [np.zeros(nv, dtype=np.int64) for _ in range(3)]
-        return cls._make([*floats, np.zeros((nv, nv)), *flags, *counts])
+        return cls(np.zeros(nv, dtype=STA_JOINT), np.zeros(nv), np.zeros((nv, nv)))
+
+
+@jit
+def _history(
+    x: Any, s: float, h: float, delay_comp: bool, dc: bool, have_prev: bool
+) -> tuple[float, float]:
+    """Joint record ``x``'s history at this sample; ``(s0, d)``: where the STA step starts, and ``d``.
+
+    With delay compensation ``s0`` is ``s`` predicted one sample on; for a
+    scheme that uses the disturbance, ``d`` is measured over the last sample
+    (0 before the first).
+    """
+    if delay_comp:
+        x["u_prev2"] = x["u_prev"]
+    if delay_comp or dc:
+        x["u_prev"] = x["u"]  # u_(k-1), as applied
+    d = 0.0
+    if dc:
+        if have_prev:
+            applied = x["u_prev2"] if delay_comp else x["u_prev"]
+            x["d"] = (s - x["s_prev"]) / h - applied
+        d = x["d"]
+        x["s_prev"] = s
+    s0 = s
+    if delay_comp:
+        s0 = x["u_prev"] * h + s
+        if dc:
+            s0 = s0 + d * h
+    return s0, d
+
+
+@jit
+def _joint_gains(
+    gains: GainRecord, x: Any, j: int, t: float, h: float, abs_s0: float, held: bool
+) -> tuple[float, float]:
+    """Joint ``j``'s ``(k1, k2)`` this sample, kept from the last one while ``held``."""
+    if held:
+        x["clamp_hit"] = False
+        x["held"] += 1
+        return x["k1"], x["k2"]
+    # the schedule's clock: elapsed time less the held samples
+    k1, k2, switched, clamp_hit = gains_joint(gains, j, t - h * x["held"], abs_s0, x["switched"])
+    x["k1"], x["k2"], x["switched"], x["clamp_hit"] = k1, k2, switched, clamp_hit
+    x["clamp_count"] += clamp_hit
+    return k1, k2
+
+
+@jit
+def _limit_torque(
+    M: np.ndarray, nle: np.ndarray, tau_max: np.ndarray, h: float, x: StaState
+) -> None:
+    """The feasible torque, the rates it gives, the integrals conditioned to them."""
+    joints = x.joints
+    nv = joints.shape[0]
+    for j in range(nv):
+        joints[j]["a_req"] = joints[j]["a"]
+    a, saturated = joints["a"], joints["saturated"]
+    scale_into_limits(M, nle, a, x.tau, tau_max, saturated, x.work)
+    for j in range(nv):
+        r = joints[j]
+        r["saturation_count"] += r["saturated"]
+        u_sat = (r["a"] - r["a_req"]) / r["b_in"] + r["u"]
+        r["w"] = condition(r["w_prev"], u_sat, r["k2"] * h)
+        r["u"] = u_sat
 
 
 @jit
@@ -336,64 +399,35 @@ def _sliding_sta_step(
         an argument of the wrong size (nothing is changed then).
     """
     law, x = record.law, record.state
-    nv = x.s.shape[0]
+    joints = x.joints
+    nv = joints.shape[0]
     bad = check_sizes(nv, q, v, q_ref, v_ref, a_ref, M, nle)
     if bad:
         return bad
-    scheme = law.scheme
+    surface, gains, scheme, delay_comp = law.surface, law.gains, law.scheme, law.delay_compensation
     h = scheme.h
-    delay_comp = law.delay_compensation
     dc = uses_disturbance(scheme)
     have_prev = record.have_prev
     held = record.limited  # torque limited at the last sample: hold the schedule
     for j in range(nv):
-        s, a_eq, b_in = surface_terms(law.surface, j, q[j] - q_ref[j], v[j] - v_ref[j])
-        x.s[j] = s
-        x.b_in[j] = b_in
-        if delay_comp:
-            x.u_prev2[j] = x.u_prev[j]
-        if delay_comp or dc:
-            x.u_prev[j] = x.u[j]  # u_(k-1), as applied
-        d = 0.0
-        if dc:
-            if have_prev:
-                applied = x.u_prev2[j] if delay_comp else x.u_prev[j]
-                x.d[j] = (s - x.s_prev[j]) / h - applied
-            d = x.d[j]
-            x.s_prev[j] = s
-        s0 = s  # where the step starts: predicted one sample on with delay compensation
-        if delay_comp:
-            s0 = x.u_prev[j] * h + s
-            if dc:
-                s0 = s0 + d * h
-        if held:
-            k1, k2 = x.k1[j], x.k2[j]
-            x.clamp_hit[j] = False
-            x.held[j] += 1
-        else:  # the schedule's clock: elapsed time less the held samples
-            k1, k2, switched, clamp_hit = gains_joint(
-                law.gains, j, t - h * x.held[j], abs(s0), x.switched[j]
-            )
-            x.k1[j], x.k2[j], x.switched[j], x.clamp_hit[j] = k1, k2, switched, clamp_hit
-            x.clamp_count[j] += clamp_hit
-        x.w_prev[j] = x.w[j]
-        u, w = sta_update(scheme, s0, x.w[j], k1, k2, d)
-        x.u[j], x.w[j] = u, w
-        x.a[j] = command(a_ref[j], a_eq, b_in, u)
+        r = joints[j]
+        s, a_eq, b_in = surface_terms(surface, j, q[j] - q_ref[j], v[j] - v_ref[j])
+        r["s"], r["b_in"] = s, b_in
+        s0, d = _history(r, s, h, delay_comp, dc, have_prev)
+        k1, k2 = _joint_gains(gains, r, j, t, h, abs(s0), held)
+        r["w_prev"] = r["w"]
+        u, w = sta_update(scheme, s0, r["w"], k1, k2, d)
+        r["u"], r["w"] = u, w
+        r["a"] = command(a_ref[j], a_eq, b_in, u)
     if dc:
         record.have_prev = True
-    computed_torque(M, x.a, nle, x.tau)
+    computed_torque(M, joints["a"], nle, x.tau)
     limited = exceeds(x.tau, law.tau_max)
-    if limited:  # feasible torque, the rates it gives, the integrals conditioned to them
-        x.a_req[:] = x.a
-        scale_into_limits(M, nle, x.a, x.tau, law.tau_max, x.saturated, x.work)
-        for j in range(nv):
-            x.saturation_count[j] += x.saturated[j]
-            u_sat = (x.a[j] - x.a_req[j]) / x.b_in[j] + x.u[j]
-            x.w[j] = condition(x.w_prev[j], u_sat, x.k2[j] * h)
-            x.u[j] = u_sat
+    if limited:
+        _limit_torque(M, nle, law.tau_max, h, x)
     elif held:
-        x.saturated[:] = False
+        for j in range(nv):
+            joints[j]["saturated"] = False
     record.limited = limited
     return 0
 
@@ -452,18 +486,7 @@ class SlidingStaController(CompiledController):
         state = StaState.zeros(nv)
         super().__init__(robot, law.scheme.h, _sliding_sta_step, law, state)
         self.tau_max = law.tau_max
-        self.signals = ControllerSignals(
-            s=state.s,
-            k1=state.k1,
-            k2=state.k2,
-            w=state.w,
-            clamp_hit=state.clamp_hit,
-            clamp_count=state.clamp_count,
-            switched=state.switched,
-            u=state.u,
-            saturated=state.saturated,
-            saturation_count=state.saturation_count,
-        )
+        self.signals = self._signals()
         self.reset()
 
     def reset(self, t0: float | None = None) -> None:
@@ -474,9 +497,19 @@ class SlidingStaController(CompiledController):
                 ``t - t0``. None: the time of the first step after the reset.
         """
         super().reset(t0)
-        law, state = self._law, self._state
-        state.w[:] = law.w0
-        initial_gains(law.gains, state.k1, state.k2)
+        law, joints = self._law, self._state.joints
+        joints["w"] = law.w0
+        initial_gains(law.gains, joints["k1"], joints["k2"])
+
+    def _signals(self) -> ControllerSignals:
+        """The signals: views of the state's per-joint fields (and its torque)."""
+        joints = self._state.joints
+        return ControllerSignals(**{f.name: joints[f.name] for f in fields(ControllerSignals)})
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """The copy's record and signals, on the copy's own state."""
+        super().__setstate__(state)
+        self.signals = self._signals()
 
 
 class BfStaController(SlidingStaController):
