@@ -238,7 +238,24 @@ class _PlainRecord:
         self.law, self.state, self.have_prev, self.limited = law, state, have_prev, limited
 
 
-class ControllerRecord(structref.StructRefProxy):
+class _TypedProxy(structref.StructRefProxy):
+    """A ``StructRef`` proxy whose Numba type is a slot, read in C at each call.
+
+    Numba's dispatcher types an argument it has no fast path for by reading
+    its ``_numba_type_``; the base class's is a property, Python code run at
+    every call of a compiled function that takes the record.
+    """
+
+    __slots__ = ("_numba_type_",)
+
+    @classmethod
+    def _numba_box_(cls, ty: types.StructRef, mi: Any) -> Any:  # noqa: D102
+        instance = super()._numba_box_(ty, mi)
+        instance._numba_type_ = ty
+        return instance
+
+
+class ControllerRecord(_TypedProxy):
     """What a compiled step reads and writes, passed to it by reference.
 
     A Numba ``StructRef`` (a plain object under ``NUMBA_DISABLE_JIT=1``),
