@@ -178,6 +178,10 @@ class _Progress:
         self._bar.close()
 
 
+# What _log_sample returns when an output has the wrong size (a joint code is +-(j + 1)).
+_BAD_OUTPUT = -(2**31)
+
+
 @jit
 def _log_sample(
     log: np.ndarray,
@@ -187,19 +191,21 @@ def _log_sample(
     s: np.ndarray,
     k1: np.ndarray,
     k2: np.ndarray,
+    limits: np.ndarray,
 ) -> int:
-    """Write sample ``k`` of ``q, v`` (from ``x = [q, v]``), ``tau, s, k1, k2`` into ``log``.
+    """Write sample ``k`` of ``q, v`` (from ``x = [q, v]``), ``tau, s, k1, k2`` into ``log``,
+    then test ``x`` against the joint ``limits`` (one compiled call per sample).
 
     ``log`` rows are ``[q, v, q_ref, v_ref, tau, s, k1, k2]``; the reference
     rows are written by the caller.
 
     Returns:
-        0, or 1 if one of ``tau, s, k1, k2`` is not of size nv (nothing
-        written then).
+        :data:`_BAD_OUTPUT` if one of ``tau, s, k1, k2`` is not of size nv
+        (nothing written then); else what :func:`_limit_violation` returns.
     """
     nv = log.shape[2]
     if tau.shape[0] != nv or s.shape[0] != nv or k1.shape[0] != nv or k2.shape[0] != nv:
-        return 1
+        return _BAD_OUTPUT
     for j in range(nv):
         log[0, k, j] = x[j]
         log[1, k, j] = x[nv + j]
@@ -207,7 +213,7 @@ def _log_sample(
         log[5, k, j] = s[j]
         log[6, k, j] = k1[j]
         log[7, k, j] = k2[j]
-    return 0
+    return _limit_violation(x, limits)
 
 
 def _output_error(nv: int, **arrays: np.ndarray) -> ParameterError:
@@ -479,6 +485,10 @@ def _run_loop(
     """The closed loop, logged into ``log`` sample by sample until the end or a stop."""
     nv, dt, n_samples, t_grid = setup.plant.nv, setup.dt, setup.n_samples, setup.t_grid
     limit, joint_limits, names = setup.limit, setup.joint_limits, controller.robot.joint_names
+    # Unchecked: limits no state is outside of.
+    checked = (
+        joint_limits if check_limits else np.array([[-np.inf], [np.inf], [np.inf]]) * np.ones(nv)
+    )
     advance, x = _start_plant(setup)
     q, v = x[:nv], x[nv:]  # views: the plant step moves them
     log_qref, log_vref = log[2], log[3]
@@ -523,10 +533,11 @@ def _run_loop(
                     tau = np.clip(tau_c, -limit, limit, out=tau_sat)
                     limit_hits += tau != tau_c
                 signals = controller.signals
-                if _log_sample(log, k, x, tau, signals.s, signals.k1, signals.k2):
+                bad = _log_sample(log, k, x, tau, signals.s, signals.k1, signals.k2, checked)
+                if bad == _BAD_OUTPUT:
                     raise _output_error(nv, tau=tau, s=signals.s, k1=signals.k1, k2=signals.k2)
                 n_done = k + 1
-                if check_limits and (bad := _limit_violation(x, joint_limits)):
+                if bad:
                     out.stop("limit_exceeded", _violation_message(t, bad, x, joint_limits, names))
                     break
                 if last:

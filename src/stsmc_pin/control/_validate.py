@@ -8,7 +8,9 @@ built for a robot.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -112,6 +114,32 @@ def joint_vector(value: object, nv: int, name: str, writable: bool = False) -> n
 def as_plain(value: PerJoint) -> float | list[float]:
     """A per-joint value as plain Python (float or list), for ``to_dict``."""
     return list(value) if isinstance(value, tuple) else value
+
+
+def plain_fields(record: Any) -> dict[str, object]:
+    """A parameter record's fields (a dataclass's, in order) as plain Python, for ``to_dict``.
+
+    A nested record gives its own ``to_dict()``, a per-joint value a float or
+    a list (:func:`as_plain`), anything else itself.
+    """
+    out: dict[str, object] = {}
+    for f in dataclasses.fields(record):
+        value = getattr(record, f.name)
+        out[f.name] = value.to_dict() if hasattr(value, "to_dict") else as_plain(value)
+    return out
+
+
+_RecordT = TypeVar("_RecordT")
+
+
+def from_fields(cls: type[_RecordT], data: Mapping[str, object], where: str) -> _RecordT:
+    """``cls(**data)`` once ``data`` has exactly the fields of the dataclass ``cls``.
+
+    Raises:
+        ParameterError: Missing or unknown key (named, with ``where``), or invalid value.
+    """
+    check_keys(data, [f.name for f in dataclasses.fields(cls)], where, required=True)  # type: ignore[arg-type]
+    return cls(**data)
 
 
 def check_keys(

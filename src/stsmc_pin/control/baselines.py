@@ -18,10 +18,10 @@ from stsmc_pin._jit import jit
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
-    as_plain,
-    check_keys,
+    from_fields,
     joint_array,
     per_joint,
+    plain_fields,
 )
 from stsmc_pin.control.base import (
     CompiledController,
@@ -73,7 +73,7 @@ class CtPdParams:
 
     def to_dict(self) -> dict[str, object]:
         """Plain-Python form, accepted back by :meth:`from_dict`."""
-        return {"kp": as_plain(self.kp), "kd": as_plain(self.kd)}
+        return plain_fields(self)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, object]) -> CtPdParams:
@@ -82,8 +82,7 @@ class CtPdParams:
         Raises:
             ParameterError: Missing or unknown key, or invalid value.
         """
-        check_keys(data, ("kp", "kd"), "ct-pd", required=True)
-        return cls(**data)  # type: ignore[arg-type]
+        return from_fields(cls, data, "ct-pd")
 
 
 class ComputedTorquePD(CompiledController):

@@ -45,11 +45,11 @@ from stsmc_pin._jit import jit
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
-    as_plain,
     check_keys,
     choice,
     joint_array,
     per_joint,
+    plain_fields,
     scalar,
 )
 from stsmc_pin.control.base import (
@@ -189,13 +189,7 @@ class StaParams(Generic[GainParamsT]):
 
     def to_dict(self) -> dict[str, object]:
         """Plain-Python form, accepted back by :meth:`from_dict`."""
-        return {
-            "surface": self.surface.to_dict(),
-            "gains": self.gains.to_dict(),
-            "discretization": self.discretization,
-            "delay_compensation": self.delay_compensation,
-            "w0": as_plain(self.w0),
-        }
+        return plain_fields(self)
 
     @classmethod
     def from_dict(cls: type[_StaParamsT], data: Mapping[str, object]) -> _StaParamsT:

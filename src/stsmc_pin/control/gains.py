@@ -36,12 +36,13 @@ from stsmc_pin._jit import fmin, jit, kind_function
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
-    as_plain,
     check_keys,
     choice,
+    from_fields,
     joint_array,
     joint_vector,
     per_joint,
+    plain_fields,
     scalar,
 )
 from stsmc_pin.errors import ParameterError
@@ -85,7 +86,7 @@ class GainScheduleParams:
 
     def to_dict(self) -> dict[str, object]:
         """Plain-Python form, accepted back by :meth:`from_dict`."""
-        return {k: as_plain(getattr(self, k)) for k in ("rho", "zeta", "b", "eps")}
+        return plain_fields(self)
 
     @classmethod
     def from_dict(
@@ -96,9 +97,7 @@ class GainScheduleParams:
         Raises:
             ParameterError: Missing or unknown key, or invalid value.
         """
-        keys = ("rho", "zeta", "b", "eps")
-        check_keys(data, keys, where, required=True)
-        return cls(**data)  # type: ignore[arg-type]
+        return from_fields(cls, data, where)
 
 
 @dataclass(frozen=True)
@@ -144,13 +143,7 @@ class BarrierGainParams:
 
     def to_dict(self) -> dict[str, object]:
         """Plain-Python form, accepted back by :meth:`from_dict`."""
-        return {
-            "k1": self.k1.to_dict(),
-            "k2": self.k2.to_dict(),
-            "t1": self.t1,
-            "mode": self.mode,
-            "delta": self.delta,
-        }
+        return plain_fields(self)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, object]) -> BarrierGainParams:
@@ -195,7 +188,7 @@ class FixedGainParams:
 
     def to_dict(self) -> dict[str, object]:
         """Plain-Python form, accepted back by :meth:`from_dict`."""
-        return {"k1": as_plain(self.k1), "k2": as_plain(self.k2)}
+        return plain_fields(self)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, object]) -> FixedGainParams:
@@ -204,8 +197,7 @@ class FixedGainParams:
         Raises:
             ParameterError: Missing or unknown key, or invalid value.
         """
-        check_keys(data, ("k1", "k2"), "fixed gains", required=True)
-        return cls(**data)  # type: ignore[arg-type]
+        return from_fields(cls, data, "fixed gains")
 
 
 class GainScheduleRecord(NamedTuple):

@@ -29,11 +29,11 @@ from stsmc_pin._jit import fmax, jit, kind_function, sig
 from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
-    as_plain,
     check_keys,
     joint_array,
     joint_vector,
     per_joint,
+    plain_fields,
 )
 from stsmc_pin.errors import ParameterError
 
@@ -71,12 +71,7 @@ class TerminalSurfaceParams:
 
     def to_dict(self) -> dict[str, object]:
         """Plain-Python form, accepted back by :func:`surface_params_from_dict`."""
-        return {
-            "surface": "terminal",
-            "beta": as_plain(self.beta),
-            "alpha": as_plain(self.alpha),
-            "e_min": as_plain(self.e_min),
-        }
+        return {"surface": "terminal", **plain_fields(self)}
 
 
 @dataclass(frozen=True)
@@ -113,12 +108,7 @@ class NonsingularSurfaceParams:
 
     def to_dict(self) -> dict[str, object]:
         """Plain-Python form, accepted back by :func:`surface_params_from_dict`."""
-        return {
-            "surface": "nonsingular",
-            "beta": as_plain(self.beta),
-            "gamma": as_plain(self.gamma),
-            "de_min": as_plain(self.de_min),
-        }
+        return {"surface": "nonsingular", **plain_fields(self)}
 
 
 SurfaceParams = TerminalSurfaceParams | NonsingularSurfaceParams
