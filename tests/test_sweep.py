@@ -3,18 +3,24 @@
 from __future__ import annotations
 
 import csv
+import fcntl
 import json
 import math
 import os
+import pty
+import re
 import signal
+import struct
 import subprocess
 import sys
+import termios
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from process_helpers import read_until
 
 from stsmc_pin.cli import main
 from stsmc_pin.errors import ConfigError
@@ -267,6 +273,39 @@ def test_local_pool_and_dask_give_the_same_rows(tmp_path: Path, dask_client: Any
     assert _without_wall(pool.rows) == _without_wall(inline.rows)
     assert _without_wall(dask.rows) == _without_wall(inline.rows)
     assert _without_wall(_rows(tmp_path / "dask" / "runs.csv")) == _without_wall(pool.rows)
+
+
+def test_any_concurrent_futures_executor_gives_the_same_rows(tmp_path: Path) -> None:
+    from concurrent.futures import ProcessPoolExecutor
+
+    sweep = Sweep.from_toml(_write(tmp_path, BASE + VARY))
+    inline = run_sweep(sweep, workers=1, progress=False)
+    with ProcessPoolExecutor(2) as executor:
+        pooled = run_sweep(sweep, tmp_path / "out", executor=executor, progress=False)
+    assert _without_wall(_rows(tmp_path / "out" / "runs.csv")) == _without_wall(inline.rows)
+    assert pooled.ran == sweep.n_runs
+
+
+def test_progress_bar_with_eta_on_a_terminal(tmp_path: Path) -> None:
+    path = _write(tmp_path, BASE + VARY)
+    master, slave = pty.openpty()
+    # A terminal of 24 x 100 characters (a bare pty reports none, and tqdm trims to it).
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "stsmc_pin.cli", "sweep", str(path), "--out", str(tmp_path / "o")]
+        + ["--workers", "1", "--no-figures"],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=slave,
+    )
+    os.close(slave)
+    try:
+        output = read_until(master, None, timeout=600)
+    finally:
+        os.close(master)
+    assert proc.wait(timeout=60) == 0, output
+    # tqdm's bar: runs done of 6, then [elapsed<remaining (the ETA), rate].
+    assert re.search(rb"\d/6 \[\d\d:\d\d<\d\d:\d\d", output), output
 
 
 #: Longer runs, so that the sweep is surely in the middle when it is disturbed.

@@ -42,6 +42,9 @@ from stsmc_pin.sweep.spec import Sweep, sweep_columns
 
 #: Times the worker process running a run may die before the run is recorded as an error.
 MAX_WORKER_DEATHS = 2
+#: Runs kept in flight per worker: one running and one queued, so that a worker starts
+#: its next run without waiting for this process to collect the last one.
+RUNS_PER_WORKER = 2
 
 
 @dataclass
@@ -185,14 +188,14 @@ def _as_executor(executor: Any) -> tuple[Executor, int]:
     """A concurrent.futures executor and how many runs to keep in flight on it."""
     if hasattr(executor, "get_executor") and hasattr(executor, "nthreads"):  # a Dask Client
         threads = sum(dict(executor.nthreads()).values()) or 1
-        return executor.get_executor(pure=False), 2 * threads
+        return executor.get_executor(pure=False), RUNS_PER_WORKER * threads
     if not callable(getattr(executor, "submit", None)):
         raise ConfigError(
             f"executor: expected a concurrent.futures.Executor or a dask Client, "
             f"got {type(executor).__name__}"
         )
     workers = getattr(executor, "_max_workers", None) or default_workers()
-    return executor, 2 * int(workers)
+    return executor, RUNS_PER_WORKER * int(workers)
 
 
 def _progress_bar(total: int, initial: int, enabled: bool | None) -> Any:
@@ -317,7 +320,7 @@ def _executor_for(
     if local is not None:
         if n_todo:
             local.warm_up(sweep)
-        return local, owned, local.pool, local.workers
+        return local, owned, local.pool, RUNS_PER_WORKER * local.workers
     if executor is None:
         return None, False, _Inline(), 1
     return (None, False, *_as_executor(executor))

@@ -67,6 +67,8 @@ class RunRecord:
         wall_s: Wall time of the run in the worker [s].
         metrics: Every metric, when asked for.
         result: The run, when asked for.
+        cpu_s: CPU time of the run in the worker's thread [s] (benchmarks
+            tell the executor's own cost from the runs' with it).
     """
 
     index: int
@@ -76,6 +78,7 @@ class RunRecord:
     wall_s: float
     metrics: dict[str, Any] | None = None
     result: Result | None = None
+    cpu_s: float = 0.0
 
 
 def _worst(values: Sequence[float | None] | None) -> float | None:
@@ -97,7 +100,7 @@ def row_values(metrics: Mapping[str, Any]) -> dict[str, float | None]:
 
 def execute(task: RunTask) -> RunRecord:
     """Build and simulate one run; never raises for a bad run (status ``"error"``)."""
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.thread_time()
     try:
         experiment = Experiment.from_dict(task.tables, task.base_dir)
         result = experiment.run(progress=False)
@@ -111,6 +114,7 @@ def execute(task: RunTask) -> RunRecord:
             dict.fromkeys(METRIC_COLUMNS),
             " ".join(text.split()),
             time.perf_counter() - wall0,
+            cpu_s=time.thread_time() - cpu0,
         )
     return RunRecord(
         task.index,
@@ -120,6 +124,7 @@ def execute(task: RunTask) -> RunRecord:
         time.perf_counter() - wall0,
         metrics if task.keep_metrics else None,
         result if task.keep_result else None,
+        time.thread_time() - cpu0,
     )
 
 
