@@ -356,6 +356,27 @@ def test_a_killed_worker_loses_no_run(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+def test_a_killed_dask_worker_loses_no_run(tmp_path: Path, dask_client: Any) -> None:
+    path = _write(tmp_path, SLOW)
+    sweep = Sweep.from_toml(path)
+    pids = list(dask_client.run(os.getpid).values())
+    killed: list[int] = []
+
+    def kill_once(_: Any) -> None:  # after the first row: the other worker is mid-run
+        if not killed:
+            os.kill(pids[0], signal.SIGKILL)
+            killed.append(pids[0])
+
+    out = tmp_path / "out"
+    run_sweep(sweep, out, executor=dask_client, progress=False, figures=False, on_record=kill_once)
+    assert killed
+    rows = _each_once(out / "runs.csv", 8)
+    assert all(r["status"] != "error" for r in rows)  # Dask ran the lost runs again
+    reference = run_sweep(sweep, workers=1, progress=False)
+    assert _without_wall(rows) == _without_wall(reference.rows)
+
+
+@pytest.mark.slow
 def test_an_interrupted_sweep_resumes(tmp_path: Path) -> None:
     path = _write(tmp_path, SLOW)
     out = tmp_path / "out"
