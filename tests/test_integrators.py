@@ -192,6 +192,20 @@ def test_non_finite_torque_leaves_the_state(two_link: RobotModel) -> None:
         assert integrator.period(0.0, DT, np.array([1.0, 0.0])) == 0
 
 
+@pytest.mark.parametrize("bad", [math.inf, -math.inf])
+def test_an_infinite_torque_is_reported_not_integrated(bad: float) -> None:
+    """A plant whose acceleration is then infinite but not nan: still code 1, state untouched.
+
+    (Pinocchio's ABA turns an infinite torque into nan; a decoupled plant
+    ``a = u / m - q`` keeps it infinite.)
+    """
+    x0 = np.array([0.3, -0.2, 0.1, 0.0])
+    for integrator in (FixedStepRK(2), AdaptiveRK(1e-8)):
+        integrator.reset(lambda q, v, u: u / np.array([2.0, 1.0]) - q, x0)
+        assert integrator.period(0.0, DT, np.array([bad, 0.0])) == 1
+        np.testing.assert_array_equal(integrator.x, x0)
+
+
 def test_a_period_stops_at_the_step_cap(two_link: RobotModel) -> None:
     """Beyond ``max_steps`` tries a period ends short of its sample, with the state reached."""
     fd = _pinocchio_fd(two_link)
