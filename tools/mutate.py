@@ -98,6 +98,7 @@ SUBSET = (
     "tests/test_integrators.py::test_step_shortened_to_end_on_the_sample",
     "tests/test_integrators.py::test_non_finite_torque_leaves_the_state",
     "tests/test_integrators.py::test_an_infinite_torque_is_reported_not_integrated",
+    "tests/test_integrators.py::test_a_non_finite_acceleration_from_a_finite_torque_is_divergence",
     "tests/test_plant.py::test_forward_dynamics_matches_the_closed_form",
     "tests/test_plant.py::test_each_effect_alone",
     "tests/test_plant.py::test_simulated_run_matches_the_closed_form",
