@@ -77,6 +77,16 @@ def _pinocchio_fd(robot: RobotModel) -> Any:
     return lambda q, v, u: robot.aba(q, v, u).copy()
 
 
+def _counted(fd: Any, calls: list[int]) -> Any:
+    """``fd`` that appends to ``calls`` at each call."""
+
+    def counted(q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+        calls.append(1)
+        return fd(q, v, u)
+
+    return counted
+
+
 def test_the_point_masses_are_the_packaged_arm(two_link: RobotModel) -> None:
     """The written-afresh model is the arm the package simulates (to its 1e-12 tip inertias)."""
     rng = np.random.default_rng(3)
@@ -158,15 +168,9 @@ def test_fixed_rk4_counts_four_aba_calls_per_step(two_link: RobotModel) -> None:
 
 def test_adaptive_counts_its_aba_calls(two_link: RobotModel) -> None:
     """One ABA per stage evaluated: counted by wrapping the forward dynamics."""
-    calls = []
-    fd = _pinocchio_fd(two_link)
-
-    def counted(q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
-        calls.append(1)
-        return fd(q, v, u)
-
+    calls: list[int] = []
     integrator = AdaptiveRK(1e-12)
-    integrator.reset(counted, np.array([0.1, 0.2, 12.0, -15.0]))
+    integrator.reset(_counted(_pinocchio_fd(two_link), calls), np.array([0.1, 0.2, 12.0, -15.0]))
     for k, tau in enumerate(_stiff_torques(10)):
         integrator.period(k * DT, (k + 1) * DT, tau)
     assert integrator.aba_calls == len(calls) > 2 * 10 * 7  # several steps per period
@@ -186,10 +190,13 @@ def test_step_shortened_to_end_on_the_sample(two_link: RobotModel) -> None:
 
 def test_non_finite_torque_leaves_the_state(two_link: RobotModel) -> None:
     for integrator in (FixedStepRK(2), AdaptiveRK(1e-8)):
-        integrator.reset(_pinocchio_fd(two_link), np.array([0.3, -0.2, 0.0, 0.0]))
+        calls: list[int] = []
+        integrator.reset(_counted(_pinocchio_fd(two_link), calls), np.array([0.3, -0.2, 0, 0]))
         assert integrator.period(0.0, DT, np.array([np.nan, 0.0])) == 1
         np.testing.assert_array_equal(integrator.x, [0.3, -0.2, 0.0, 0.0])
+        assert integrator.aba_calls == len(calls) == 1  # stage 0's, counted
         assert integrator.period(0.0, DT, np.array([1.0, 0.0])) == 0
+        assert integrator.aba_calls == len(calls) > 1
 
 
 @pytest.mark.parametrize("bad", [math.inf, -math.inf])
