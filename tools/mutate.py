@@ -16,6 +16,8 @@ source of every called module, so only what a mutant changes is recompiled.
     python tools/mutate.py                        # every mutant, report on stdout
     python tools/mutate.py --list                 # the mutants, not run
     python tools/mutate.py --only control/gains.py:barrier_gains_joint --json out.json
+    python tools/mutate.py --only integrators.py --shard 2/2   # half of them (run 1/2 too)
+    python tools/mutate.py --only integrators.py --match "integrators.py:207 "
 
 Measurements go to docs/developers/mutation.md, with the command that printed them.
 """
@@ -96,6 +98,8 @@ SUBSET = (
     "tests/test_integrators.py::test_fixed_rk4_counts_four_aba_calls_per_step",
     "tests/test_integrators.py::test_adaptive_counts_its_aba_calls",
     "tests/test_integrators.py::test_step_shortened_to_end_on_the_sample",
+    "tests/test_integrators.py::test_a_period_stops_at_the_step_cap",
+    "tests/test_integrators.py::test_a_run_that_cannot_meet_its_tolerance_stops_with_time_and_state",
     "tests/test_integrators.py::test_non_finite_torque_leaves_the_state",
     "tests/test_integrators.py::test_an_infinite_torque_is_reported_not_integrated",
     "tests/test_integrators.py::test_a_non_finite_acceleration_from_a_finite_torque_is_divergence",
@@ -117,6 +121,8 @@ FIRST = {
     ),
     "plant.py": ("tests/test_plant", "tests/test_int", "tests/test_fast"),
     "control/limits.py": ("tests/test_limits_independent", "tests/test_control_limits"),
+    "control/gains.py": ("tests/test_control_gains", "tests/test_law_independent"),
+    "control/sta.py": ("tests/test_control_sta", "tests/test_law_independent"),
 }
 
 
@@ -307,25 +313,71 @@ def _failures(output: str) -> str:
 
 
 class _Failures:
-    """A pytest plugin that records the failed tests (and collections) and counts the passed."""
+    """A pytest plugin: the failed tests (and collections), the passed count, each test's time."""
 
     def __init__(self) -> None:
         self.ids: list[str] = []
         self.passed = 0
+        #: Setup, call and teardown [s] of each test, by node id.
+        self.seconds: dict[str, float] = {}
 
-    def pytest_runtest_logreport(self, report: object) -> None:
-        if getattr(report, "failed", False):
-            self.ids.append(str(getattr(report, "nodeid", "?")))
-        elif getattr(report, "when", "") == "call" and getattr(report, "passed", False):
+    def pytest_runtest_logreport(self, report: Any) -> None:
+        self.seconds[report.nodeid] = self.seconds.get(report.nodeid, 0.0) + report.duration
+        if report.failed:
+            self.ids.append(str(report.nodeid))
+        elif report.when == "call" and report.passed:
             self.passed += 1
 
-    def pytest_collectreport(self, report: object) -> None:
-        if getattr(report, "failed", False):
-            self.ids.append(str(getattr(report, "nodeid", "?")))
+    def pytest_collectreport(self, report: Any) -> None:
+        if report.failed:
+            self.ids.append(str(report.nodeid))
 
 
-def _pytest(args: list[str]) -> list[str]:
-    """Run pytest in this process, quietly; the failed node ids (empty: all passed).
+class _MutantTimeoutError(Exception):
+    """Raised in the running test when it takes longer than its budget."""
+
+
+class _Budget:
+    """A pytest plugin that stops a test running far longer than on the unmutated package.
+
+    A test's budget is ``factor`` times its time on the unmutated package,
+    plus the longest test of its file there (a module fixture may be built in
+    another test of the file when the order changes), plus ``slack`` [s]:
+    a mutant that makes a step loop (every adaptive step rejected, say) is
+    stopped there and counted killed, saying so; a slow survivor is not.
+    """
+
+    def __init__(self, base: dict[str, float], factor: float, slack: float) -> None:
+        self.factor, self.slack, self.base = factor, slack, base
+        self.longest: dict[str, float] = {}
+        for nodeid, seconds in base.items():
+            file = nodeid.split("::")[0]
+            self.longest[file] = max(self.longest.get(file, 0.0), seconds)
+        #: The tests stopped, with their budget [s].
+        self.stopped: list[str] = []
+        self._running = ""
+
+    def budget(self, nodeid: str) -> float:
+        """The budget [s] of the test ``nodeid``."""
+        longest = self.longest.get(nodeid.split("::")[0], max(self.base.values(), default=0.0))
+        return self.factor * (self.base.get(nodeid, longest) + longest) + self.slack
+
+    def ring(self, signum: int, frame: object) -> None:
+        """The SIGALRM handler: note the test, raise in it."""
+        self.stopped.append(f"{self._running} (budget {self.budget(self._running):.0f} s)")
+        signal.setitimer(signal.ITIMER_REAL, 5.0)  # again, should the test swallow it
+        raise _MutantTimeoutError(f"over its budget of {self.budget(self._running):.0f} s")
+
+    def pytest_runtest_logstart(self, nodeid: str, location: object) -> None:
+        self._running = nodeid
+        signal.setitimer(signal.ITIMER_REAL, self.budget(nodeid))
+
+    def pytest_runtest_logfinish(self, nodeid: str, location: object) -> None:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+
+
+def _pytest(args: list[str], budget: _Budget | None = None) -> tuple[list[str], dict[str, float]]:
+    """Run pytest in this process, quietly: the failed node ids (empty: all passed), the times.
 
     Raises:
         SystemExit: pytest did not run the tests (usage or internal error,
@@ -334,12 +386,13 @@ def _pytest(args: list[str]) -> list[str]:
     import pytest
 
     failures = _Failures()
+    plugins: list[object] = [failures] if budget is None else [failures, budget]
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        code = pytest.main(["-q", "-p", "no:cacheprovider", *args], plugins=[failures])
+        code = pytest.main(["-q", "-p", "no:cacheprovider", *args], plugins=plugins)
     if code == 0 and failures.passed and not failures.ids:
-        return []
+        return [], failures.seconds
     if code == 1 and failures.ids:
-        return failures.ids
+        return failures.ids, failures.seconds
     raise SystemExit(f"pytest {' '.join(args)} exited {code} ({failures.passed} passed): stopped")
 
 
@@ -365,40 +418,15 @@ def _function(module: types.ModuleType, function: str) -> Any:
     return vars(getattr(module, owner[0]))[name] if owner else getattr(module, name)
 
 
-class _MutantTimeoutError(Exception):
-    """Raised in the running test when a mutant's subset takes longer than its timeout."""
-
-
-@contextlib.contextmanager
-def _alarm(seconds: float) -> Any:
-    """Raise :class:`_MutantTimeoutError` in the main thread after ``seconds`` (a mutant that hangs).
-
-    Yields a list that holds True once the alarm went off.
-    """
-    fired: list[bool] = []
-
-    def ring(signum: int, frame: object) -> None:
-        fired.append(True)
-        signal.setitimer(signal.ITIMER_REAL, 5.0)  # again, should a test swallow it
-        raise _MutantTimeoutError(f"timeout after {seconds:g} s")
-
-    previous = signal.signal(signal.SIGALRM, ring)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield fired
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0.0)
-        signal.signal(signal.SIGALRM, previous)
-
-
-def run_in_process(selected: list[tuple[Mutant, str]], timeout: float) -> None:
+def run_in_process(selected: list[tuple[Mutant, str]], factor: float, slack: float) -> None:
     """Each mutant as plain Python in this process: its function's code swapped, pytest run.
 
     With ``NUMBA_DISABLE_JIT=1`` every compiled function is the plain Python
     function, called through the same object from every module, so swapping
     its ``__code__`` mutates every caller; nothing is re-imported or compiled.
-    A mutant whose subset runs longer than ``timeout`` [s] (an adaptive step
-    that never ends, say) is stopped by an alarm and counted killed.
+    A test that runs far longer than on the unmutated package (:class:`_Budget`:
+    an adaptive step that never ends, say) is stopped and the mutant counted
+    killed, saying so.
     """
     assert os.environ.get("NUMBA_DISABLE_JIT") == "1"
     import stsmc_pin
@@ -408,33 +436,40 @@ def run_in_process(selected: list[tuple[Mutant, str]], timeout: float) -> None:
             f"stsmc_pin comes from {stsmc_pin.__file__}: set PYTHONPATH={ROOT / 'src'}"
         )
     os.chdir(ROOT)
-    base = _pytest(["-x", *SUBSET])
-    if base:
-        raise SystemExit(f"the subset fails on the unmutated package: {base}")
+    t0 = time.perf_counter()
+    failed, seconds = _pytest(["-x", *SUBSET])
+    if failed:
+        raise SystemExit(f"the subset fails on the unmutated package: {failed}")
+    print(f"the subset on the unmutated package: {time.perf_counter() - t0:.0f} s", flush=True)
+    previous = signal.getsignal(signal.SIGALRM)
     for m, mutated in selected:
         module = importlib.import_module("stsmc_pin." + m.file[:-3].replace("/", "."))
         fn = _function(module, m.function)
         original = fn.__code__
+        budget = _Budget(seconds, factor, slack)
         t0 = time.perf_counter()
         fn.__code__ = _mutated_code(m, mutated, module)
+        signal.signal(signal.SIGALRM, budget.ring)
         try:  # do not edit the tree meanwhile: pytest reads the test files from it
-            with _alarm(timeout) as fired:
-                if m.named:  # every closed-loop test, not only the first that fails
-                    failed = _pytest(list(CLOSED_LOOP))
-                else:  # the tests of the mutated part first: most mutants die in seconds
-                    failed = _pytest(["-x", *_ordered(m.file)])
+            if m.named:  # every closed-loop test, not only the first that fails
+                failed, _ = _pytest(list(CLOSED_LOOP), budget)
+            else:  # the tests of the mutated part first: most mutants die in seconds
+                failed, _ = _pytest(["-x", *_ordered(m.file)], budget)
         except (_MutantTimeoutError, SystemExit):  # the alarm outside a test: pytest stopped
-            if not fired:
+            if not budget.stopped:
                 raise
-            failed = ["(outside a test)"]
         finally:
+            signal.setitimer(signal.ITIMER_REAL, 0.0)
+            signal.signal(signal.SIGALRM, previous)
             fn.__code__ = original
-        if fired:
-            failed = [f"timeout after {timeout:g} s in {', '.join(failed)}"]
+        if budget.stopped:
+            failed = [f"stopped: {', '.join(budget.stopped)}"]
         m.status, m.killed_by = ("killed", ", ".join(failed)) if failed else ("survived", "")
         m.seconds = time.perf_counter() - t0
         print(
-            f"{m.status:8} {m.file}:{m.line} {m.function}: {m.change}  [{m.killed_by}]", flush=True
+            f"{m.status:8} {m.file}:{m.line} {m.function}: {m.change}  [{m.killed_by}] "
+            f"{m.seconds:.0f} s",
+            flush=True,
         )
 
 
@@ -485,13 +520,38 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", nargs="*", default=[], help="file or file:function to mutate")
     parser.add_argument("--list", action="store_true", help="list the mutants without running")
+    parser.add_argument(
+        "--match", default="", help="only the mutants whose listed line contains this text"
+    )
     parser.add_argument("--json", type=Path, help="write the results here")
-    parser.add_argument("--timeout", type=float, default=400.0, help="per mutant [s]")
+    parser.add_argument(
+        "--timeout", type=float, default=1800.0, help="per mutant with --compiled [s]"
+    )
+    parser.add_argument(
+        "--factor",
+        type=float,
+        default=5.0,
+        help="a test is stopped after this many times its unmutated time (plain Python)",
+    )
+    parser.add_argument("--slack", type=float, default=60.0, help="plus this [s] (plain Python)")
+    parser.add_argument(
+        "--shard",
+        default="1/1",
+        help="K/N: run every N-th mutant from the K-th (the named ones in shard 1), for N processes",
+    )
     parser.add_argument(
         "--compiled", action="store_true", help="run the mutants compiled (default: plain Python)"
     )
     args = parser.parse_args()
-    selected = named_mutants() + mutants(args.only)
+    k, n = (int(part) for part in args.shard.split("/"))
+    if not 1 <= k <= n:
+        parser.error(f"--shard: expected K/N with 1 <= K <= N, got {args.shard!r}")
+    chosen = [
+        (m, text)
+        for m, text in mutants(args.only)
+        if args.match in f"{m.file}:{m.line} {m.function}: {m.change}"
+    ]
+    selected = (named_mutants() if k == 1 and not args.match else []) + chosen[k - 1 :: n]
     if args.list:
         for m, _ in selected:
             print(f"{m.file}:{m.line} {m.function}: {m.change}")
@@ -501,7 +561,7 @@ def main() -> None:
     if args.compiled:
         run(selected, args.timeout, compiled=True)
     elif os.environ.get("NUMBA_DISABLE_JIT") == "1":
-        run_in_process(selected, args.timeout)
+        run_in_process(selected, args.factor, args.slack)
     else:  # plain Python needs the variable before numba is imported: start again with it
         env = {**os.environ, "NUMBA_DISABLE_JIT": "1", "MPLBACKEND": "Agg"}
         raise SystemExit(subprocess.call([sys.executable, *sys.argv], env=env))
