@@ -233,11 +233,11 @@ def test_a_period_stops_at_the_step_cap(two_link: RobotModel) -> None:
     assert free.period(0.0, DT, tau) == 0 and free.t_reached == DT
     reached = []
     for cap in range(1, 50):
-        capped = AdaptiveRK(1e-12, max_steps=cap)
-        capped.reset(fd, x0)
+        capped, calls = AdaptiveRK(1e-12, max_steps=cap), list[int]()
+        capped.reset(_counted(fd, calls), x0)
         if capped.period(0.0, DT, tau) == 0:
             break
-        assert 0.0 <= capped.t_reached < DT and capped.aba_calls <= 7 * cap
+        assert 0.0 <= capped.t_reached < DT and 0 < capped.aba_calls == len(calls) <= 7 * cap
         # The state is the closed form's at the time reached: no step is half taken.
         x = _solve_period(x0, 0.0, capped.t_reached, tau) if capped.t_reached > 0 else x0
         np.testing.assert_allclose(capped.x, x, rtol=0, atol=1e-9)
