@@ -99,6 +99,7 @@ SUBSET = (
     "tests/test_integrators.py::test_adaptive_counts_its_aba_calls",
     "tests/test_integrators.py::test_step_shortened_to_end_on_the_sample",
     "tests/test_integrators.py::test_a_period_stops_at_the_step_cap",
+    "tests/test_integrators.py::test_a_step_of_the_minimum_length_is_accepted_whatever_its_error",
     "tests/test_integrators.py::test_a_run_that_cannot_meet_its_tolerance_stops_with_time_and_state",
     "tests/test_integrators.py::test_non_finite_torque_leaves_the_state",
     "tests/test_integrators.py::test_an_infinite_torque_is_reported_not_integrated",
