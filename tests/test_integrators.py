@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from scipy.integrate import RK23, RK45, solve_ivp
 
 from stsmc_pin.cli import DEMO_VARIANTS
 from stsmc_pin.config import DEFAULT_PLANT_TOLERANCE, Experiment, paper_case_config
@@ -150,6 +150,87 @@ def test_tolerance_honoured_on_a_stiff_case(two_link: RobotModel, tableau: Any) 
     assert all(e <= tol * n for e, n in zip(errors["adaptive"], steps, strict=True))
     assert min(errors["rk4"]) > 100 * tol
     assert integrators["adaptive"].aba_calls > 20 * tableau.stages
+
+
+def _plain_adaptive_period(
+    fd: Any, x: np.ndarray, span: float, tau: np.ndarray, tol: float, dt: float, pair: Any
+) -> tuple[np.ndarray, float, int, int]:
+    """One control period of an embedded pair with the step rule of :class:`AdaptiveRK`'s docstring.
+
+    Written afresh on scipy's coefficients (``pair`` is ``RK45`` or ``RK23``):
+    accept when the largest ``|dt_step E.k|`` is at most ``tol`` (or the step
+    is down to 1e-9 of the period), propose ``0.9 err^(-1/order)`` times the
+    step (between 0.2x and 5x), shorten the step that would pass the sample
+    (within 1e-12 of it counts as reaching it) and keep the longer proposal
+    for the next period; the last stage's derivative starts the next step.
+
+    Returns:
+        The state at the end of the period, the step proposed for the next,
+        the steps accepted and the calls of ``fd``.
+    """
+    nv, s = x.shape[0] // 2, len(pair.B)
+    expo, dt_min = -1.0 / (pair.error_estimator_order + 1), 1e-9 * span
+
+    def f(y: np.ndarray) -> np.ndarray:
+        return np.concatenate([y[nv:], fd(y[:nv], y[nv:], tau)])
+
+    t, dt, k0 = 0.0, min(dt, span), None
+    accepted = calls = 0
+    while True:
+        proposed, remaining = dt, span - t
+        last = dt >= remaining * (1.0 - 1e-12)
+        h = remaining if last else dt
+        k = np.zeros((s + 1, x.shape[0]))
+        k[0] = f(x) if k0 is None else k0
+        calls += k0 is None
+        for i in range(1, s):
+            k[i] = f(x + h * sum(pair.A[i, j] * k[j] for j in range(i)))
+        x_new = x + h * sum(pair.B[j] * k[j] for j in range(s))
+        k[s] = f(x_new)
+        calls += s
+        err = float(np.max(np.abs(h * sum(pair.E[j] * k[j] for j in range(s + 1))))) / tol
+        if err <= 1.0 or h <= dt_min:
+            x, k0, accepted = x_new, k[s], accepted + 1
+            grow = 5.0 if err == 0.0 else min(5.0, 0.9 * err**expo)
+            dt = max(h * grow, dt_min)
+            if last:
+                return x, max(dt, proposed) if h < proposed else dt, accepted, calls
+            t += h
+        else:
+            dt, k0 = max(h * max(0.2, 0.9 * err**expo), dt_min), k[0]
+
+
+@pytest.mark.parametrize("tol", [1e-12, 1e-5], ids=["tight", "loose"])
+@pytest.mark.parametrize(
+    ("tableau", "pair"),
+    [(DORMAND_PRINCE_54, RK45), (BOGACKI_SHAMPINE_32, RK23)],
+    ids=["dp54", "bs32"],
+)
+def test_adaptive_steps_are_those_of_a_plain_embedded_pair(
+    two_link: RobotModel, tableau: Any, pair: Any, tol: float
+) -> None:
+    """The same steps accepted, ABA calls and states, period by period, as the written-afresh rule.
+
+    Tight: several steps per period, some rejected first. Loose: one step
+    covers a period, and it is one step (the proposal carried over is longer
+    than the period: the step ends on the sample, no sliver after it).
+    """
+    fd = _pinocchio_fd(two_link)
+    x = np.array([0.3, -0.4, 12.0, -15.0])
+    integrator = AdaptiveRK(tol, tableau)
+    integrator.reset(fd, x)
+    dt, periods = math.inf, 12
+    for k, tau in enumerate(_stiff_torques(periods)):
+        steps, calls = integrator.steps, integrator.aba_calls
+        assert integrator.period(k * DT, (k + 1) * DT, tau) == 0
+        x, dt, accepted, evaluated = _plain_adaptive_period(fd, x, DT, tau, tol, dt, pair)
+        assert (integrator.steps - steps, integrator.aba_calls - calls) == (accepted, evaluated)
+        np.testing.assert_allclose(integrator.x, x, rtol=1e-12, atol=1e-12)
+    tries = (integrator.aba_calls - periods) // (tableau.stages - 1)  # FSAL: one call less a try
+    if tol < 1e-9:
+        assert integrator.steps > 2 * periods and tries > integrator.steps
+    else:
+        assert integrator.steps == tries == periods
 
 
 def test_fixed_rk4_counts_four_aba_calls_per_step(two_link: RobotModel) -> None:
