@@ -153,8 +153,15 @@ def test_tolerance_honoured_on_a_stiff_case(two_link: RobotModel, tableau: Any) 
 
 
 def _plain_adaptive_period(
-    fd: Any, x: np.ndarray, span: float, tau: np.ndarray, tol: float, dt: float, pair: Any
-) -> tuple[np.ndarray, float, int, int]:
+    fd: Any,
+    x: np.ndarray,
+    span: float,
+    tau: np.ndarray,
+    tol: float,
+    dt: float,
+    pair: Any,
+    raw: bool = False,
+) -> tuple[np.ndarray, float, int, int, float]:
     """One control period of an embedded pair with the step rule of :class:`AdaptiveRK`'s docstring.
 
     Written afresh on scipy's coefficients (``pair`` is ``RK45`` or ``RK23``):
@@ -166,7 +173,8 @@ def _plain_adaptive_period(
 
     Returns:
         The state at the end of the period, the step proposed for the next,
-        the steps accepted and the calls of ``fd``.
+        the steps accepted, the calls of ``fd`` and the first step's error
+        estimate (with ``raw``, the period stops after that first step).
     """
     nv, s = x.shape[0] // 2, len(pair.B)
     expo, dt_min = -1.0 / (pair.error_estimator_order + 1), 1e-9 * span
@@ -188,13 +196,16 @@ def _plain_adaptive_period(
         x_new = x + h * sum(pair.B[j] * k[j] for j in range(s))
         k[s] = f(x_new)
         calls += s
-        err = float(np.max(np.abs(h * sum(pair.E[j] * k[j] for j in range(s + 1))))) / tol
+        err = float(np.max(np.abs(h * sum(pair.E[j] * k[j] for j in range(s + 1)))))
+        if raw:
+            return x_new, dt, 1, calls, err
+        err /= tol
         if err <= 1.0 or h <= dt_min:
             x, k0, accepted = x_new, k[s], accepted + 1
             grow = 5.0 if err == 0.0 else min(5.0, 0.9 * err**expo)
             dt = max(h * grow, dt_min)
             if last:
-                return x, max(dt, proposed) if h < proposed else dt, accepted, calls
+                return x, max(dt, proposed) if h < proposed else dt, accepted, calls, err
             t += h
         else:
             dt, k0 = max(h * max(0.2, 0.9 * err**expo), dt_min), k[0]
@@ -223,7 +234,7 @@ def test_adaptive_steps_are_those_of_a_plain_embedded_pair(
     for k, tau in enumerate(_stiff_torques(periods)):
         steps, calls = integrator.steps, integrator.aba_calls
         assert integrator.period(k * DT, (k + 1) * DT, tau) == 0
-        x, dt, accepted, evaluated = _plain_adaptive_period(fd, x, DT, tau, tol, dt, pair)
+        x, dt, accepted, evaluated, _ = _plain_adaptive_period(fd, x, DT, tau, tol, dt, pair)
         assert (integrator.steps - steps, integrator.aba_calls - calls) == (accepted, evaluated)
         np.testing.assert_allclose(integrator.x, x, rtol=1e-12, atol=1e-12)
     tries = (integrator.aba_calls - periods) // (tableau.stages - 1)  # FSAL: one call less a try
@@ -231,6 +242,45 @@ def test_adaptive_steps_are_those_of_a_plain_embedded_pair(
         assert integrator.steps > 2 * periods and tries > integrator.steps
     else:
         assert integrator.steps == tries == periods
+
+
+def test_a_step_ending_on_the_sample_unshortened_passes_on_its_own_proposal(
+    two_link: RobotModel,
+) -> None:
+    """Only a step shortened to the sample keeps the longer proposal for the next period.
+
+    The tolerance is chosen so that the first period's one step (the whole
+    period) is accepted at 0.8 of it: its proposal, 0.9 0.8^(-1/5) = 0.94 of
+    the period, starts the second period, which then takes two steps.
+    """
+    fd = _pinocchio_fd(two_link)
+    x0, taus = np.array([0.3, -0.4, 12.0, -15.0]), _stiff_torques(3)
+    *_, raw = _plain_adaptive_period(fd, x0, DT, taus[0], math.inf, math.inf, RK45, raw=True)
+    tol = raw / 0.8
+    integrator = AdaptiveRK(tol)
+    integrator.reset(fd, x0)
+    x, dt = x0, math.inf
+    for k, tau in enumerate(taus):
+        steps, calls = integrator.steps, integrator.aba_calls
+        assert integrator.period(k * DT, (k + 1) * DT, tau) == 0
+        x, dt, accepted, evaluated, _ = _plain_adaptive_period(fd, x, DT, tau, tol, dt, RK45)
+        assert (integrator.steps - steps, integrator.aba_calls - calls) == (accepted, evaluated)
+        np.testing.assert_allclose(integrator.x, x, rtol=1e-12, atol=1e-12)
+        if k == 0:
+            assert accepted == 1 and dt == pytest.approx(0.9 * 0.8**-0.2 * DT, rel=1e-12)
+        if k == 1:
+            assert accepted == 2
+
+
+def test_a_plant_at_rest_takes_one_step_a_period() -> None:
+    """Zero error (every stage derivative 0): the step is accepted and grows, nothing moves."""
+    x0 = np.array([0.3, -0.4, 0.0, 0.0])
+    integrator = AdaptiveRK(1e-8)
+    integrator.reset(lambda q, v, u: np.zeros(2), x0)
+    for k in range(3):
+        assert integrator.period(k * DT, (k + 1) * DT, np.zeros(2)) == 0
+    assert integrator.steps == 3
+    np.testing.assert_array_equal(integrator.x, x0)
 
 
 def test_fixed_rk4_counts_four_aba_calls_per_step(two_link: RobotModel) -> None:

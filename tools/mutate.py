@@ -96,6 +96,8 @@ SUBSET = (
     "tests/test_integrators.py::test_adaptive_plant_equals_solve_ivp_on_the_closed_form",
     "tests/test_integrators.py::test_tolerance_honoured_on_a_stiff_case",
     "tests/test_integrators.py::test_adaptive_steps_are_those_of_a_plain_embedded_pair",
+    "tests/test_integrators.py::test_a_step_ending_on_the_sample_unshortened_passes_on_its_own_proposal",
+    "tests/test_integrators.py::test_a_plant_at_rest_takes_one_step_a_period",
     "tests/test_integrators.py::test_fixed_rk4_counts_four_aba_calls_per_step",
     "tests/test_integrators.py::test_adaptive_counts_its_aba_calls",
     "tests/test_integrators.py::test_step_shortened_to_end_on_the_sample",
