@@ -17,7 +17,7 @@ source of every called module, so only what a mutant changes is recompiled.
     python tools/mutate.py --list                 # the mutants, not run
     python tools/mutate.py --only control/gains.py:barrier_gains_joint --json out.json
     python tools/mutate.py --only integrators.py --shard 2/2   # half of them (run 1/2 too)
-    python tools/mutate.py --only integrators.py --match "integrators.py:207 "
+    python tools/mutate.py --only integrators.py --match "integrators.py:207 " ":484 "
 
 Measurements go to docs/developers/mutation.md, with the command that printed them.
 """
@@ -525,7 +525,7 @@ def main() -> None:
     parser.add_argument("--only", nargs="*", default=[], help="file or file:function to mutate")
     parser.add_argument("--list", action="store_true", help="list the mutants without running")
     parser.add_argument(
-        "--match", default="", help="only the mutants whose listed line contains this text"
+        "--match", nargs="*", default=[], help="only the mutants whose listed line has one of these"
     )
     parser.add_argument("--json", type=Path, help="write the results here")
     parser.add_argument(
@@ -553,7 +553,8 @@ def main() -> None:
     chosen = [
         (m, text)
         for m, text in mutants(args.only)
-        if args.match in f"{m.file}:{m.line} {m.function}: {m.change}"
+        if not args.match
+        or any(text in f"{m.file}:{m.line} {m.function}: {m.change}" for text in args.match)
     ]
     selected = (named_mutants() if k == 1 and not args.match else []) + chosen[k - 1 :: n]
     if args.list:
