@@ -379,13 +379,17 @@ def test_a_period_stops_at_the_step_cap(two_link: RobotModel) -> None:
     np.testing.assert_allclose(capped.x, free.x, rtol=0, atol=0)  # the cap changes nothing else
 
 
-def test_a_step_of_the_minimum_length_is_accepted_whatever_its_error(two_link: RobotModel) -> None:
+@pytest.mark.parametrize("t0", [0.0, 5.0])
+def test_a_step_of_the_minimum_length_is_accepted_whatever_its_error(
+    two_link: RobotModel, t0: float
+) -> None:
     """Below the arithmetic's reach the steps shrink to 1e-9 of the period, then are taken."""
     integrator = AdaptiveRK(1e-300, max_steps=200)
     integrator.reset(_pinocchio_fd(two_link), np.array([0.1, 0.2, 12.0, -15.0]))
-    assert integrator.period(0.0, DT, _stiff_torques(1)[0]) == 3
+    assert integrator.period(t0, t0 + DT, _stiff_torques(1)[0]) == 3
     assert integrator.steps > 150  # all but the first few tries, which shrink the step
-    assert integrator.t_reached == pytest.approx(integrator.steps * 1e-9 * DT, rel=1e-9)
+    # (rounded to the grid of t0's last bit: 9e-16 s at 5 s)
+    assert integrator.t_reached - t0 == pytest.approx(integrator.steps * 1e-9 * DT, rel=1e-2)
     assert integrator.x[2] != 12.0  # the state moved with them
 
 
