@@ -142,6 +142,7 @@ def test_limited_controller_step_equals_the_plain_law(two_link: RobotModel, name
     law = plain.law
     t, q, v, q_d, v_d, a_d = limited_states(400, seed=len(name))
     seen = dict.fromkeys(("free", "limited", "infeasible", "held_then_free"), 0)
+    count = np.zeros(2, dtype=np.int64)
     for k in range(t.size):
         M0, nle0 = two_link.mass_matrix(q[k]), two_link.nle(q[k], v[k])
         tau = ctrl.step(t[k], q[k], v[k], q_d[k], v_d[k], a_d[k]).copy()
@@ -150,6 +151,11 @@ def test_limited_controller_step_equals_the_plain_law(two_link: RobotModel, name
         assert_same_step(sig, plain, tau, expected, where)
         assert np.all(np.abs(tau) <= STEP_LIMIT), where
         assert bool(sig.saturated.any()) == plain.limited, where
+        # A joint is saturated on a limited sample where its torque is at its bound.
+        at_bound = plain.limited & (np.abs(tau) >= STEP_LIMIT * (1.0 - 1e-12))
+        np.testing.assert_array_equal(sig.saturated, at_bound, err_msg=where)
+        count += at_bound
+        np.testing.assert_array_equal(sig.saturation_count, count, err_msg=where)
         # The rate recorded as applied is what the returned torque gives (section 5b, step 3).
         _, a_eq, b_in = ind.surface(law, q[k] - q_d[k], v[k] - v_d[k])
         given = M0 @ (a_d[k] + a_eq + b_in * sig.u) + nle0
