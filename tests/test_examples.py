@@ -2,20 +2,24 @@
 
 from __future__ import annotations
 
+import base64
 import runpy
 import subprocess
 import sys
+import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import PANDA_FINGERS
+from replay_helpers import SCENE_DATA, page_command_bytes
 
 from stsmc_pin.cli import main
 from stsmc_pin.config import Experiment, read_toml
 from stsmc_pin.errors import ConfigError
 from stsmc_pin.reference import DEFAULT_BLEND
 from stsmc_pin.result import Result
+from stsmc_pin.robot import RobotModel, list_example_robots
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 CONFIGS = sorted(EXAMPLES.glob("*.toml"))
@@ -85,6 +89,35 @@ def test_an_example_runs_as_a_standalone_script() -> None:
     )
     assert done.returncode == 0, done.stdout + done.stderr
     assert "completed" in done.stdout
+
+
+def test_the_so101_example_runs_its_3_s_and_its_page_embeds_each_stl_mesh_once(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # example-robot-data's loader calls the SO-101 floating; it is a table-top arm.
+    assert "so101" in list_example_robots()
+    out = tmp_path / "so101"
+    assert main(["run", str(EXAMPLES / "so101_sine.toml"), "--out", str(out), "--no-figures"]) == 0
+    assert "completed" in capsys.readouterr().err
+    result = Result.load(out / "run.npz")
+    assert result.status == "completed" and result.t[-1] == pytest.approx(3.0)
+    assert result.nv == 6 and np.abs(result.tau).max() <= 10.0  # the URDF's limit
+    meshes = {p.resolve() for p in result_meshes(out / "run.npz")}
+    assert len(meshes) >= 10 and all(p.suffix == ".stl" for p in meshes)
+    page = out / "replay.html"
+    (payload,) = SCENE_DATA.findall(page.read_text(encoding="utf-8"))
+    data = zlib.decompress(base64.b64decode(payload))
+    commands = page_command_bytes(page)
+    for mesh in meshes:
+        raw = mesh.read_bytes()  # binary STL, embedded as its bytes (no text encoding)
+        assert data.count(raw) == 1, mesh.name
+        assert any(raw in c for c in commands), mesh.name
+
+
+def result_meshes(run: Path) -> list[Path]:
+    """The visual mesh files of the robot a saved run was made with."""
+    visual = RobotModel.from_source(Result.load(run).robot).visual_model()
+    return [Path(g.meshPath) for g in visual.geometryObjects if g.meshPath]
 
 
 # --------------------------------------------------------------------- CLI

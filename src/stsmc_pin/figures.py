@@ -15,9 +15,11 @@ and orientation error [rad].
 
 from __future__ import annotations
 
+import gc
 import io
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
@@ -27,9 +29,9 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 from matplotlib.transforms import blended_transform_factory
-from PIL import Image
 
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.png import encode_rgb
 from stsmc_pin.result import Result, write_with
 from stsmc_pin.task_space import TaskErrors, result_task_errors
 
@@ -232,12 +234,7 @@ class _Figures:
                 ax.draw_artist(spine)
         self.axes[0].draw_artist(self._legend)
         fig.draw_artist(self._title)
-        width, height = canvas.get_width_height()
-        rgba = Image.frombuffer("RGBA", (width, height), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
-        image = rgba.convert("RGB")
-        buffer = io.BytesIO()
-        image.save(buffer, format="png", compress_level=PNG_COMPRESSION, dpi=(DPI, DPI))
-        return buffer.getvalue()
+        return encode_rgb(np.asarray(canvas.buffer_rgba()), dpi=DPI, level=PNG_COMPRESSION)
 
 
 def draw_figure(result: Result, name: str) -> Figure:
@@ -320,15 +317,34 @@ def write_figures(
     if names is None and errors is not None:
         chosen.append(TASK_FIGURE)
     joint = [n for n in chosen if n != TASK_FIGURE]
-    figures = _Figures(result) if joint else None
     paths = []
-    for name in chosen:
-        if name == TASK_FIGURE:
-            paths.append(save_figure(draw_task_errors(result, errors), out / f"{name}.png"))
-        else:
-            assert figures is not None
-            paths.append(_write_png(figures.png(name), out / f"{name}.png"))
+    with _collection_paused():
+        figures = _Figures(result) if joint else None
+        for name in chosen:
+            if name == TASK_FIGURE:
+                paths.append(save_figure(draw_task_errors(result, errors), out / f"{name}.png"))
+            else:
+                assert figures is not None
+                paths.append(_write_png(figures.png(name), out / f"{name}.png"))
     return paths
+
+
+@contextmanager
+def _collection_paused() -> Iterator[None]:
+    """No garbage collection inside the block (it resumes as it was after).
+
+    Building the figures allocates tens of thousands of objects, enough to
+    start a full collection of the whole process (numba, Pinocchio and
+    matplotlib hold some 300,000 objects): it costs more than a figure and
+    frees nothing of them.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def _write_png(data: bytes, path: Path) -> Path:

@@ -419,9 +419,13 @@ def check_self_contained(data: dict[str, Any]) -> None:
     for name, value in resources.items():
         if not (isinstance(value, str) and (value == "" or value.startswith("data:"))):
             raise ReplayError(f"mesh {node}: resource {name!r} is not embedded as a data: URL")
-    if obj.get("format") == "dae":
-        raw = str(obj.get("data", "")).encode("utf-8")
-        for ref in image_references(parse_xml(raw, f"mesh {node}")):
+    if obj.get("format") != "dae":
+        return
+    text = str(obj.get("data", ""))
+    # With DOCTYPEs refused, an element's name is in the text as it is: a
+    # document without an init_from element names no image.
+    if "init_from" in text:
+        for ref in image_references(parse_xml(text.encode("utf-8"), f"mesh {node}")):
             if ref not in resources:
                 raise ReplayError(
                     f"mesh {node}: texture {ref!r} is not embedded; the page would fetch it"
@@ -534,7 +538,7 @@ def pack_commands(
         indices = []
         start = 0
         for value in _large_values(umsgpack.unpackb(packed), shared_from):
-            at = packed.find(value, start)
+            at = _find(packed, value, start)
             if at < 0:  # not verbatim in the packing (cannot happen for str, bytes, ext)
                 continue
             if at > start:
@@ -545,6 +549,19 @@ def pack_commands(
             indices.append(segment(packed[start:], False))
         parts.append(indices)
     return b"".join(chunks), segments, parts
+
+
+def _find(packed: bytes, value: bytes, start: int) -> int:
+    """``packed.find(value, start)``, searching for a short head of ``value`` and comparing the rest.
+
+    A value follows its msgpack header, so its head is found at once; a whole
+    megabyte needle would cost a search table of its own.
+    """
+    head, view = value[:64], memoryview(packed)
+    at = packed.find(head, start)
+    while at >= 0 and view[at : at + len(value)] != value:
+        at = packed.find(head, at + 1)
+    return at
 
 
 def _large_values(obj: Any, threshold: int) -> Iterator[bytes]:

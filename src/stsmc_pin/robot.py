@@ -482,8 +482,7 @@ class RobotModel:
                 f"unknown example robot '{name}'; known: {', '.join(list_example_robots())}"
                 " (the fixed-base ones; `stsmc-pin robots` lists those that load)"
             )
-        loader_cls = loaders[name]
-        if getattr(loader_cls, "free_flyer", False):
+        if _floating_example(name):
             raise RobotModelError(
                 f"example robot '{name}' has a floating base; only fixed-base arms are supported"
             )
@@ -904,11 +903,25 @@ def example_urdf_path(name: str) -> tuple[Path, str]:
     return subpath, str(model_path)
 
 
+#: example-robot-data robots bolted to a table whose loaders still say
+#: ``free_flyer`` (the loaders' default, which the SO-ARM loaders keep).
+FIXED_BASE_EXAMPLES = frozenset({"so100", "so101"})
+
+
+def _floating_example(name: str) -> bool:
+    """Whether example-robot-data loads ``name`` on a floating base (a known name)."""
+    from example_robot_data import robots_loader
+
+    if name in FIXED_BASE_EXAMPLES:
+        return False
+    return bool(getattr(robots_loader.ROBOTS[name], "free_flyer", False))
+
+
 def list_example_robots() -> list[str]:
     """Names of the fixed-base example-robot-data robots (not checked to load)."""
     from example_robot_data import robots_loader
 
-    return sorted(n for n, c in robots_loader.ROBOTS.items() if not getattr(c, "free_flyer", False))
+    return sorted(n for n in robots_loader.ROBOTS if not _floating_example(n))
 
 
 #: File name endings read as MJCF.
