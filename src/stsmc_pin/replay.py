@@ -557,9 +557,9 @@ def _find(packed: bytes, value: bytes, start: int) -> int:
     A value follows its msgpack header, so its head is found at once; a whole
     megabyte needle would cost a search table of its own.
     """
-    head, view = value[:64], memoryview(packed)
+    head = value[:64]
     at = packed.find(head, start)
-    while at >= 0 and view[at : at + len(value)] != value:
+    while at >= 0 and not packed.startswith(value, at):
         at = packed.find(head, at + 1)
     return at
 
