@@ -66,6 +66,7 @@ nav:
       - stsmc_pin.outputs: api/outputs.md
       - stsmc_pin.metrics: api/metrics.md
       - stsmc_pin.figures: api/figures.md
+      - stsmc_pin.png: api/png.md
       - stsmc_pin.replay: api/replay.md
       - stsmc_pin.visual: api/visual.md
       - stsmc_pin.robustness: api/robustness.md
