@@ -165,21 +165,23 @@ def test_two_link_paper_arm_equals_reference_loop() -> None:
 
 # ------------------------------------------------------------ every plant step
 @pytest.mark.parametrize(
-    ("integrator", "substeps", "atol"),
+    ("integrator", "substeps", "atol", "disturbed"),
     [
-        (FixedStepRK(3), 3, TOL),  # the same RK4 steps: round-off
-        (AdaptiveRK(1e-12), 40, 1e-11),  # Dormand-Prince 5(4) vs fine RK4 steps
-        (AdaptiveRK(1e-12, BOGACKI_SHAMPINE_32), 40, 1e-10),
+        (FixedStepRK(3), 3, TOL, True),  # the same RK4 steps: round-off
+        (FixedStepRK(1), 1, TOL, True),
+        (FixedStepRK(1), 1, TOL, False),  # one step, undisturbed: the inline period
+        (AdaptiveRK(1e-12), 40, 1e-11, True),  # Dormand-Prince 5(4) vs fine RK4 steps
+        (AdaptiveRK(1e-12, BOGACKI_SHAMPINE_32), 40, 1e-10, True),
     ],
-    ids=["rk4 x3", "dp54", "bs32"],
+    ids=["rk4 x3", "rk4 x1", "rk4 x1 undisturbed", "dp54", "bs32"],
 )
 def test_every_plant_step_equals_reference_loop(
-    integrator: RungeKutta, substeps: int, atol: float
+    integrator: RungeKutta, substeps: int, atol: float, disturbed: bool
 ) -> None:
-    """Every integrator the package runs, against the plain loop's RK4 (disturbed, heavier plant)."""
+    """Every plant step the package runs, against the plain loop's RK4 (heavier plant)."""
     robot = RobotModel.default()
     plant = robot.perturbed(1.2)
-    disturbance = make_disturbance("sine", 2, amplitude=5.0, frequency=3.0)
+    disturbance = make_disturbance("sine", 2, amplitude=5.0, frequency=3.0) if disturbed else None
     result = _integrated(integrator, plant, disturbance)
     run = ref.reference_closed_loop(
         plant,
@@ -190,7 +192,7 @@ def test_every_plant_step_equals_reference_loop(
         DT,
         DURATION,
         substeps=substeps,
-        disturbance=lambda t: disturbance(t).copy(),
+        disturbance=None if disturbance is None else lambda t: disturbance(t).copy(),
     )
     n = run.q.shape[0]
     assert result.completed and np.max(np.abs(run.q[-1] - run.q[0])) > 1e-2

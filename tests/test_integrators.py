@@ -283,18 +283,25 @@ def test_a_plant_at_rest_takes_one_step_a_period() -> None:
     np.testing.assert_array_equal(integrator.x, x0)
 
 
-def test_fixed_rk4_counts_four_aba_calls_per_step(two_link: RobotModel) -> None:
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_fixed_rk4_counts_four_aba_calls_per_step(two_link: RobotModel, substeps: int) -> None:
     result = simulate(
         make_controller("ct-pd", two_link, DT),
         SineReference(0.3, 0.5, nv=2),
         duration=0.1,
-        substeps=3,
+        substeps=substeps,
         progress=False,
     )
     periods = result.t.shape[0] - 1
-    assert result.meta["aba_calls"] == 4 * 3 * periods
-    assert result.meta["plant_steps"] == 3 * periods
+    assert result.meta["aba_calls"] == 4 * substeps * periods
+    assert result.meta["plant_steps"] == substeps * periods
     assert result.meta["integrator"] == "rk4" and result.meta["plant_tolerance"] is None
+    calls: list[int] = []
+    integrator = FixedStepRK(substeps)
+    integrator.reset(_counted(_pinocchio_fd(two_link), calls), np.array([0.3, -0.2, 0.0, 0.0]))
+    for k in range(5):
+        integrator.period(k * DT, (k + 1) * DT, np.array([1.0, 0.0]))
+    assert integrator.aba_calls == len(calls) == 4 * substeps * 5 and integrator.steps == substeps * 5
 
 
 def test_adaptive_counts_its_aba_calls(two_link: RobotModel) -> None:
@@ -320,7 +327,7 @@ def test_step_shortened_to_end_on_the_sample(two_link: RobotModel) -> None:
 
 
 def test_non_finite_torque_leaves_the_state(two_link: RobotModel) -> None:
-    for integrator in (FixedStepRK(2), AdaptiveRK(1e-8)):
+    for integrator in (FixedStepRK(1), FixedStepRK(2), AdaptiveRK(1e-8)):
         calls: list[int] = []
         integrator.reset(_counted(_pinocchio_fd(two_link), calls), np.array([0.3, -0.2, 0, 0]))
         assert integrator.period(0.0, DT, np.array([np.nan, 0.0])) == 1

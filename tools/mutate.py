@@ -67,10 +67,15 @@ TARGETS = (
     ("plant.py", "joint_loss"),
     ("plant.py", "_net_torque"),
     ("plant.py", "forward_dynamics"),
+    ("integrators.py", "_store"),
+    ("integrators.py", "_form"),
+    ("integrators.py", "_next_stage"),
     ("integrators.py", "_stage"),
     ("integrators.py", "_accept"),
     ("integrators.py", "RungeKutta._make_stages"),
-    ("integrators.py", "FixedStepRK.period"),
+    ("integrators.py", "FixedStepRK._restart"),
+    ("integrators.py", "FixedStepRK._single_step"),
+    ("integrators.py", "FixedStepRK._steps"),
     ("integrators.py", "AdaptiveRK.period"),
 )
 

@@ -178,24 +178,10 @@ def _stage(
     """
     s = rows.shape[1]
     n = w.shape[1]
-    nv = n // 2
     out = 0.0
-    if mode != _REUSE:
-        src = s if i == 0 else s + 1
-        for m in range(nv):
-            w[i, m] = w[src, nv + m]
-            w[i, nv + m] = a[m]
-        if i == 0:
-            acc = 0.0
-            for m in range(nv):
-                acc += a[m] * 0.0
-            if acc != acc:
-                return math.nan
-    for m in range(n):
-        acc = 0.0
-        for j in range(i + 1):
-            acc += rows[i, j] * w[j, m]
-        w[s + 1, m] = w[s, m] + dt_step * acc
+    if mode != _REUSE and _store(w, s, i, a) != 0.0:
+        return math.nan
+    _form(w, rows, i, dt_step)
     if mode == _ERROR:
         for m in range(n):
             acc = 0.0
@@ -207,6 +193,52 @@ def _stage(
     elif mode == _ACCEPT:
         out = float(_accept(w, False, v_max2))
     return out
+
+
+@jit
+def _store(w: np.ndarray, s: int, i: int, a: np.ndarray) -> float:
+    """Store stage ``i``'s derivative ``k_i = [v_i, a]`` (``v_i`` from its state).
+
+    Returns:
+        Stage 0: nan if ``a`` is not finite (the only stage tested: a bad
+        torque or state shows there first), else 0. Other stages: 0.
+    """
+    nv = w.shape[1] // 2
+    src = s if i == 0 else s + 1
+    for m in range(nv):
+        w[i, m] = w[src, nv + m]
+        w[i, nv + m] = a[m]
+    if i == 0:
+        acc = 0.0
+        for m in range(nv):
+            acc += a[m] * 0.0
+        if acc != acc:
+            return math.nan
+    return 0.0
+
+
+@jit
+def _form(w: np.ndarray, rows: np.ndarray, i: int, dt_step: float) -> None:
+    """Form stage ``i + 1``'s state ``y = x + dt_step sum_{j <= i} rows[i, j] k_j``."""
+    s = rows.shape[1]
+    for m in range(w.shape[1]):
+        acc = 0.0
+        for j in range(i + 1):
+            acc += rows[i, j] * w[j, m]
+        w[s + 1, m] = w[s, m] + dt_step * acc
+
+
+@jit
+def _next_stage(w: np.ndarray, rows: np.ndarray, i: int, a: np.ndarray, dt_step: float) -> float:
+    """A stage before the last one of a plain step: :func:`_stage` with ``_STORE``, fewer arguments.
+
+    Returns:
+        As :func:`_stage`: nan at stage 0 if ``a`` is not finite, else 0.
+    """
+    if _store(w, rows.shape[1], i, a) != 0.0:
+        return math.nan
+    _form(w, rows, i, dt_step)
+    return 0.0
 
 
 @jit
@@ -382,8 +414,45 @@ class FixedStepRK(RungeKutta):
         """Plain-data record: the scheme and ``substeps``."""
         return {"scheme": self.tableau.name, "substeps": self.substeps}
 
+    def _restart(self) -> None:
+        """Choose the period step: one plain step when it takes one and no disturbance acts."""
+        self._period = (
+            self._single_step() if self.substeps == 1 and self._dist is None else self._steps
+        )
+
     def period(self, t0: float, t1: float, tau: np.ndarray) -> int:
         """As :meth:`RungeKutta.period`: ``substeps`` steps of ``(t1 - t0) / substeps``."""
+        return self._period(t0, t1, tau)
+
+    def _single_step(self) -> Callable[[float, float, np.ndarray], int]:
+        """The period as one step with the stages inline (the simulator's default plant).
+
+        The same calls as :meth:`_steps` with one step and no disturbance,
+        without its loop and tests: this runs once per sample.
+        """
+        fd, w, rows, v2 = self._fd, self._w, self._rows, self._v_max2
+        stage, next_stage = _stage, _next_stage
+        xq, xv, yq, yv = self._xq, self._xv, self._yq, self._yv
+        middle, i_last, s = tuple(m[0] for m in self._middle), len(rows) - 2, self._s
+        isfinite, total = math.isfinite, np.sum
+
+        def period(t0: float, t1: float, tau: np.ndarray) -> int:
+            dt_step = t1 - t0
+            if next_stage(w, rows, 0, fd(xq, xv, tau), dt_step) != 0.0 and not isfinite(
+                float(total(tau))
+            ):
+                self.aba_calls += 1
+                return 1
+            for i in middle:
+                next_stage(w, rows, i, fd(yq, yv, tau), dt_step)
+            self.steps += 1
+            self.aba_calls += s
+            return int(stage(w, rows, i_last, fd(yq, yv, tau), dt_step, _ACCEPT, v2))
+
+        return period
+
+    def _steps(self, t0: float, t1: float, tau: np.ndarray) -> int:
+        """``substeps`` steps through the general stages (a disturbance at each stage's time)."""
         n, stages = self.substeps, self._stages
         dt_step = (t1 - t0) / n
         code = 0.0

@@ -504,6 +504,7 @@ def _run_loop(
     # the law's q - q_ref is the short way across +-pi (q and q_ref stay angles).
     robot = controller.robot
     winding = robot.continuous if np.any(robot.continuous) else None
+    show = bar.enabled
     controller.reset()
     try:
         for k in range(n_samples):
@@ -543,18 +544,21 @@ def _run_loop(
                 if last:
                     break
                 code = advance(t, (k + 1) * dt, tau)
-            if code == 1:
-                n_done = k
-                out.stop("diverged", _bad_torque_message(t, tau_c, q, v))
-                break
-            if code == 3:  # the adaptive plant's step cap: the state is short of t_k+1
-                out.stop("step_limit", _step_limit_message(setup.stepper, t, (k + 1) * dt, q, v))
-                break
-            # code 2: the cheap test fired, the exact one decides
-            if code == 2 and (message := _divergence_message(t, (k + 1) * dt, x, v, setup.v_max)):
-                out.stop("diverged", message)
-                break
-            if k % _CLOCK_EVERY == 0 and bar.enabled:
+            if code:
+                if code == 1:
+                    n_done = k
+                    out.stop("diverged", _bad_torque_message(t, tau_c, q, v))
+                    break
+                if code == 3:  # the adaptive plant's step cap: the state is short of t_k+1
+                    out.stop(
+                        "step_limit", _step_limit_message(setup.stepper, t, (k + 1) * dt, q, v)
+                    )
+                    break
+                # code 2: the cheap test fired, the exact one decides
+                if message := _divergence_message(t, (k + 1) * dt, x, v, setup.v_max):
+                    out.stop("diverged", message)
+                    break
+            if show and k % _CLOCK_EVERY == 0:
                 bar.update(t)
     except KeyboardInterrupt:
         out.stop("interrupted", _interrupt_message(n_done, t_grid, log[0]))
