@@ -345,7 +345,7 @@ def test_an_infinite_torque_is_reported_not_integrated(bad: float) -> None:
     ``a = u / m - q`` keeps it infinite.)
     """
     x0 = np.array([0.3, -0.2, 0.1, 0.0])
-    for integrator in (FixedStepRK(2), AdaptiveRK(1e-8)):
+    for integrator in (FixedStepRK(1), FixedStepRK(2), AdaptiveRK(1e-8)):
         integrator.reset(lambda q, v, u: u / np.array([2.0, 1.0]) - q, x0)
         assert integrator.period(0.0, DT, np.array([bad, 0.0])) == 1
         np.testing.assert_array_equal(integrator.x, x0)
@@ -355,7 +355,7 @@ def test_an_infinite_torque_is_reported_not_integrated(bad: float) -> None:
 def test_a_non_finite_acceleration_from_a_finite_torque_is_divergence(bad: float) -> None:
     """The plant, not the torque, went wrong: code 2 (the state is not finite), not code 1."""
     x0 = np.array([0.3, -0.2, 0.1, 0.0])
-    for integrator in (FixedStepRK(2), AdaptiveRK(1e-8)):
+    for integrator in (FixedStepRK(1), FixedStepRK(2), AdaptiveRK(1e-8)):
         integrator.reset(lambda q, v, u: np.array([bad, 0.0]), x0)
         assert integrator.period(0.0, DT, np.array([1.0, 0.0])) == 2
         assert not np.all(np.isfinite(integrator.x))
