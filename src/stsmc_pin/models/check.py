@@ -11,12 +11,13 @@ table locks them.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+
+import tomli_w
 
 from stsmc_pin.errors import ModelProblemsError, ModelWarning
 from stsmc_pin.models.urdf import MESH_RULE, resolve_mesh
@@ -25,12 +26,6 @@ from stsmc_pin.robot import MJCF_SUFFIXES, RobotModel, load_model_file
 
 def _number(x: float) -> str:
     return "-" if not math.isfinite(x) else f"{x:.4g}"
-
-
-def _toml_value(value: object) -> str:
-    if isinstance(value, Mapping):
-        return "{ " + ", ".join(f"{k} = {json.dumps(str(v))}" for k, v in value.items()) + " }"
-    return json.dumps(value)
 
 
 def load_for_check(
@@ -107,7 +102,7 @@ def describe(
             )
     for text in robot.model_warnings:
         lines.append(f"warning: {text}")
-    lines += ["suggested config:", *("  " + line for line in _suggested(robot, path))]
+    lines += ["suggested config:", *(f"  {line}".rstrip() for line in _suggested(robot, path))]
     return "\n".join(lines) + "\n"
 
 
@@ -141,13 +136,14 @@ def _meshes(robot: RobotModel) -> list[str]:
 def _suggested(robot: RobotModel, path: str | os.PathLike[str]) -> list[str]:
     source = robot.source
     key = "mjcf" if str(path).lower().endswith(MJCF_SUFFIXES) else "urdf"
-    lines = ["[robot]", f"{key} = {_toml_value(str(Path(path)))}"]
-    if source.xacro_args:
-        lines.append(f"xacro_args = {_toml_value(dict(source.xacro_args))}")
+    table: dict[str, object] = {key: str(Path(path))}
     if source.package_dirs:
-        lines.append(f"package_dirs = {_toml_value(list(source.package_dirs))}")
+        table["package_dirs"] = list(source.package_dirs)
     if source.locked_joints:
-        lines.append(f"locked_joints = {_toml_value(list(source.locked_joints))}")
+        table["locked_joints"] = list(source.locked_joints)
+    if source.xacro_args:
+        table["xacro_args"] = dict(source.xacro_args)
+    config: dict[str, object] = {"robot": table}
     if all(math.isfinite(x) and x > 0 for x in robot.effort_limit):
-        lines += ["[simulation]", 'torque_limit = "urdf"']
-    return lines
+        config["simulation"] = {"torque_limit": "urdf"}
+    return tomli_w.dumps(config).splitlines()
