@@ -301,7 +301,9 @@ def test_fixed_rk4_counts_four_aba_calls_per_step(two_link: RobotModel, substeps
     integrator.reset(_counted(_pinocchio_fd(two_link), calls), np.array([0.3, -0.2, 0.0, 0.0]))
     for k in range(5):
         integrator.period(k * DT, (k + 1) * DT, np.array([1.0, 0.0]))
-    assert integrator.aba_calls == len(calls) == 4 * substeps * 5 and integrator.steps == substeps * 5
+    assert (
+        integrator.aba_calls == len(calls) == 4 * substeps * 5 and integrator.steps == substeps * 5
+    )
 
 
 def test_adaptive_counts_its_aba_calls(two_link: RobotModel) -> None:
