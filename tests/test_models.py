@@ -115,7 +115,8 @@ def test_mjcf_with_default_classes_and_actuator_forceranges(tmp_path: Path) -> N
     mujoco = pytest.importorskip("mujoco")
     path = tmp_path / "arm.xml"
     path.write_text(MJCF)
-    arm = RobotModel.from_mjcf(path)
+    with pytest.warns(ModelWarning, match="no velocity limit on joints j1, j2, j3"):
+        arm = RobotModel.from_mjcf(path)  # the file gives none: said, and taken as unlimited
     assert arm.joint_names == ["j1", "j2", "j3"]
     np.testing.assert_array_equal(arm.lower_position_limit, [-2.0, -1.5, -3.0])
     # forcerange from class "arm" (inherited by "big"), ctrlrange x gear of the motor,
