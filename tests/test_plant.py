@@ -182,6 +182,18 @@ def test_a_rigid_plant_is_unchanged(two_link: RobotModel) -> None:
     np.testing.assert_array_equal(fd(q, v, tau), world)
 
 
+def test_a_rigid_arm_plant_is_pinocchios_aba_bit_for_bit(panda: RobotModel) -> None:
+    """On a 7-joint arm, over random states: what Pinocchio's ABA gives, the same bits."""
+    fd = forward_dynamics(panda)
+    robot = panda.copy()
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(panda.lower_position_limit, panda.upper_position_limit)
+        v, tau = rng.normal(0.0, 2.0, panda.nv), rng.normal(0.0, 20.0, panda.nv)
+        world = pin.aba(robot.model, robot.data, q, v, tau, pin.Convention.WORLD)
+        np.testing.assert_array_equal(fd(q, v, tau), world)
+
+
 def test_effects_survive_copies_and_mass_scaling(plant: RobotModel) -> None:
     heavier = plant.perturbed(1.2)
     for robot in (plant.copy(), heavier):

@@ -105,10 +105,16 @@ def forward_dynamics(robot: RobotModel) -> ForwardDynamics:
     """
     model, data, world = robot.model, robot.data, pin.Convention.WORLD
     aba = pin.aba
+    # Zero external forces: the same accelerations, bit for bit, through the
+    # overload Boost.Python tries first (the other is matched on a second pass
+    # over the arguments, which costs more than the forces' subtraction).
+    fext = pin.StdVec_Force()
+    for _ in range(model.njoints):
+        fext.append(pin.Force.Zero())
     if not robot.dissipative:
 
         def fd_rigid(q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-            return aba(model, data, q, v, tau, world)
+            return aba(model, data, q, v, tau, fext, world)
 
         return fd_rigid
     damping, friction, v_s = robot.damping, robot.friction, robot.friction_velocity
@@ -116,6 +122,6 @@ def forward_dynamics(robot: RobotModel) -> ForwardDynamics:
     net = _net_torque
 
     def fd(q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        return aba(model, data, q, v, net(tau, v, damping, friction, v_s, u), world)
+        return aba(model, data, q, v, net(tau, v, damping, friction, v_s, u), fext, world)
 
     return fd
