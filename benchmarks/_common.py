@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import statistics
 import time
 from collections.abc import Callable, Sequence
@@ -105,6 +106,12 @@ def per_call_us_many(
         if gc_was_enabled:
             gc.enable()
     return {name: statistics.median(s) for name, s in samples.items()}
+
+
+def load_average() -> str:
+    """The load average of the last 1, 5 and 15 minutes, for a benchmark's header."""
+    one, five, fifteen = os.getloadavg()
+    return f"{one:.2f}, {five:.2f}, {fifteen:.2f} (1, 5, 15 min)"
 
 
 def timed(fn: Callable[[], object]) -> tuple[float, float, object]:

@@ -23,11 +23,9 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
-from _common import print_table
+from _common import load_average, print_table, timed
 
 from stsmc_pin.config import Experiment
 from stsmc_pin.metrics import compute_metrics, write_metrics
@@ -47,20 +45,14 @@ PAGE_CASES: tuple[tuple[str | dict, float | None], ...] = (
 )
 
 
-def _timed(fn: Callable[[], object]) -> tuple[float, float, object]:
-    wall0, cpu0 = time.perf_counter(), time.process_time()
-    out = fn()
-    return time.perf_counter() - wall0, time.process_time() - cpu0, out
-
-
 def stages(experiment: Experiment, out: Path) -> dict[str, tuple[float, float]]:
     """One ``stsmc-pin run``'s stages: name -> (wall [s], cpu [s])."""
     times: dict[str, tuple[float, float]] = {}
-    wall, cpu, result = _timed(lambda: experiment.run(progress=False))
+    wall, cpu, result = timed(lambda: experiment.run(progress=False))
     times["simulation"] = (wall, cpu)
-    wall, cpu, _ = _timed(lambda: result.save(out / "run.npz"))  # type: ignore[attr-defined]
+    wall, cpu, _ = timed(lambda: result.save(out / "run.npz"))  # type: ignore[attr-defined]
     times["run.npz"] = (wall, cpu)
-    wall, cpu, _ = _timed(
+    wall, cpu, _ = timed(
         lambda: write_metrics(compute_metrics(result), out / "metrics.json")  # type: ignore[arg-type]
     )
     times["metrics"] = (wall, cpu)
@@ -75,9 +67,9 @@ def stages(experiment: Experiment, out: Path) -> dict[str, tuple[float, float]]:
 
         export_html(result, out / "replay.html")  # type: ignore[arg-type]
 
-    wall, cpu, _ = _timed(figures)
+    wall, cpu, _ = timed(figures)
     times["figures"] = (wall, cpu)
-    wall, cpu, _ = _timed(page)
+    wall, cpu, _ = timed(page)
     times["page"] = (wall, cpu)
     return times
 
@@ -134,7 +126,7 @@ def main() -> None:
         _cold_child(args.config, args.duration)
         return
 
-    print(f"load average before: {_load()}")
+    print(f"load average before: {load_average()}")
     experiment = Experiment.from_toml(args.config).with_changes(
         {"simulation": {"duration": args.duration}}
     )
@@ -180,12 +172,7 @@ def main() -> None:
                 seconds = exp.config["simulation"]["duration"]
                 page_rows.append([label, f"{seconds:g}", f"{path.stat().st_size / 1e6:.2f}"])
         print_table(["configuration", "duration [s]", "replay.html [MB]"], page_rows)
-    print(f"load average after: {_load()}")
-
-
-def _load() -> str:
-    with open("/proc/loadavg", encoding="ascii") as handle:
-        return " ".join(handle.read().split()[:3])
+    print(f"load average after: {load_average()}")
 
 
 if __name__ == "__main__":

@@ -70,7 +70,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from _common import PANDA_FINGERS, print_table
+from _common import PANDA_FINGERS, load_average, print_table
 
 from stsmc_pin.config import Experiment
 from stsmc_pin.metrics import compute_metrics
@@ -97,18 +97,11 @@ def panda_sweep(runs: int, duration: float) -> Sweep:
 SPIN_LOOPS = 3_000_000
 
 
-def spin(loops: int = SPIN_LOOPS) -> float:
-    """Pure-Python integer arithmetic: CPU only, no I/O; returns its CPU time [s]."""
-    cpu0 = time.thread_time()
+def spin(loops: int = SPIN_LOOPS) -> None:
+    """Pure-Python integer arithmetic: CPU only, no I/O."""
     total = 0
     for i in range(loops):
         total += i * i % 7
-    return time.thread_time() - cpu0
-
-
-def _load() -> str:
-    one, five, fifteen = os.getloadavg()
-    return f"{one:.2f}, {five:.2f}, {fifteen:.2f} (1, 5, 15 min)"
 
 
 @dataclass
@@ -146,16 +139,22 @@ class Mode:
     samples: list[dict[str, float]] = field(default_factory=list)
 
 
+def _timed_run(sweep: Sweep, i: int) -> tuple[float, Run]:
+    """Run ``i`` of ``sweep`` as a plain loop would: its finish time and its own times."""
+    wall0, cpu0 = time.perf_counter(), time.thread_time()
+    result = Experiment.from_dict(sweep.run_tables(sweep.values(i)), sweep.base_dir).run(
+        progress=False
+    )
+    compute_metrics(result)
+    now = time.perf_counter()  # CLOCK_MONOTONIC: the same clock in every process
+    return now, Run(now - wall0, time.thread_time() - cpu0)
+
+
 def plain_loop(sweep: Sweep, done: Callable[[], None] = lambda: None) -> list[Run]:
     """``Experiment.from_dict(...).run()`` and the metrics of every run, one after another."""
     runs = []
     for i in range(sweep.n_runs):
-        wall0, cpu0 = time.perf_counter(), time.thread_time()
-        result = Experiment.from_dict(sweep.run_tables(sweep.values(i)), sweep.base_dir).run(
-            progress=False
-        )
-        compute_metrics(result)
-        runs.append(Run(time.perf_counter() - wall0, time.thread_time() - cpu0))
+        runs.append(_timed_run(sweep, i)[1])
         done()
     return runs
 
@@ -341,7 +340,7 @@ def machine_modes() -> tuple[list[Mode], Callable[[], None]]:
             done()
 
     def pool(sweep: Sweep, done: Callable[..., None]) -> None:
-        futures: list[Future[float]] = [spinners.submit(spin) for _ in range(sweep.n_runs)]
+        futures: list[Future[None]] = [spinners.submit(spin) for _ in range(sweep.n_runs)]
         for future in futures:
             future.add_done_callback(lambda _: done())
         for future in futures:
@@ -354,16 +353,7 @@ def machine_modes() -> tuple[list[Mode], Callable[[], None]]:
 def _loop_share(runs: int, duration: float, first: int) -> list[tuple[float, Run]]:
     """Every other run of :func:`panda_sweep` from ``first``: (finish time, run), no engine."""
     sweep = panda_sweep(runs, duration)
-    out = []
-    for i in range(first, runs, 2):
-        wall0, cpu0 = time.perf_counter(), time.thread_time()
-        result = Experiment.from_dict(sweep.run_tables(sweep.values(i)), sweep.base_dir).run(
-            progress=False
-        )
-        compute_metrics(result)
-        now = time.perf_counter()  # CLOCK_MONOTONIC: the same clock in every process
-        out.append((now, Run(now - wall0, time.thread_time() - cpu0)))
-    return out
+    return [_timed_run(sweep, i) for i in range(first, runs, 2)]
 
 
 def two_plain_loops(duration: float) -> tuple[Mode, Callable[[], None]]:
@@ -405,7 +395,7 @@ def main() -> None:
     parser.add_argument("--no-dask", action="store_true", help="skip the Dask cluster")
     args = parser.parse_args()
 
-    load_before = _load()
+    load_before = load_average()
     sweep = panda_sweep(args.runs, args.duration)
     tiny = panda_sweep(4, 0.01)
     closers: list[Callable[[], Any]] = []
@@ -440,7 +430,7 @@ def main() -> None:
     finally:
         for close in reversed(closers):
             close()
-    load_after = _load()
+    load_after = load_average()
 
     by_name = {m.name: m for m in modes}
 

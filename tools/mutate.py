@@ -75,7 +75,7 @@ TARGETS = (
     ("integrators.py", "RungeKutta._make_stages"),
     ("integrators.py", "FixedStepRK._restart"),
     ("integrators.py", "FixedStepRK._single_step"),
-    ("integrators.py", "FixedStepRK._steps"),
+    ("integrators.py", "FixedStepRK._substep_period"),
     ("integrators.py", "AdaptiveRK.period"),
 )
 

@@ -697,8 +697,6 @@ def circle_reference(
 
 # ------------------------------------------------------------- the kinds
 
-#: A ``[x, y, z]`` position [m] per waypoint time.
-
 
 class _TaskParams(ReferenceParams):
     """Keys shared by the task-space kinds; solved from ``initial_q`` at the control rate."""

@@ -417,7 +417,9 @@ class FixedStepRK(RungeKutta):
     def _restart(self) -> None:
         """Choose the period step: one plain step when it takes one and no disturbance acts."""
         self._period = (
-            self._single_step() if self.substeps == 1 and self._dist is None else self._steps
+            self._single_step()
+            if self.substeps == 1 and self._dist is None
+            else self._substep_period
         )
 
     def period(self, t0: float, t1: float, tau: np.ndarray) -> int:
@@ -427,7 +429,7 @@ class FixedStepRK(RungeKutta):
     def _single_step(self) -> Callable[[float, float, np.ndarray], int]:
         """The period as one step with the stages inline (the simulator's default plant).
 
-        The same calls as :meth:`_steps` with one step and no disturbance,
+        The same calls as :meth:`_substep_period` with one step and no disturbance,
         without its loop and tests: this runs once per sample.
         """
         fd, w, rows, v2 = self._fd, self._w, self._rows, self._v_max2
@@ -451,7 +453,7 @@ class FixedStepRK(RungeKutta):
 
         return period
 
-    def _steps(self, t0: float, t1: float, tau: np.ndarray) -> int:
+    def _substep_period(self, t0: float, t1: float, tau: np.ndarray) -> int:
         """``substeps`` steps through the general stages (a disturbance at each stage's time)."""
         n, stages = self.substeps, self._stages
         dt_step = (t1 - t0) / n

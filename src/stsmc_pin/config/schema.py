@@ -362,7 +362,7 @@ def without(table: Mapping[str, Any], *keys: str) -> dict[str, Any]:
     return {k: v for k, v in table.items() if k not in keys}
 
 
-def current_tables(data: Mapping[str, Any], where: str = "") -> dict[str, Any]:
+def current_tables(data: Mapping[str, Any]) -> dict[str, Any]:
     """``data`` with its tables under their current names (:data:`RENAMED_TABLES`).
 
     A former name is read as the new one, with one :class:`RenamedKeyWarning`
@@ -370,7 +370,6 @@ def current_tables(data: Mapping[str, Any], where: str = "") -> dict[str, Any]:
 
     Args:
         data: Tables by name (other keys, such as ``sweep``, are kept as they are).
-        where: Prefix of the table names in messages (``"tune.robust."``).
 
     Raises:
         ConfigError: A table given under both its former and its current name.
@@ -380,11 +379,9 @@ def current_tables(data: Mapping[str, Any], where: str = "") -> dict[str, Any]:
         if old not in out:
             continue
         if new in out:
-            raise ConfigError(
-                f"{where}{old}: the former name of [{new}]; give one of them, not both"
-            )
+            raise ConfigError(f"{old}: the former name of [{new}]; give one of them, not both")
         warnings.warn(
-            f"{where}{old}: renamed; write [{new}] (the former name is read for now)",
+            f"{old}: renamed; write [{new}] (the former name is read for now)",
             RenamedKeyWarning,
             stacklevel=2,
         )
@@ -619,7 +616,9 @@ def key_tables() -> dict[str, str]:
     files = _file_tables()
     out["sweep"] = key_table(files["sweep"])
     out["tune"] = key_table(files["tune"], skip=("robust",))
-    out["tune.robust"] = key_table(files["tune"].model_fields["robust"].annotation)  # type: ignore[arg-type]
+    from stsmc_pin.tune.spec import TuneRobustTable  # it builds on this module
+
+    out["tune.robust"] = key_table(TuneRobustTable)
     for axis, registry, common in (
         ("reference", REFERENCES, tuple(ReferenceParams.model_fields)),
         ("controller", CONTROLLERS, ()),

@@ -14,7 +14,6 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from stsmc_pin import fields
 from stsmc_pin.errors import ParameterError
 from stsmc_pin.fields import joint_values, parameter
 
@@ -25,15 +24,13 @@ PerJointLike = float | int | Sequence[float] | np.ndarray
 """What a per-joint parameter accepts on input."""
 
 
-def per_joint(
-    value: object, name: str, valid: Callable[[np.ndarray], np.ndarray], accepts: str
-) -> PerJoint:
+def per_joint(value: object, name: str, valid: Callable[[float], object], accepts: str) -> PerJoint:
     """Normalize a per-joint parameter and check its values (:func:`stsmc_pin.fields.joint_values`).
 
     Args:
         value: A real scalar or a 1-D sequence of reals.
         name: Parameter name, used in the error message.
-        valid: Element-wise predicate on the values (finite values only).
+        valid: Predicate on each value (each finite value, one at a time).
         accepts: What the predicate accepts, e.g. ``"> 0"``.
 
     Returns:
@@ -70,15 +67,6 @@ def choice(value: object, name: str, accepted: Sequence[str]) -> str:
     if not isinstance(value, str) or value not in accepted:
         raise ParameterError(f"{name}: expected one of {', '.join(accepted)}; got {value!r}")
     return value
-
-
-def joint_array(value: PerJoint, nv: int, name: str) -> np.ndarray:
-    """Expand a stored per-joint parameter to an array of ``nv`` values.
-
-    Raises:
-        ParameterError: A tuple whose length is not ``nv``.
-    """
-    return fields.joint_array(value, nv, name)
 
 
 def joint_vector(value: object, nv: int, name: str, writable: bool = False) -> np.ndarray:

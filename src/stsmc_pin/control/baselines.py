@@ -19,7 +19,6 @@ from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
     from_fields,
-    joint_array,
     per_joint,
     plain_fields,
 )
@@ -47,7 +46,7 @@ from stsmc_pin.control.kinds import (
 )
 from stsmc_pin.control.limits import TorqueLimit, clip_torque, torque_limits
 from stsmc_pin.errors import ParameterError
-from stsmc_pin.fields import PerJointPositive
+from stsmc_pin.fields import PerJointPositive, joint_array
 from stsmc_pin.robot import RobotModel
 
 

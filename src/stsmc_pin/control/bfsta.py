@@ -47,7 +47,6 @@ from stsmc_pin.control._validate import (
     PerJointLike,
     check_keys,
     choice,
-    joint_array,
     per_joint,
     plain_fields,
     scalar,
@@ -101,7 +100,7 @@ from stsmc_pin.control.surface import (
     surface_terms,
 )
 from stsmc_pin.errors import ParameterError
-from stsmc_pin.fields import Number, choice_field
+from stsmc_pin.fields import Number, choice_field, joint_array
 from stsmc_pin.robot import RobotModel
 
 DEFAULT_DISCRETIZATION = "implicit"

@@ -39,13 +39,13 @@ from stsmc_pin.control._validate import (
     check_keys,
     choice,
     from_fields,
-    joint_array,
     joint_vector,
     per_joint,
     plain_fields,
     scalar,
 )
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.fields import joint_array
 
 SWITCH_MODES = ("latch", "time", "event")
 """Accepted values of :attr:`BarrierGainParams.mode`."""

@@ -42,8 +42,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from stsmc_pin._jit import jit
-from stsmc_pin.control._validate import joint_array, per_joint
+from stsmc_pin.control._validate import per_joint
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.fields import joint_array
 from stsmc_pin.robot import RobotModel
 
 TorqueLimit = str | float | Sequence[float] | np.ndarray | None

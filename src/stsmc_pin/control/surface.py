@@ -30,12 +30,12 @@ from stsmc_pin.control._validate import (
     PerJoint,
     PerJointLike,
     check_keys,
-    joint_array,
     joint_vector,
     per_joint,
     plain_fields,
 )
 from stsmc_pin.errors import ParameterError
+from stsmc_pin.fields import joint_array
 
 SURFACES = ("terminal", "nonsingular")
 """Names of the surfaces, as used by :func:`surface_params_from_dict`."""

@@ -17,8 +17,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import tomli_w
-
+from stsmc_pin.config.schema import to_toml
 from stsmc_pin.errors import ModelProblemsError, ModelWarning
 from stsmc_pin.models.urdf import MESH_RULE, resolve_mesh
 from stsmc_pin.robot import MJCF_SUFFIXES, RobotModel, load_model_file
@@ -143,7 +142,7 @@ def _suggested(robot: RobotModel, path: str | os.PathLike[str]) -> list[str]:
         table["locked_joints"] = list(source.locked_joints)
     if source.xacro_args:
         table["xacro_args"] = dict(source.xacro_args)
-    config: dict[str, object] = {"robot": table}
+    config: dict[str, dict[str, object]] = {"robot": table}
     if all(math.isfinite(x) and x > 0 for x in robot.effort_limit):
         config["simulation"] = {"torque_limit": "urdf"}
-    return tomli_w.dumps(config).splitlines()
+    return to_toml(config).splitlines()
